@@ -1,0 +1,115 @@
+use std::path::PathBuf;
+
+/// Everything that can go wrong with a recording. Each variant names the file (where there is
+/// one) and the problem, so that its `Display` is a complete one-line message.
+#[derive(Debug, thiserror::Error)]
+pub enum DatasetError {
+    #[error("{path}: {source}")]
+    Io {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("{path}: not an MCAP file (no MCAP magic at the start)")]
+    NotMcap { path: PathBuf },
+    #[error("{path}: MCAP error: {source}")]
+    Mcap {
+        path: PathBuf,
+        #[source]
+        source: mcap::McapError,
+    },
+    #[error("{path}: no channel {topic:?} (channels: {available})")]
+    MissingChannel {
+        path: PathBuf,
+        topic: String,
+        available: String,
+    },
+    #[error("channel {topic:?}: unknown schema {schema_name:?} ({encoding}): {reason}")]
+    UnknownSchema {
+        topic: String,
+        schema_name: String,
+        encoding: String,
+        reason: String,
+    },
+    #[error(
+        "field name {name:?} is not valid (lower-case letter first, then [a-z0-9_], no '__', no trailing '_')"
+    )]
+    BadFieldName { name: String },
+    #[error("topic {topic:?} is not valid: {reason}")]
+    BadTopic { topic: String, reason: String },
+    #[error("channel {topic:?}: frame has {got} values, the channel has {expected} fields")]
+    FieldCount {
+        topic: String,
+        expected: usize,
+        got: usize,
+    },
+    #[error("channel {topic:?}: message of {got} bytes, the schema needs {expected}")]
+    MessageSize {
+        topic: String,
+        expected: usize,
+        got: usize,
+    },
+    #[error("{path}: already exists (use --force to overwrite)")]
+    OutputExists { path: PathBuf },
+    #[error("the recording writer is finished; no more writes")]
+    WriterFinished,
+    #[error("the recording writer failed earlier ({first_error}); no more writes")]
+    WriterFailed { first_error: String },
+    #[error("channel id {id} was not added to this writer")]
+    UnknownChannelId { id: u16 },
+    #[error("metadata record {record:?}: key {key:?}: {reason}")]
+    Metadata {
+        record: String,
+        key: String,
+        reason: String,
+    },
+    #[error("{path}: metadata record {record:?} is missing")]
+    MissingMetadata { path: PathBuf, record: String },
+    #[error("{path}: file is cut off after {valid_bytes} bytes (run `datasets recover`)")]
+    Truncated { path: PathBuf, valid_bytes: u64 },
+    #[error("{path}: unreadable after byte {offset}: {reason}")]
+    Damaged {
+        path: PathBuf,
+        offset: u64,
+        reason: String,
+    },
+    #[error("invalid setting {name}: {reason}")]
+    BadSetting { name: &'static str, reason: String },
+    #[cfg(feature = "polars")]
+    #[error("{path}: table error: {source}")]
+    Table {
+        path: PathBuf,
+        #[source]
+        source: polars::error::PolarsError,
+    },
+}
+
+pub type Result<T, E = DatasetError> = std::result::Result<T, E>;
+
+pub(crate) trait IoContext<T> {
+    fn at(self, path: &std::path::Path) -> Result<T>;
+}
+
+impl<T> IoContext<T> for std::result::Result<T, std::io::Error> {
+    fn at(self, path: &std::path::Path) -> Result<T> {
+        self.map_err(|source| DatasetError::Io {
+            path: path.to_path_buf(),
+            source,
+        })
+    }
+}
+
+impl<T> IoContext<T> for std::result::Result<T, mcap::McapError> {
+    fn at(self, path: &std::path::Path) -> Result<T> {
+        self.map_err(|source| match source {
+            mcap::McapError::Io(source) => DatasetError::Io {
+                path: path.to_path_buf(),
+                source,
+            },
+            source => DatasetError::Mcap {
+                path: path.to_path_buf(),
+                source,
+            },
+        })
+    }
+}

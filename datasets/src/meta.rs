@@ -1,0 +1,299 @@
+//! Typed metadata records (`run`, `rig`, `health`, `provenance`, `synth`) and their mapping to
+//! MCAP metadata (a name and string key/value pairs).
+//!
+//! Mapping: one key per struct field. Strings are stored as they are, unless the text would also
+//! read as JSON (`42`, `true`, `"x"`), in which case it is stored JSON-quoted; every other value
+//! (numbers, booleans, maps) is stored as JSON text. Reading parses each value as JSON and falls
+//! back to the raw string, so any record round-trips exactly and stays readable in other tools.
+
+use std::collections::BTreeMap;
+
+use serde::Serialize;
+use serde::de::DeserializeOwned;
+
+use crate::error::{DatasetError, Result};
+
+/// A typed metadata record with a fixed MCAP metadata name.
+pub trait MetadataRecord: Serialize + DeserializeOwned {
+    const NAME: &'static str;
+}
+
+/// The run: who recorded what, when, with which tool.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, serde::Deserialize)]
+pub struct RunInfo {
+    pub run_id: String,
+    /// Host wall-clock time of the first frame, ns since the Unix epoch (UTC).
+    pub start_time_ns: u64,
+    /// The same instant as RFC 3339 UTC text, for people.
+    pub start_time_utc: String,
+    pub operator: String,
+    pub note: String,
+    /// Which tool wrote the file (`datasets synth`, `acquire`, `replay`).
+    pub tool: String,
+    pub tool_version: String,
+}
+
+impl MetadataRecord for RunInfo {
+    const NAME: &'static str = "run";
+}
+
+/// A per-channel linear calibration: SI value = scale * raw + offset.
+#[derive(Debug, Clone, PartialEq, Serialize, serde::Deserialize)]
+pub struct Calibration {
+    pub scale: f64,
+    pub offset: f64,
+    pub unit: String,
+}
+
+/// The rig: profile, where the data came from, nominal sample rate, channel map, calibration.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, serde::Deserialize)]
+pub struct RigInfo {
+    /// `tandem`, `force`, `synth`, ...
+    pub profile: String,
+    /// Serial port path, `emulator`, or `synthetic`.
+    pub source: String,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub baud: Option<u32>,
+    pub sample_rate_hz: f64,
+    /// Field name -> what sensor it is.
+    #[serde(default)]
+    pub channel_map: BTreeMap<String, String>,
+    #[serde(default)]
+    pub calibration: BTreeMap<String, Calibration>,
+}
+
+impl MetadataRecord for RigInfo {
+    const NAME: &'static str = "rig";
+}
+
+/// Acquisition health of the run, from the device counter and time stamps plus the wire
+/// decoder's counters.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, serde::Deserialize)]
+pub struct Health {
+    pub frames: u64,
+    pub first_seq: u64,
+    pub last_seq: u64,
+    /// Sample rate from the device counter and device clock.
+    pub fs_device_hz: f64,
+    /// Device time from the first to the last frame.
+    pub duration_s: f64,
+    /// RMS deviation of the device sampling interval from its mean.
+    pub jitter_rms_s: f64,
+    /// Largest deviation of the device sampling interval from its mean.
+    pub jitter_max_s: f64,
+    /// RMS deviation of the host receive interval (per sample) from its mean.
+    pub host_jitter_rms_s: f64,
+    /// Number of jumps of the device counter by more than one.
+    pub gaps: u64,
+    /// Samples the jumps skipped.
+    pub frames_missing: u64,
+    /// Frames whose counter did not increase.
+    pub seq_reversals: u64,
+    pub crc_failures: u64,
+    pub resyncs: u64,
+    pub drops: u64,
+    #[serde(default)]
+    pub drop_reasons: BTreeMap<String, u64>,
+    /// Bytes received on the link (0 where there is no link).
+    pub bytes: u64,
+    /// True when the record was rebuilt by `datasets recover` from the saved frames.
+    #[serde(default)]
+    pub recovered: bool,
+}
+
+impl MetadataRecord for Health {
+    const NAME: &'static str = "health";
+}
+
+/// Where a derived file came from, enough to reproduce it bit for bit.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, serde::Deserialize)]
+pub struct Provenance {
+    pub input_file: String,
+    pub input_sha256: String,
+    pub model: String,
+    /// The parameter set, as TOML text.
+    pub parameters: String,
+    pub solver: String,
+    #[serde(default)]
+    pub settings: BTreeMap<String, String>,
+    /// SHA-256 over the derived channels' message payloads, in file order.
+    pub output_sha256: String,
+    pub tool_version: String,
+}
+
+impl MetadataRecord for Provenance {
+    const NAME: &'static str = "provenance";
+}
+
+/// The generating system of a `datasets synth` reference recording: white-noise base angle
+/// through a second-order transmissibility T(s) = (b s + k) / (J s^2 + b s + k), realized as the
+/// digital biquad below (bilinear transform prewarped at f0). The exact answer for spectral
+/// estimates is the biquad's H(e^{jwT}) = (b0 + b1 z^-1 + b2 z^-2) / (1 + a1 z^-1 + a2 z^-2).
+#[derive(Debug, Clone, PartialEq, Default, Serialize, serde::Deserialize)]
+pub struct SynthInfo {
+    pub system: String,
+    pub inertia_kg_m2: f64,
+    pub stiffness_n_m_per_rad: f64,
+    pub damping_n_m_s_per_rad: f64,
+    pub f0_hz: f64,
+    pub zeta: f64,
+    pub fs_hz: f64,
+    pub seed: u64,
+    pub base_std_rad: f64,
+    pub frame_noise_std_rad: f64,
+    pub b0: f64,
+    pub b1: f64,
+    pub b2: f64,
+    pub a1: f64,
+    pub a2: f64,
+}
+
+impl MetadataRecord for SynthInfo {
+    const NAME: &'static str = "synth";
+}
+
+/// Record -> MCAP key/value pairs.
+pub fn to_map<T: MetadataRecord>(record: &T) -> Result<BTreeMap<String, String>> {
+    let fail = |key: &str, reason: String| DatasetError::Metadata {
+        record: T::NAME.to_owned(),
+        key: key.to_owned(),
+        reason,
+    };
+    let value = serde_json::to_value(record).map_err(|e| fail("", e.to_string()))?;
+    let serde_json::Value::Object(fields) = value else {
+        return Err(fail("", "record is not a struct".into()));
+    };
+    let mut map = BTreeMap::new();
+    for (key, value) in fields {
+        let text = match value {
+            serde_json::Value::String(s) => {
+                if serde_json::from_str::<serde_json::Value>(&s).is_ok() {
+                    serde_json::Value::String(s).to_string()
+                } else {
+                    s
+                }
+            }
+            // serde_json turns NaN and infinities into null.
+            serde_json::Value::Null => return Err(fail(&key, "not a finite number".into())),
+            other => other.to_string(),
+        };
+        map.insert(key, text);
+    }
+    Ok(map)
+}
+
+/// MCAP key/value pairs -> record.
+pub fn from_map<T: MetadataRecord>(map: &BTreeMap<String, String>) -> Result<T> {
+    let object = map
+        .iter()
+        .map(|(k, v)| {
+            let value = serde_json::from_str::<serde_json::Value>(v)
+                .unwrap_or_else(|_| serde_json::Value::String(v.clone()));
+            (k.clone(), value)
+        })
+        .collect::<serde_json::Map<_, _>>();
+    serde_json::from_value(serde_json::Value::Object(object)).map_err(|e| DatasetError::Metadata {
+        record: T::NAME.to_owned(),
+        key: String::new(),
+        reason: e.to_string(),
+    })
+}
+
+/// RFC 3339 UTC text (`2026-12-12T14:34:25.123456789Z`) of ns since the Unix epoch.
+pub fn utc_rfc3339(ns_since_epoch: u64) -> String {
+    let secs = ns_since_epoch / 1_000_000_000;
+    let nanos = ns_since_epoch % 1_000_000_000;
+    let days = (secs / 86_400) as i64;
+    let sod = secs % 86_400;
+    // Days to civil date (H. Hinnant's algorithm), valid for the whole u64 range of seconds.
+    let z = days + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z.rem_euclid(146_097);
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let day = doy - (153 * mp + 2) / 5 + 1;
+    let month = if mp < 10 { mp + 3 } else { mp - 9 };
+    let year = yoe + era * 400 + i64::from(month <= 2);
+    format!(
+        "{year:04}-{month:02}-{day:02}T{:02}:{:02}:{:02}.{nanos:09}Z",
+        sod / 3600,
+        (sod / 60) % 60,
+        sod % 60
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn records_round_trip_including_tricky_strings() {
+        let run = RunInfo {
+            run_id: "run-0001".into(),
+            start_time_ns: 1_765_550_065_123_456_789,
+            start_time_utc: utc_rfc3339(1_765_550_065_123_456_789),
+            operator: "42".into(),
+            note: "\"quoted\" {not json".into(),
+            tool: "true".into(),
+            tool_version: "null".into(),
+        };
+        let map = to_map(&run).unwrap();
+        assert_eq!(map["run_id"], "run-0001");
+        assert_eq!(from_map::<RunInfo>(&map).unwrap(), run);
+
+        let mut rig = RigInfo {
+            profile: "tandem".into(),
+            source: "/dev/ttyUSB0".into(),
+            baud: Some(921_600),
+            sample_rate_hz: 1000.0,
+            ..RigInfo::default()
+        };
+        rig.channel_map
+            .insert("base_angle_rad".into(), "encoder 0".into());
+        rig.calibration.insert(
+            "p1_pa".into(),
+            Calibration {
+                scale: 0.1 + 0.2,
+                offset: -1e-300,
+                unit: "Pa".into(),
+            },
+        );
+        let back: RigInfo = from_map(&to_map(&rig).unwrap()).unwrap();
+        assert_eq!(back, rig);
+        assert_eq!(
+            back.calibration["p1_pa"].scale.to_bits(),
+            (0.1f64 + 0.2).to_bits()
+        );
+    }
+
+    #[test]
+    fn non_finite_numbers_are_refused() {
+        let h = Health {
+            fs_device_hz: f64::NAN,
+            ..Health::default()
+        };
+        assert!(to_map(&h).is_err());
+    }
+
+    #[test]
+    fn missing_key_is_an_error_that_names_the_record() {
+        let err = from_map::<RunInfo>(&BTreeMap::new()).unwrap_err();
+        assert!(err.to_string().contains("\"run\""), "{err}");
+    }
+
+    #[test]
+    fn rfc3339_matches_known_instants() {
+        assert_eq!(utc_rfc3339(0), "1970-01-01T00:00:00.000000000Z");
+        // date -u -d @1765550065 +%FT%T -> 2025-12-12T14:34:25
+        assert_eq!(
+            utc_rfc3339(1_765_550_065_000_000_001),
+            "2025-12-12T14:34:25.000000001Z"
+        );
+        // 2024-02-29T23:59:59Z = 1709251199
+        assert_eq!(
+            utc_rfc3339(1_709_251_199_000_000_000),
+            "2024-02-29T23:59:59.000000000Z"
+        );
+    }
+}

@@ -1,0 +1,652 @@
+//! Reading recordings: open (indexed through the summary, or by a linear scan when the file was
+//! cut off), channels and metadata, streaming frames of one channel over a time range, columns.
+//!
+//! The file is memory-mapped; frames are decompressed one chunk at a time, so memory stays
+//! bounded by the chunk size whatever the file size (the mapped pages are the page cache's).
+
+use std::collections::BTreeMap;
+use std::fs::File;
+use std::path::{Path, PathBuf};
+
+use mcap::records::{self, Record};
+
+use crate::error::{DatasetError, IoContext, Result};
+use crate::layout::{ChannelLayout, MESSAGE_ENCODING};
+use crate::meta::{self, MetadataRecord};
+
+const MAGIC: &[u8; 8] = b"\x89MCAP0\r\n";
+const OP_CHUNK: u8 = 0x06;
+const OP_FOOTER: u8 = 0x02;
+
+/// A half-open range of host receive times (`log_time`), ns since the Unix epoch.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct TimeRange {
+    pub start_ns: u64,
+    pub end_ns: u64,
+}
+
+impl TimeRange {
+    pub const ALL: TimeRange = TimeRange {
+        start_ns: 0,
+        end_ns: u64::MAX,
+    };
+    pub fn new(start_ns: u64, end_ns: u64) -> Self {
+        Self { start_ns, end_ns }
+    }
+    pub fn contains(&self, t: u64) -> bool {
+        self.start_ns <= t && t < self.end_ns
+    }
+    fn overlaps(&self, first: u64, last: u64) -> bool {
+        first < self.end_ns && last >= self.start_ns
+    }
+}
+
+/// One channel of a recording.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct ChannelInfo {
+    #[serde(skip)]
+    mcap_id: u16,
+    pub topic: String,
+    pub layout: ChannelLayout,
+    pub frames: u64,
+}
+
+/// An attachment (rig configuration, parameter file).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct AttachmentData {
+    pub name: String,
+    pub media_type: String,
+    pub log_time_ns: u64,
+    pub data: Vec<u8>,
+}
+
+/// A complete chunk of the file.
+#[derive(Debug, Clone, Copy)]
+struct ChunkRef {
+    offset: usize,
+    end: usize,
+    first_ns: u64,
+    last_ns: u64,
+}
+
+/// How complete the file is.
+#[derive(Debug, Clone, PartialEq, Eq, serde::Serialize)]
+#[serde(tag = "state", rename_all = "snake_case")]
+pub enum Completeness {
+    /// Summary and footer present.
+    Complete,
+    /// The file ends early (a crash or a copy cut short): frames are read up to the last
+    /// complete chunk.
+    Truncated { valid_bytes: u64 },
+    /// A record in the middle is unreadable; frames are read up to it.
+    Damaged { offset: u64, reason: String },
+}
+
+/// One frame as read from a recording.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RecordedFrame {
+    pub log_time_ns: u64,
+    pub publish_time_ns: u64,
+    data: Vec<u8>,
+}
+
+impl RecordedFrame {
+    fn view(&self) -> crate::layout::FrameView<'_> {
+        crate::layout::FrameView::new_unchecked(&self.data)
+    }
+    /// Device sample counter.
+    pub fn seq(&self) -> u64 {
+        self.view().seq()
+    }
+    /// Device sample time [s].
+    pub fn device_time_s(&self) -> f64 {
+        self.view().device_time_s()
+    }
+    /// Value of field `index` of the channel's layout.
+    pub fn value(&self, index: usize) -> f64 {
+        self.view().value(index)
+    }
+    pub fn values(&self) -> Vec<f64> {
+        self.view().values().collect()
+    }
+    /// The encoded CDR message, as stored.
+    pub fn payload(&self) -> &[u8] {
+        &self.data
+    }
+}
+
+/// An open recording.
+pub struct Recording {
+    path: PathBuf,
+    map: memmap2::Mmap,
+    completeness: Completeness,
+    channels: Vec<ChannelInfo>,
+    chunks: Vec<ChunkRef>,
+    metadata: Vec<records::Metadata>,
+    attachments: Vec<AttachmentData>,
+    time_bounds: Option<(u64, u64)>,
+}
+
+impl std::fmt::Debug for Recording {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Recording")
+            .field("path", &self.path)
+            .field("completeness", &self.completeness)
+            .field("channels", &self.channels)
+            .finish_non_exhaustive()
+    }
+}
+
+impl Recording {
+    /// Opens a recording: indexed if it has a summary, otherwise by a linear scan up to the
+    /// last complete record.
+    pub fn open(path: impl AsRef<Path>) -> Result<Self> {
+        let path = path.as_ref().to_path_buf();
+        let file = File::open(&path).at(&path)?;
+        let len = file.metadata().at(&path)?.len();
+        if len < MAGIC.len() as u64 {
+            return Err(DatasetError::NotMcap { path });
+        }
+        // SAFETY: the map is read-only and private to this process. A file truncated by
+        // another process while mapped would fault on access; recordings are only appended to
+        // while being written, and readers of a live file read its complete prefix.
+        #[allow(unsafe_code)]
+        let map = unsafe { memmap2::Mmap::map(&file) }.at(&path)?;
+        if &map[..MAGIC.len()] != MAGIC {
+            return Err(DatasetError::NotMcap { path });
+        }
+        match mcap::Summary::read(&map) {
+            Ok(Some(summary)) if summary.stats.is_some() => Self::from_summary(path, map, &summary),
+            _ => Self::scan(path, map),
+        }
+    }
+
+    fn from_summary(path: PathBuf, map: memmap2::Mmap, summary: &mcap::Summary) -> Result<Self> {
+        let counts = summary
+            .stats
+            .as_ref()
+            .map(|s| s.channel_message_counts.clone())
+            .unwrap_or_default();
+        let mut channels = Vec::new();
+        let mut ids: Vec<_> = summary.channels.keys().copied().collect();
+        ids.sort_unstable();
+        for id in ids {
+            let ch = &summary.channels[&id];
+            channels.push(channel_info(ch, counts.get(&id).copied().unwrap_or(0))?);
+        }
+        let mut chunks: Vec<ChunkRef> = summary
+            .chunk_indexes
+            .iter()
+            .map(|c| ChunkRef {
+                offset: c.chunk_start_offset as usize,
+                end: (c.chunk_start_offset + c.chunk_length) as usize,
+                first_ns: c.message_start_time,
+                last_ns: c.message_end_time,
+            })
+            .collect();
+        chunks.sort_by_key(|c| c.offset);
+        let mut metadata = Vec::new();
+        for index in &summary.metadata_indexes {
+            metadata.push(mcap::read::metadata(&map, index).at(&path)?);
+        }
+        let mut attachments = Vec::new();
+        for index in &summary.attachment_indexes {
+            let a = mcap::read::attachment(&map, index).at(&path)?;
+            attachments.push(AttachmentData {
+                name: a.name,
+                media_type: a.media_type,
+                log_time_ns: a.log_time,
+                data: a.data.into_owned(),
+            });
+        }
+        let time_bounds = summary
+            .stats
+            .as_ref()
+            .filter(|s| s.message_count > 0)
+            .map(|s| (s.message_start_time, s.message_end_time));
+        Ok(Self {
+            path,
+            map,
+            completeness: Completeness::Complete,
+            channels,
+            chunks,
+            metadata,
+            attachments,
+            time_bounds,
+        })
+    }
+
+    /// Linear scan of a file without a usable summary: every complete record up to the first
+    /// one that is cut off or unreadable.
+    fn scan(path: PathBuf, map: memmap2::Mmap) -> Result<Self> {
+        let mut schemas: BTreeMap<u16, std::sync::Arc<mcap::Schema<'static>>> = BTreeMap::new();
+        let mut channels: Vec<ChannelInfo> = Vec::new();
+        let mut chunks = Vec::new();
+        let mut metadata = Vec::new();
+        let mut attachments = Vec::new();
+        let mut counts: BTreeMap<u16, u64> = BTreeMap::new();
+        let mut time_bounds: Option<(u64, u64)> = None;
+        let mut completeness = None;
+        let mut add_record = |record: Record<'_>,
+                              channels: &mut Vec<ChannelInfo>,
+                              counts: &mut BTreeMap<u16, u64>,
+                              time_bounds: &mut Option<(u64, u64)>|
+         -> Result<()> {
+            match record {
+                Record::Schema { header, data } => {
+                    schemas.insert(
+                        header.id,
+                        std::sync::Arc::new(mcap::Schema {
+                            id: header.id,
+                            name: header.name,
+                            encoding: header.encoding,
+                            data: std::borrow::Cow::Owned(data.into_owned()),
+                        }),
+                    );
+                }
+                Record::Channel(c) if !channels.iter().any(|ch| ch.mcap_id == c.id) => {
+                    let channel = mcap::Channel {
+                        id: c.id,
+                        topic: c.topic,
+                        schema: schemas.get(&c.schema_id).cloned(),
+                        message_encoding: c.message_encoding,
+                        metadata: c.metadata,
+                    };
+                    channels.push(channel_info(&channel, 0)?);
+                }
+                Record::Message { header, .. } => {
+                    *counts.entry(header.channel_id).or_default() += 1;
+                    let t = header.log_time;
+                    *time_bounds = Some(match *time_bounds {
+                        None => (t, t),
+                        Some((a, b)) => (a.min(t), b.max(t)),
+                    });
+                }
+                _ => {}
+            }
+            Ok(())
+        };
+        let mut pos = MAGIC.len();
+        while completeness.is_none() {
+            let (op, body) = match next_record(&map, pos) {
+                RecordAt::Record { op, body } => (op, body),
+                RecordAt::End => {
+                    completeness = Some(Completeness::Truncated {
+                        valid_bytes: pos as u64,
+                    });
+                    break;
+                }
+            };
+            let record_end = body.end;
+            if op == OP_FOOTER {
+                // A footer without a usable summary: still every record before it is here.
+                completeness = Some(Completeness::Complete);
+                break;
+            }
+            let damaged = |reason: String| Completeness::Damaged {
+                offset: pos as u64,
+                reason,
+            };
+            match mcap::parse_record(op, &map[body.clone()]) {
+                Ok(Record::Chunk { header, data }) => {
+                    let (first, last) = (header.message_start_time, header.message_end_time);
+                    let reader = match mcap::read::ChunkReader::new(header, &data) {
+                        Ok(r) => r,
+                        Err(e) => {
+                            completeness = Some(damaged(e.to_string()));
+                            break;
+                        }
+                    };
+                    // Only a chunk that decodes to the end (CRC checked) counts.
+                    let mut inner = Vec::new();
+                    let mut failed = None;
+                    for r in reader {
+                        match r {
+                            Ok(rec) => inner.push(rec),
+                            Err(e) => {
+                                failed = Some(e.to_string());
+                                break;
+                            }
+                        }
+                    }
+                    if let Some(reason) = failed {
+                        completeness = Some(damaged(reason));
+                        break;
+                    }
+                    for rec in inner {
+                        add_record(rec, &mut channels, &mut counts, &mut time_bounds)?;
+                    }
+                    chunks.push(ChunkRef {
+                        offset: pos,
+                        end: record_end,
+                        first_ns: first,
+                        last_ns: last,
+                    });
+                }
+                Ok(Record::Metadata(m)) => metadata.push(m),
+                Ok(Record::Attachment { header, data, .. }) => attachments.push(AttachmentData {
+                    name: header.name,
+                    media_type: header.media_type,
+                    log_time_ns: header.log_time,
+                    data: data.into_owned(),
+                }),
+                Ok(Record::DataEnd(_)) => {}
+                Ok(other) => add_record(other, &mut channels, &mut counts, &mut time_bounds)?,
+                Err(e) => {
+                    completeness = Some(damaged(e.to_string()));
+                    break;
+                }
+            }
+            pos = record_end;
+        }
+        for ch in &mut channels {
+            ch.frames = counts.get(&ch.mcap_id).copied().unwrap_or(0);
+        }
+        Ok(Self {
+            path,
+            map,
+            completeness: completeness.unwrap_or(Completeness::Complete),
+            channels,
+            chunks,
+            metadata,
+            attachments,
+            time_bounds,
+        })
+    }
+
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    /// File size in bytes.
+    pub fn size_bytes(&self) -> u64 {
+        self.map.len() as u64
+    }
+
+    pub fn completeness(&self) -> &Completeness {
+        &self.completeness
+    }
+
+    pub fn channels(&self) -> &[ChannelInfo] {
+        &self.channels
+    }
+
+    /// The channel on `topic`, or an error that lists the channels there are.
+    pub fn channel(&self, topic: &str) -> Result<&ChannelInfo> {
+        self.channels
+            .iter()
+            .find(|c| c.topic == topic)
+            .ok_or_else(|| DatasetError::MissingChannel {
+                path: self.path.clone(),
+                topic: topic.to_owned(),
+                available: if self.channels.is_empty() {
+                    "none".to_owned()
+                } else {
+                    self.channels
+                        .iter()
+                        .map(|c| c.topic.as_str())
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                },
+            })
+    }
+
+    /// First and last `log_time` of any message, ns.
+    pub fn time_bounds(&self) -> Option<(u64, u64)> {
+        self.time_bounds
+    }
+
+    /// All metadata records, in file order.
+    pub fn metadata_records(&self) -> impl Iterator<Item = (&str, &BTreeMap<String, String>)> {
+        self.metadata.iter().map(|m| (m.name.as_str(), &m.metadata))
+    }
+
+    /// The last metadata record of type `T`, if any.
+    pub fn metadata<T: MetadataRecord>(&self) -> Result<Option<T>> {
+        self.metadata
+            .iter()
+            .rev()
+            .find(|m| m.name == T::NAME)
+            .map(|m| meta::from_map::<T>(&m.metadata))
+            .transpose()
+    }
+
+    /// The last metadata record of type `T`, or an error naming the file.
+    pub fn require_metadata<T: MetadataRecord>(&self) -> Result<T> {
+        self.metadata::<T>()?
+            .ok_or_else(|| DatasetError::MissingMetadata {
+                path: self.path.clone(),
+                record: T::NAME.to_owned(),
+            })
+    }
+
+    pub fn attachments(&self) -> &[AttachmentData] {
+        &self.attachments
+    }
+
+    /// Streams the frames of `topic` whose `log_time` is in `range`, in file order.
+    pub fn frames(&self, topic: &str, range: TimeRange) -> Result<FrameIter<'_>> {
+        let channel = self.channel(topic)?;
+        let chunks = self
+            .chunks
+            .iter()
+            .filter(|c| range.overlaps(c.first_ns, c.last_ns))
+            .copied()
+            .collect::<Vec<_>>()
+            .into_iter();
+        Ok(FrameIter {
+            recording: self,
+            channel,
+            range,
+            chunks,
+            current: None,
+            failed: false,
+        })
+    }
+
+    /// Reads the frames of `topic` in `range` into columns.
+    pub fn read_columns(&self, topic: &str, range: TimeRange) -> Result<Columns> {
+        let channel = self.channel(topic)?;
+        let n = if range == TimeRange::ALL {
+            channel.frames as usize
+        } else {
+            0
+        };
+        let mut cols = Columns::with_capacity(&channel.layout, n);
+        for frame in self.frames(topic, range)? {
+            cols.push(&frame?);
+        }
+        Ok(cols)
+    }
+}
+
+fn channel_info(ch: &mcap::Channel<'_>, frames: u64) -> Result<ChannelInfo> {
+    let unknown = |encoding: &str, reason: &str| DatasetError::UnknownSchema {
+        topic: ch.topic.clone(),
+        schema_name: ch.schema.as_ref().map(|s| s.name.clone()).unwrap_or_default(),
+        encoding: encoding.to_owned(),
+        reason: reason.to_owned(),
+    };
+    if ch.message_encoding != MESSAGE_ENCODING {
+        return Err(unknown(&ch.message_encoding, "message encoding is not cdr"));
+    }
+    let Some(schema) = &ch.schema else {
+        return Err(unknown("", "channel has no schema"));
+    };
+    let text =
+        std::str::from_utf8(&schema.data).map_err(|_| unknown(&schema.encoding, "schema is not UTF-8"))?;
+    let layout = ChannelLayout::from_schema(&ch.topic, &schema.name, &schema.encoding, text)?;
+    Ok(ChannelInfo {
+        mcap_id: ch.id,
+        topic: ch.topic.clone(),
+        layout,
+        frames,
+    })
+}
+
+enum RecordAt {
+    Record {
+        op: u8,
+        body: std::ops::Range<usize>,
+    },
+    /// Nothing complete at this offset: the end of the valid data.
+    End,
+}
+
+/// The top-level record starting at `pos`: opcode, then a u64 length, then the body.
+fn next_record(buf: &[u8], pos: usize) -> RecordAt {
+    let Some(head) = buf.get(pos..pos + 9) else {
+        return RecordAt::End;
+    };
+    let mut len = [0u8; 8];
+    len.copy_from_slice(&head[1..9]);
+    let len = u64::from_le_bytes(len);
+    let start = pos + 9;
+    match usize::try_from(len).ok().and_then(|l| start.checked_add(l)) {
+        Some(end) if end <= buf.len() => RecordAt::Record {
+            op: head[0],
+            body: start..end,
+        },
+        _ => RecordAt::End,
+    }
+}
+
+/// Frames of one channel over a time range; see [`Recording::frames`].
+pub struct FrameIter<'a> {
+    recording: &'a Recording,
+    channel: &'a ChannelInfo,
+    range: TimeRange,
+    chunks: std::vec::IntoIter<ChunkRef>,
+    current: Option<mcap::read::ChunkReader<'a>>,
+    failed: bool,
+}
+
+impl std::fmt::Debug for FrameIter<'_> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("FrameIter")
+            .field("topic", &self.channel.topic)
+            .field("range", &self.range)
+            .field("chunks_left", &self.chunks.len())
+            .finish_non_exhaustive()
+    }
+}
+
+impl FrameIter<'_> {
+    fn damaged(&mut self, offset: usize, reason: String) -> Option<Result<RecordedFrame>> {
+        self.failed = true;
+        Some(Err(DatasetError::Damaged {
+            path: self.recording.path.clone(),
+            offset: offset as u64,
+            reason,
+        }))
+    }
+}
+
+impl Iterator for FrameIter<'_> {
+    type Item = Result<RecordedFrame>;
+
+    fn next(&mut self) -> Option<Self::Item> {
+        if self.failed {
+            return None;
+        }
+        loop {
+            if let Some(reader) = &mut self.current {
+                match reader.next() {
+                    Some(Ok(Record::Message { header, data })) => {
+                        if header.channel_id != self.channel.mcap_id || !self.range.contains(header.log_time)
+                        {
+                            continue;
+                        }
+                        if let Err(e) = self.channel.layout.view(&data) {
+                            self.failed = true;
+                            return Some(Err(e));
+                        }
+                        return Some(Ok(RecordedFrame {
+                            log_time_ns: header.log_time,
+                            publish_time_ns: header.publish_time,
+                            data: data.into_owned(),
+                        }));
+                    }
+                    Some(Ok(_)) => continue,
+                    Some(Err(e)) => return self.damaged(0, e.to_string()),
+                    None => self.current = None,
+                }
+            }
+            let chunk = self.chunks.next()?;
+            let map = &self.recording.map;
+            let parsed = map
+                .get(chunk.offset + 9..chunk.end)
+                .ok_or(mcap::McapError::BadIndex)
+                .and_then(|body| mcap::parse_record(OP_CHUNK, body));
+            match parsed {
+                Ok(Record::Chunk { header, data }) => {
+                    let std::borrow::Cow::Borrowed(data) = data else {
+                        return self.damaged(chunk.offset, "chunk not borrowed from the file".into());
+                    };
+                    match mcap::read::ChunkReader::new(header, data) {
+                        Ok(r) => self.current = Some(r),
+                        Err(e) => return self.damaged(chunk.offset, e.to_string()),
+                    }
+                }
+                Ok(_) => return self.damaged(chunk.offset, "chunk index points at another record".into()),
+                Err(e) => return self.damaged(chunk.offset, e.to_string()),
+            }
+        }
+    }
+}
+
+/// Frames of one channel as columns: one `Vec` per field plus the times and counter.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Columns {
+    pub topic: String,
+    pub log_time_ns: Vec<u64>,
+    pub publish_time_ns: Vec<u64>,
+    pub seq: Vec<u64>,
+    pub device_time_s: Vec<f64>,
+    /// (field name, unit, values) in layout order.
+    pub fields: Vec<(String, String, Vec<f64>)>,
+}
+
+impl Columns {
+    pub fn with_capacity(layout: &ChannelLayout, n: usize) -> Self {
+        Self {
+            topic: layout.topic.clone(),
+            log_time_ns: Vec::with_capacity(n),
+            publish_time_ns: Vec::with_capacity(n),
+            seq: Vec::with_capacity(n),
+            device_time_s: Vec::with_capacity(n),
+            fields: layout
+                .fields
+                .iter()
+                .map(|f| (f.name.clone(), f.unit.clone(), Vec::with_capacity(n)))
+                .collect(),
+        }
+    }
+
+    pub fn push(&mut self, frame: &RecordedFrame) {
+        let view = frame.view();
+        self.log_time_ns.push(frame.log_time_ns);
+        self.publish_time_ns.push(frame.publish_time_ns);
+        self.seq.push(view.seq());
+        self.device_time_s.push(view.device_time_s());
+        for (i, (_, _, col)) in self.fields.iter_mut().enumerate() {
+            col.push(view.value(i));
+        }
+    }
+
+    pub fn len(&self) -> usize {
+        self.seq.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.seq.is_empty()
+    }
+
+    /// The values of field `name`.
+    pub fn field(&self, name: &str) -> Option<&[f64]> {
+        self.fields
+            .iter()
+            .find(|(n, _, _)| n == name)
+            .map(|(_, _, v)| v.as_slice())
+    }
+}

@@ -1,0 +1,111 @@
+//! polars DataFrames of recordings and the catalog, and their Parquet/CSV files
+//! (only with the `polars` feature).
+
+use std::fs::File;
+use std::path::Path;
+
+use polars::prelude::*;
+
+use crate::catalog::CatalogEntry;
+use crate::error::{DatasetError, IoContext, Result};
+use crate::reader::Columns;
+
+fn table_err(path: &Path) -> impl Fn(PolarsError) -> DatasetError + '_ {
+    move |source| DatasetError::Table {
+        path: path.to_path_buf(),
+        source,
+    }
+}
+
+impl Columns {
+    /// One row per frame: `log_time_ns`, `publish_time_ns`, `seq`, `device_time_s`, then one
+    /// column per field (named as the field, unit in the name's suffix).
+    pub fn to_dataframe(&self) -> std::result::Result<DataFrame, PolarsError> {
+        let mut columns = vec![
+            Column::new("log_time_ns".into(), &self.log_time_ns),
+            Column::new("publish_time_ns".into(), &self.publish_time_ns),
+            Column::new("seq".into(), &self.seq),
+            Column::new("device_time_s".into(), &self.device_time_s),
+        ];
+        for (name, _, values) in &self.fields {
+            columns.push(Column::new(name.as_str().into(), values));
+        }
+        DataFrame::new(self.len(), columns)
+    }
+}
+
+/// The catalog as a table.
+pub fn catalog_dataframe(entries: &[CatalogEntry]) -> std::result::Result<DataFrame, PolarsError> {
+    let s = |f: fn(&CatalogEntry) -> String| entries.iter().map(f).collect::<Vec<_>>();
+    let u = |f: fn(&CatalogEntry) -> u64| entries.iter().map(f).collect::<Vec<_>>();
+    let x = |f: fn(&CatalogEntry) -> f64| entries.iter().map(f).collect::<Vec<_>>();
+    DataFrame::new(
+        entries.len(),
+        vec![
+            Column::new("path".into(), s(|e| e.path.display().to_string())),
+            Column::new("state".into(), s(|e| e.state.clone())),
+            Column::new("run_id".into(), s(|e| e.run_id.clone())),
+            Column::new("start_utc".into(), s(|e| e.start_utc.clone())),
+            Column::new("duration_s".into(), x(|e| e.duration_s)),
+            Column::new("sample_rate_hz".into(), x(|e| e.sample_rate_hz)),
+            Column::new("channels".into(), s(|e| e.channels.join(","))),
+            Column::new("frames".into(), u(|e| e.frames)),
+            Column::new("gaps".into(), u(|e| e.gaps)),
+            Column::new("frames_missing".into(), u(|e| e.frames_missing)),
+            Column::new("crc_failures".into(), u(|e| e.crc_failures)),
+            Column::new("resyncs".into(), u(|e| e.resyncs)),
+            Column::new("drops".into(), u(|e| e.drops)),
+            Column::new("size_bytes".into(), u(|e| e.size_bytes)),
+            Column::new("note".into(), s(|e| e.note.clone())),
+        ],
+    )
+}
+
+/// Which table file to write.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum TableFormat {
+    Parquet,
+    Csv,
+}
+
+/// Writes a table to `path`, refusing an existing file unless `overwrite`.
+pub fn write_table(df: &mut DataFrame, path: &Path, format: TableFormat, overwrite: bool) -> Result<()> {
+    let file = if overwrite {
+        File::create(path)
+    } else {
+        std::fs::OpenOptions::new()
+            .write(true)
+            .create_new(true)
+            .open(path)
+    };
+    let file = match file {
+        Ok(f) => f,
+        Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
+            return Err(DatasetError::OutputExists {
+                path: path.to_path_buf(),
+            });
+        }
+        Err(e) => return Err(e).at(path),
+    };
+    match format {
+        TableFormat::Parquet => {
+            ParquetWriter::new(file)
+                .with_compression(ParquetCompression::Zstd(None))
+                .finish(df)
+                .map_err(table_err(path))?;
+        }
+        TableFormat::Csv => {
+            CsvWriter::new(std::io::BufWriter::new(file))
+                .include_header(true)
+                .finish(df)
+                .map_err(table_err(path))?;
+        }
+    }
+    Ok(())
+}
+
+/// Reads a Parquet file back (for checks and for tools that take tables).
+pub fn read_parquet(path: &Path) -> Result<DataFrame> {
+    let file = File::open(path).at(path)?;
+    ParquetReader::new(file).finish().map_err(table_err(path))
+}
