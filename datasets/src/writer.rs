@@ -40,8 +40,8 @@ impl Default for WriterOptions {
         Self {
             chunk_size: 1 << 20,
             compression: Compression::Zstd,
-            compression_level: 0,
-            compression_threads: 1,
+            compression_level: 1,
+            compression_threads: 0,
             flush_interval: Some(Duration::from_secs(1)),
             overwrite: false,
         }
@@ -61,13 +61,15 @@ impl WriterOptions {
         self.compression = compression;
         self
     }
-    /// Compressor level; 0 is the compressor's default.
+    /// Compressor level (default 1: for zstd the fastest, and on rig data also the smallest;
+    /// see docs/BENCHMARKS.md).
     pub fn compression_level(mut self, level: u32) -> Self {
         self.compression_level = level;
         self
     }
-    /// Worker threads for zstd (default 1: compression stays on the writing thread, so an
-    /// acquisition leaves the other cores to the reader and the dashboard).
+    /// zstd worker threads (default 0: compression runs on the writing thread, which measured
+    /// fastest, since every chunk ends a zstd frame and a worker cannot run ahead; an
+    /// acquisition also leaves the other cores to the port reader and the dashboard).
     pub fn compression_threads(mut self, threads: u32) -> Self {
         self.compression_threads = threads;
         self

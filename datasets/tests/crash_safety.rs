@@ -69,6 +69,7 @@ fn python_reads_in_full(path: &Path) -> usize {
         String::from_utf8_lossy(&out.stderr)
     );
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_doctor_passes(path);
     v["messages"].as_array().unwrap().len()
 }
 

@@ -25,6 +25,7 @@ fn python_mcap_reader_decodes_every_frame_and_record_exactly() {
         String::from_utf8_lossy(&out.stderr)
     );
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_doctor_passes(&path);
 
     // Frames: python yields file order; compare as a set in (log_time, topic) order.
     let mut got: Vec<(String, u64, u64, u64, u64, Vec<u64>)> = v["messages"]

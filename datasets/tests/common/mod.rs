@@ -209,3 +209,19 @@ pub fn sorted(
     frames.sort_by(|a, b| (a.1, &a.0).cmp(&(b.1, &b.0)));
     frames
 }
+
+/// `pymcap-cli doctor` (a separate implementation of the MCAP tooling) finds no error.
+pub fn assert_doctor_passes(path: &Path) {
+    let out = std::process::Command::new("pymcap-cli")
+        .arg("doctor")
+        .arg(path)
+        .output()
+        .expect("pymcap-cli runs");
+    assert!(
+        out.status.success(),
+        "pymcap-cli doctor {}: {}{}",
+        path.display(),
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
