@@ -1,0 +1,372 @@
+//! The replay engine: sampled inputs in, the simulated platform sampled at the same instants
+//! out, with the settings that made it. Pure: slices in, vectors out, no I/O.
+//!
+//! Semantics (all recorded in [`ReplaySettings`] and so in provenance):
+//! - between samples the input is interpolated linearly (default) or held (zero-order hold);
+//!   before the first and after the last sample it is held;
+//! - the integrator runs sample to sample, so it never steps across a kink of the input;
+//! - initial state: at rest with the frame at the first base angle, or the linear model's
+//!   static equilibrium under it;
+//! - the same inputs and settings give bit-identical outputs (no threads, no clocks, no
+//!   randomness inside one replay).
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::{ReplayError, Result};
+use crate::force::{self, DrivenForce, Force, ForceInput};
+use crate::integrate::{Integrator, Stats, Stepper};
+use crate::params::{ForceParams, SpringModel, TandemParams, VerticalSensor};
+use crate::tandem::{self, DrivenTandem, Tandem, TandemInput};
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Interpolation {
+    Linear,
+    ZeroOrderHold,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum InitialCondition {
+    /// Every angle and rate zero, except the frame at the first base angle.
+    Rest,
+    /// The linear model's static equilibrium under the first base angle (linear spring only;
+    /// other spring models start at rest).
+    Static,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct ReplaySettings {
+    pub integrator: Integrator,
+    pub interpolation: Interpolation,
+    pub initial: InitialCondition,
+}
+
+impl Default for ReplaySettings {
+    fn default() -> Self {
+        Self {
+            integrator: Integrator::Dopri5 {
+                rtol: 1e-8,
+                atol: 1e-10,
+            },
+            interpolation: Interpolation::Linear,
+            initial: InitialCondition::Rest,
+        }
+    }
+}
+
+impl ReplaySettings {
+    /// The settings as key/value pairs for provenance.
+    pub fn describe(&self) -> Vec<(String, String)> {
+        vec![
+            ("integrator".into(), self.integrator.describe()),
+            (
+                "interpolation".into(),
+                format!("{:?}", self.interpolation).to_lowercase(),
+            ),
+            ("past_last_sample".into(), "hold".into()),
+            (
+                "initial_condition".into(),
+                format!("{:?}", self.initial).to_lowercase(),
+            ),
+            ("stepping".into(), "sample to sample, step size carried".into()),
+        ]
+    }
+}
+
+/// A sampled input: times [s] and values, checked once.
+#[derive(Debug, Clone, Copy)]
+pub struct Sampled<'a> {
+    pub t_s: &'a [f64],
+    pub v: &'a [f64],
+}
+
+impl<'a> Sampled<'a> {
+    pub fn new(t_s: &'a [f64], v: &'a [f64], channel: &'static str) -> Result<Self> {
+        if t_s.len() != v.len() {
+            return Err(ReplayError::Setting {
+                name: "input",
+                reason: format!("{} times but {} values of {channel}", t_s.len(), v.len()),
+            });
+        }
+        if t_s.len() < 2 {
+            return Err(ReplayError::TooFewSamples {
+                got: t_s.len(),
+                need: 2,
+            });
+        }
+        for (i, (&t, &x)) in t_s.iter().zip(v).enumerate() {
+            if !t.is_finite() {
+                return Err(ReplayError::NonFinite {
+                    index: i,
+                    channel: "time",
+                    value: t,
+                });
+            }
+            if !x.is_finite() {
+                return Err(ReplayError::NonFinite {
+                    index: i,
+                    channel,
+                    value: x,
+                });
+            }
+            if i > 0 && t <= t_s[i - 1] {
+                return Err(ReplayError::NonMonotonic {
+                    index: i,
+                    prev_s: t_s[i - 1],
+                    t_s: t,
+                });
+            }
+        }
+        Ok(Self { t_s, v })
+    }
+
+    /// Value and slope on interval i (from sample i to i+1) under the interpolation.
+    fn segment(&self, i: usize, interp: Interpolation) -> (f64, f64, f64) {
+        let t0 = self.t_s[i];
+        if i + 1 >= self.t_s.len() {
+            return (t0, self.v[i], 0.0);
+        }
+        let slope = match interp {
+            Interpolation::Linear => (self.v[i + 1] - self.v[i]) / (self.t_s[i + 1] - t0),
+            Interpolation::ZeroOrderHold => 0.0,
+        };
+        (t0, self.v[i], slope)
+    }
+}
+
+/// The simulated tandem platform at the input's sample times.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct TandemReplay {
+    pub t_s: Vec<f64>,
+    pub frame_angle_rad: Vec<f64>,
+    pub precession_angle_rad: Vec<f64>,
+    pub pendulum_angle_rad: Vec<f64>,
+    pub spring_deflection_rad: Vec<f64>,
+    pub sensor_angle_rad: Vec<f64>,
+    pub air_torque_n_m: Vec<f64>,
+    pub p1_pa: Vec<f64>,
+    pub p2_pa: Vec<f64>,
+    /// Samples with |q2| above the gyro-lock flag angle (80 deg).
+    pub lock_flag_samples: u64,
+    pub stats: Stats,
+}
+
+impl TandemReplay {
+    fn push(&mut self, t: f64, model: &Tandem, x: &[f64; tandem::N], u: &TandemInput) {
+        let o = model.outputs(x, u);
+        self.t_s.push(t);
+        self.frame_angle_rad.push(o.frame_angle_rad);
+        self.precession_angle_rad.push(o.precession_angle_rad);
+        self.pendulum_angle_rad.push(o.pendulum_angle_rad);
+        self.spring_deflection_rad.push(o.spring_deflection_rad);
+        self.sensor_angle_rad.push(o.sensor_angle_rad);
+        self.air_torque_n_m.push(o.air_torque_n_m);
+        self.p1_pa.push(o.p1_pa);
+        self.p2_pa.push(o.p2_pa);
+        if o.precession_angle_rad.abs() > force::LOCK_FLAG_RAD {
+            self.lock_flag_samples += 1;
+        }
+    }
+}
+
+/// Replays a recorded base angle `phi0_rad` (at times `t_s`) through Model A.
+pub fn replay_tandem(
+    params: &TandemParams,
+    settings: &ReplaySettings,
+    t_s: &[f64],
+    phi0_rad: &[f64],
+) -> Result<TandemReplay> {
+    params.validate()?;
+    let input = Sampled::new(t_s, phi0_rad, "base angle")?;
+    let model = Tandem::new(params.clone());
+    let mut stepper = Stepper::new(settings.integrator)?;
+    let mut x = initial_tandem(&model, settings.initial, phi0_rad[0]);
+    let mut out = TandemReplay::default();
+    let n = t_s.len();
+    for v in [
+        &mut out.t_s,
+        &mut out.frame_angle_rad,
+        &mut out.precession_angle_rad,
+        &mut out.pendulum_angle_rad,
+        &mut out.spring_deflection_rad,
+        &mut out.sensor_angle_rad,
+        &mut out.air_torque_n_m,
+        &mut out.p1_pa,
+        &mut out.p2_pa,
+    ] {
+        v.reserve_exact(n);
+    }
+    let u0 = TandemInput {
+        phi0_rad: phi0_rad[0],
+        ..TandemInput::default()
+    };
+    out.push(t_s[0], &model, &x, &u0);
+    for i in 0..n - 1 {
+        let (ta, va, slope) = input.segment(i, settings.interpolation);
+        let driven = DrivenTandem {
+            model: &model,
+            input: |t: f64| TandemInput {
+                phi0_rad: va + slope * (t - ta),
+                phi0_dot_rad_per_s: slope,
+                ..TandemInput::default()
+            },
+        };
+        stepper.advance(&driven, ta, t_s[i + 1], &mut x, &mut |_| {})?;
+        let tb = t_s[i + 1];
+        let u = TandemInput {
+            phi0_rad: va + slope * (tb - ta),
+            phi0_dot_rad_per_s: slope,
+            ..TandemInput::default()
+        };
+        out.push(tb, &model, &x, &u);
+    }
+    out.stats = stepper.stats;
+    Ok(out)
+}
+
+/// The initial state for a replay.
+pub fn initial_tandem(model: &Tandem, initial: InitialCondition, phi0: f64) -> [f64; tandem::N] {
+    let mut x = model.rest_state(phi0);
+    if model.p.spring == SpringModel::Pneumatic {
+        let (p1, p2) = model.filled_pressures(x[0], phi0);
+        x[6] = p1;
+        x[7] = p2;
+    }
+    if initial == InitialCondition::Static && model.p.spring == SpringModel::Linear {
+        let ss = crate::linear::tandem_state_space(&model.p);
+        let n = ss.a.nrows();
+        let rhs = -(ss.b.column(0) * phi0);
+        if let Some(sol) = ss.a.clone().lu().solve(&rhs) {
+            x = [0.0; tandem::N];
+            x[0] = sol[0];
+            x[2] = sol[2];
+            if n == 6 && model.p.sensor == VerticalSensor::Pendulum {
+                x[4] = sol[4];
+            }
+        }
+    }
+    x
+}
+
+/// The simulated force stabilizer at the input's sample times.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct ForceReplay {
+    pub t_s: Vec<f64>,
+    /// alpha: the platform's angle in space.
+    pub platform_angle_rad: Vec<f64>,
+    /// theta: platform relative to the body.
+    pub platform_rel_body_rad: Vec<f64>,
+    pub precession_angle_rad: Vec<f64>,
+    pub motor_torque_n_m: Vec<f64>,
+    pub torquer_torque_n_m: Vec<f64>,
+    pub lock_flag_samples: u64,
+    pub stats: Stats,
+}
+
+/// Replays a recorded body angle `phi_b_rad` (and optional disturbance torque) through Model B.
+/// The platform starts at rest in space (theta' = -omega_b).
+pub fn replay_force(
+    params: &ForceParams,
+    settings: &ReplaySettings,
+    t_s: &[f64],
+    phi_b_rad: &[f64],
+    m_d_n_m: Option<&[f64]>,
+) -> Result<ForceReplay> {
+    params.validate()?;
+    let body = Sampled::new(t_s, phi_b_rad, "body angle")?;
+    let dist = match m_d_n_m {
+        Some(m) => Some(Sampled::new(t_s, m, "disturbance torque")?),
+        None => None,
+    };
+    let model = Force::new(params.clone());
+    let mut stepper = Stepper::new(settings.integrator)?;
+    let mut out = ForceReplay::default();
+    let (_, _, w0) = body.segment(0, settings.interpolation);
+    let mut x = [0.0, -w0, 0.0, 0.0];
+    let mut prev_rate = w0;
+    let record = |out: &mut ForceReplay, t: f64, x: &[f64; 4], u: &ForceInput| {
+        let (m_u, m_tau) = model.control(x, u);
+        out.t_s.push(t);
+        out.platform_angle_rad.push(u.phi_b_rad + x[0]);
+        out.platform_rel_body_rad.push(x[0]);
+        out.precession_angle_rad.push(x[2]);
+        out.motor_torque_n_m.push(m_u);
+        out.torquer_torque_n_m.push(m_tau);
+        if x[2].abs() > force::LOCK_FLAG_RAD {
+            out.lock_flag_samples += 1;
+        }
+    };
+    let md0 = m_d_n_m.map_or(0.0, |m| m[0]);
+    record(
+        &mut out,
+        t_s[0],
+        &x,
+        &ForceInput {
+            phi_b_rad: phi_b_rad[0],
+            omega_b_rad_per_s: w0,
+            m_d_n_m: md0,
+            ..ForceInput::default()
+        },
+    );
+    for i in 0..t_s.len() - 1 {
+        let (ta, pa, rate) = body.segment(i, settings.interpolation);
+        // A step in the body rate at a sample: the platform keeps its rate in space.
+        x[1] -= rate - prev_rate;
+        prev_rate = rate;
+        let (_, ma, mslope) = dist.map_or((ta, 0.0, 0.0), |d| d.segment(i, settings.interpolation));
+        let input = move |t: f64| ForceInput {
+            phi_b_rad: pa + rate * (t - ta),
+            omega_b_rad_per_s: rate,
+            omega_b_dot_rad_per_s2: 0.0,
+            m_d_n_m: ma + mslope * (t - ta),
+        };
+        let driven = DrivenForce { model: &model, input };
+        stepper.advance(&driven, ta, t_s[i + 1], &mut x, &mut |_| {})?;
+        record(&mut out, t_s[i + 1], &x, &input(t_s[i + 1]));
+    }
+    out.stats = stepper.stats;
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn bad_inputs_are_named() {
+        let p = TandemParams::default();
+        let s = ReplaySettings::default();
+        let err = replay_tandem(&p, &s, &[0.0, 0.001, 0.001], &[0.0, 0.0, 0.0]).unwrap_err();
+        assert!(matches!(err, ReplayError::NonMonotonic { index: 2, .. }), "{err}");
+        let err = replay_tandem(&p, &s, &[0.0, 0.001, 0.002], &[0.0, f64::NAN, 0.0]).unwrap_err();
+        assert!(err.to_string().contains("sample 1 of base angle"), "{err}");
+        assert!(matches!(
+            replay_tandem(&p, &s, &[0.0], &[0.0]),
+            Err(ReplayError::TooFewSamples { .. })
+        ));
+        let bad = TandemParams { h_n_m_s: -1.0, ..p };
+        assert!(
+            replay_tandem(&bad, &s, &[0.0, 1.0], &[0.0, 0.0])
+                .unwrap_err()
+                .to_string()
+                .contains("h_n_m_s")
+        );
+    }
+
+    #[test]
+    fn same_inputs_give_bit_identical_outputs() {
+        let t: Vec<f64> = (0..2000).map(|i| i as f64 * 1e-3).collect();
+        let phi: Vec<f64> = t
+            .iter()
+            .map(|t| 0.01 * (37.0 * t).sin() * (5.0 * t).cos())
+            .collect();
+        let s = ReplaySettings::default();
+        let a = replay_tandem(&TandemParams::default(), &s, &t, &phi).unwrap();
+        let b = replay_tandem(&TandemParams::default(), &s, &t, &phi).unwrap();
+        let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(&a.frame_angle_rad), bits(&b.frame_angle_rad));
+        assert_eq!(bits(&a.precession_angle_rad), bits(&b.precession_angle_rad));
+        assert_eq!(a.t_s, t);
+    }
+}

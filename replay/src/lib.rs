@@ -1,0 +1,30 @@
+//! The simulated platforms that recorded excitation is driven through: gyrorig's physics.
+//!
+//! Two models from `MODEL.md`: [`tandem`] (Model A, the vibration-isolation platform with a
+//! gyroscopic tandem, compensation and correction feedback, pendulum sensor, optional friction
+//! and air springs) and [`force`] (Model B, the single-axis force stabilizer with its PD
+//! controller variants). Their parameters come from TOML ([`params`]), their linearizations,
+//! modes, transfer functions and Routh–Hurwitz tests from [`linear`], their time integration
+//! from [`integrate`] (RK4 and adaptive Dormand–Prince 5(4)), and [`engine`] replays sampled
+//! inputs through them with provenance-ready settings.
+//!
+//! Pure numerics: this library does no file, port or terminal I/O and knows nothing of MCAP,
+//! polars or serial ports. The `replay` binary wires it to recordings through `datasets`.
+//!
+//! ```
+//! use replay::{engine, params::TandemParams};
+//! let t: Vec<f64> = (0..1000).map(|i| i as f64 * 1e-3).collect();
+//! let phi0: Vec<f64> = t.iter().map(|t| 0.01 * (2.0 * std::f64::consts::PI * 5.0 * t).sin()).collect();
+//! let sim = engine::replay_tandem(&TandemParams::default(), &engine::ReplaySettings::default(), &t, &phi0).unwrap();
+//! assert_eq!(sim.frame_angle_rad.len(), t.len());
+//! ```
+
+pub mod engine;
+mod error;
+pub mod force;
+pub mod integrate;
+pub mod linear;
+pub mod params;
+pub mod tandem;
+
+pub use error::{ReplayError, Result};

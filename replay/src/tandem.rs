@@ -1,0 +1,272 @@
+//! Model A: the one-axis vibration-isolation platform with a gyroscopic tandem (MODEL.md 2).
+//!
+//! State (8 slots, fixed so one integrator instance serves every variant):
+//! `[q1, q1', q2, q2', q3, q3', s6, s7]` with `s6, s7 = p1, p2` [Pa] for the pneumatic springs,
+//! `s6 = M_a` [N m] for the linearized servo, unused (and constant) otherwise. q3 stays constant
+//! with an ideal vertical sensor.
+
+use crate::integrate::Rhs;
+use crate::params::{FrictionModel, G, R_AIR, SpringModel, TandemParams, VerticalSensor};
+
+pub const N: usize = 8;
+
+/// Inputs at one instant: base angle and rate, axis accelerations, external torque.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct TandemInput {
+    pub phi0_rad: f64,
+    pub phi0_dot_rad_per_s: f64,
+    pub a_y0_m_per_s2: f64,
+    pub a_z0_m_per_s2: f64,
+    pub m_e_n_m: f64,
+}
+
+/// Everything an observer wants at one instant besides the state.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct TandemOutputs {
+    pub frame_angle_rad: f64,
+    pub precession_angle_rad: f64,
+    pub pendulum_angle_rad: f64,
+    pub spring_deflection_rad: f64,
+    pub sensor_angle_rad: f64,
+    pub air_torque_n_m: f64,
+    pub p1_pa: f64,
+    pub p2_pa: f64,
+}
+
+/// Model A with its parameters and derived constants.
+#[derive(Debug, Clone)]
+pub struct Tandem {
+    pub p: TandemParams,
+    j_delta: f64,
+    delta_j: f64,
+    mu: f64,
+    mpl: f64,
+    k_theta: f64,
+    sqrt_t: f64,
+}
+
+impl Tandem {
+    /// The model (parameters are assumed validated by [`TandemParams::validate`]).
+    pub fn new(p: TandemParams) -> Self {
+        Self {
+            j_delta: p.j_delta(),
+            delta_j: p.j_s_kg_m2 - p.j_i_kg_m2,
+            mu: p.mu(),
+            mpl: p.m_p_kg * p.l_p_m,
+            k_theta: p.k_theta(),
+            sqrt_t: (p.t0_k / p.t_gas_k).sqrt(),
+            p,
+        }
+    }
+
+    /// A state at rest: angles zero but the frame at the base angle `phi0`, springs filled at p0
+    /// with q_r = 0 (so their pressures follow the initial deflection, MODEL.md 2.6).
+    pub fn rest_state(&self, phi0_rad: f64) -> [f64; N] {
+        let mut x = [0.0; N];
+        x[0] = phi0_rad;
+        if self.p.spring == SpringModel::Pneumatic {
+            x[6] = self.p.p0_pa;
+            x[7] = self.p.p0_pa;
+        }
+        x
+    }
+
+    /// Pneumatic pressures p_j(0) = p0 V0 / V(l_j(0)) for a frame at q1 over a base at phi0.
+    pub fn filled_pressures(&self, q1: f64, phi0: f64) -> (f64, f64) {
+        let qr = q1 - phi0;
+        let p = &self.p;
+        let (l1, l2) = (p.l0_m + p.r_m * qr.sin(), p.l0_m - p.r_m * qr.sin());
+        (
+            p.p0_pa * p.v0_m3 / self.volume(l1),
+            p.p0_pa * p.v0_m3 / self.volume(l2),
+        )
+    }
+
+    fn area(&self, l: f64) -> f64 {
+        self.p.s0_m2 + self.p.s_prime_m * (l - self.p.l0_m)
+    }
+
+    fn volume(&self, l: f64) -> f64 {
+        let d = l - self.p.l0_m;
+        self.p.v0_m3 + self.p.s0_m2 * d + 0.5 * self.p.s_prime_m * d * d
+    }
+
+    /// ISO 6358 mass flow through a valve of sonic conductance `c`, from p_up to p_dn (one-way),
+    /// with the laminar branch above beta_lam.
+    pub fn valve_flow(&self, p_up: f64, p_dn: f64, c: f64) -> f64 {
+        if p_up <= p_dn || c <= 0.0 {
+            return 0.0;
+        }
+        let p = &self.p;
+        let ratio = p_dn / p_up;
+        let base = c * p.rho0_kg_per_m3 * self.sqrt_t;
+        let psi = |r: f64| {
+            (1.0 - ((r - p.b_crit) / (1.0 - p.b_crit)).powi(2))
+                .max(0.0)
+                .sqrt()
+        };
+        if ratio > p.beta_lam {
+            let k_lam = base * psi(p.beta_lam) / (1.0 - p.beta_lam);
+            k_lam * p_up * (1.0 - ratio)
+        } else if ratio > p.b_crit {
+            p_up * base * psi(ratio)
+        } else {
+            p_up * base
+        }
+    }
+
+    /// Air torque and the pressure derivatives of the pneumatic variant.
+    fn pneumatic(&self, q2: f64, qr: f64, qr_dot: f64, p1: f64, p2: f64) -> (f64, f64, f64) {
+        let p = &self.p;
+        let (sq, cq) = qr.sin_cos();
+        let (l1, l2) = (p.l0_m + p.r_m * sq, p.l0_m - p.r_m * sq);
+        let l1_dot = p.r_m * cq * qr_dot;
+        let (a1, a2) = (self.area(l1), self.area(l2));
+        let m_air = p.r_m * cq * ((p1 - p.p_a_pa) * a1 - (p2 - p.p_a_pa) * a2);
+        // Pressure servo: set points from the compensation law, valves from the errors.
+        let dp_des = -p.k_c_n_m_per_rad * q2 / (p.r_m * p.s0_m2);
+        let flows = |pj: f64, pdes: f64| {
+            let u = p.k_u * (pdes - pj) / p.p0_pa;
+            let c_in = p.c_max_m3_per_s_pa * u.clamp(0.0, 1.0);
+            let c_out = p.c_max_m3_per_s_pa * (-u).clamp(0.0, 1.0);
+            self.valve_flow(p.p_s_pa, pj, c_in) - self.valve_flow(pj, p.p_a_pa, c_out)
+        };
+        let g1 = flows(p1, p.p0_pa + 0.5 * dp_des);
+        let g2 = flows(p2, p.p0_pa - 0.5 * dp_des);
+        let rt = R_AIR * p.t_gas_k;
+        let dp1 = (rt * g1 - p1 * a1 * l1_dot) / self.volume(l1);
+        let dp2 = (rt * g2 + p2 * a2 * l1_dot) / self.volume(l2);
+        (m_air, dp1, dp2)
+    }
+
+    /// dx/dt for the state `x` under input `u`.
+    pub fn derivatives(&self, x: &[f64; N], u: &TandemInput, dx: &mut [f64; N]) {
+        let p = &self.p;
+        let [q1, q1d, q2, q2d, q3, q3d, s6, s7] = *x;
+        let (s2, c2) = q2.sin_cos();
+        let h2 = 2.0 * p.h_n_m_s;
+        let m11 = p.j_f_kg_m2 + 2.0 * (p.j_i_kg_m2 * c2 * c2 + p.j_s_kg_m2 * s2 * s2);
+        let qr = q1 - u.phi0_rad;
+        let qr_dot = q1d - u.phi0_dot_rad_per_s;
+        dx[6] = 0.0;
+        dx[7] = 0.0;
+        let (m_spr, m_comp) = match p.spring {
+            SpringModel::Linear => (
+                -p.k_n_m_per_rad * qr,
+                -p.k_c_n_m_per_rad * q2 - p.k_cd_n_m_s_per_rad * q2d,
+            ),
+            SpringModel::Pneumatic => {
+                let (m_air, dp1, dp2) = self.pneumatic(q2, qr, qr_dot, s6, s7);
+                dx[6] = dp1;
+                dx[7] = dp2;
+                (m_air, -p.k_cd_n_m_s_per_rad * q2d)
+            }
+            SpringModel::Servo => {
+                dx[6] = (-p.k_c_n_m_per_rad * q2 - s6) / p.tau_v_s - self.k_theta * qr_dot;
+                (s6, -p.k_cd_n_m_s_per_rad * q2d)
+            }
+        };
+        let m_damp = -p.b_n_m_s_per_rad * qr_dot;
+        let m_grav = -p.m_f_e_kg_m * (q1.cos() * u.a_y0_m_per_s2 + q1.sin() * (G + u.a_z0_m_per_s2));
+        let q1dd = (m_spr + m_damp + m_grav + m_comp + u.m_e_n_m
+            - h2 * c2 * q2d
+            - 4.0 * self.delta_j * s2 * c2 * q1d * q2d)
+            / m11;
+        let (eps, eps_dot) = match p.sensor {
+            VerticalSensor::Pendulum => (q3 - q1, q3d - q1d),
+            VerticalSensor::Ideal => (-q1, -q1d),
+        };
+        let m_corr = -p.k_k_n_m_per_rad * eps - p.k_kd_n_m_s_per_rad * eps_dot;
+        let q = h2 * c2 * q1d + 2.0 * self.delta_j * s2 * c2 * q1d * q1d
+            - p.k_delta_n_m_per_rad * q2
+            - p.b_delta_n_m_s_per_rad * q2d
+            + m_corr;
+        let q2dd = match p.friction {
+            FrictionModel::None => q / self.j_delta,
+            FrictionModel::Karnopp => {
+                if q2d.abs() > p.v_eps_rad_per_s {
+                    (q - p.m_c_n_m * q2d.signum()) / self.j_delta
+                } else {
+                    (q - q.clamp(-p.m_s_n_m, p.m_s_n_m)) / self.j_delta
+                }
+            }
+            FrictionModel::Smooth => {
+                (q - p.m_c_n_m * (q2d / p.v_s_rad_per_s).tanh() - p.b_delta_prime_n_m_s_per_rad * q2d)
+                    / self.j_delta
+            }
+        };
+        let q3dd = match p.sensor {
+            VerticalSensor::Pendulum => {
+                let d = q3 - q1;
+                (self.mu * (d.cos() * q1dd + d.sin() * q1d * q1d)
+                    - self.mpl * (q3.cos() * u.a_y0_m_per_s2 + q3.sin() * (G + u.a_z0_m_per_s2))
+                    - p.b_p_n_m_s_per_rad * (q3d - q1d))
+                    / p.j_pp_kg_m2
+            }
+            VerticalSensor::Ideal => 0.0,
+        };
+        dx[0] = q1d;
+        dx[1] = q1dd;
+        dx[2] = q2d;
+        dx[3] = q2dd;
+        dx[4] = if p.sensor == VerticalSensor::Pendulum {
+            q3d
+        } else {
+            0.0
+        };
+        dx[5] = q3dd;
+    }
+
+    /// Outputs at a state and input.
+    pub fn outputs(&self, x: &[f64; N], u: &TandemInput) -> TandemOutputs {
+        let qr = x[0] - u.phi0_rad;
+        let (air, p1, p2) = match self.p.spring {
+            SpringModel::Linear => (-self.p.k_n_m_per_rad * qr, self.p.p0_pa, self.p.p0_pa),
+            SpringModel::Pneumatic => {
+                let (m_air, _, _) = self.pneumatic(x[2], qr, 0.0, x[6], x[7]);
+                (m_air, x[6], x[7])
+            }
+            SpringModel::Servo => {
+                let half = x[6] / (2.0 * self.p.r_m * self.p.s0_m2);
+                (x[6], self.p.p0_pa + half, self.p.p0_pa - half)
+            }
+        };
+        TandemOutputs {
+            frame_angle_rad: x[0],
+            precession_angle_rad: x[2],
+            pendulum_angle_rad: x[4],
+            spring_deflection_rad: qr,
+            sensor_angle_rad: match self.p.sensor {
+                VerticalSensor::Pendulum => x[4] - x[0],
+                VerticalSensor::Ideal => -x[0],
+            },
+            air_torque_n_m: air,
+            p1_pa: p1,
+            p2_pa: p2,
+        }
+    }
+
+    /// The conserved energy of MODEL.md 2.5 (valid with dissipation, feedback and inputs off).
+    pub fn energy(&self, x: &[f64; N], phi0: f64) -> f64 {
+        let p = &self.p;
+        let (s2, c2) = x[2].sin_cos();
+        let m11 = p.j_f_kg_m2 + 2.0 * (p.j_i_kg_m2 * c2 * c2 + p.j_s_kg_m2 * s2 * s2);
+        0.5 * m11 * x[1] * x[1]
+            + 0.5 * self.j_delta * x[3] * x[3]
+            + 0.5 * p.k_n_m_per_rad * (x[0] - phi0).powi(2)
+            + 0.5 * p.k_delta_n_m_per_rad * x[2] * x[2]
+            - p.m_f_e_kg_m * G * x[0].cos()
+    }
+}
+
+/// Model A driven by an input function of time.
+pub struct DrivenTandem<'a, F: Fn(f64) -> TandemInput> {
+    pub model: &'a Tandem,
+    pub input: F,
+}
+
+impl<F: Fn(f64) -> TandemInput> Rhs<N> for DrivenTandem<'_, F> {
+    fn rhs(&self, t: f64, x: &[f64; N], dx: &mut [f64; N]) {
+        self.model.derivatives(x, &(self.input)(t), dx);
+    }
+}
