@@ -4,7 +4,7 @@
 use nalgebra::{Complex, DMatrix, DVector};
 use serde::Serialize;
 
-use crate::params::{ForceParams, G, TandemParams, VerticalSensor};
+use crate::params::{ForceParams, TandemParams, VerticalSensor};
 
 pub type C64 = Complex<f64>;
 
@@ -234,7 +234,7 @@ pub fn tandem_state_space(p: &TandemParams) -> StateSpace {
     match p.sensor {
         VerticalSensor::Pendulum => {
             let (mu, jpp, bp) = (p.mu(), p.j_pp_kg_m2, p.b_p_n_m_s_per_rad);
-            let mgl = p.m_p_kg * G * p.l_p_m;
+            let mgl = p.m_p_kg * p.g_m_per_s2 * p.l_p_m;
             let row2 = [-kp / jx, -b / jx, -kc / jx, -(h2 + kcd) / jx, 0.0, 0.0];
             #[rustfmt::skip]
             let a = DMatrix::from_row_slice(6, 6, &[
@@ -285,7 +285,7 @@ pub fn tandem_servo_state_space(p: &TandemParams) -> StateSpace {
     let mut a = DMatrix::<f64>::zeros(7, 7);
     a.view_mut((0, 0), (6, 6)).copy_from(&base.a);
     // Remove the passive spring (k) and the direct compensation (kc) from the frame row...
-    let gravity = p.m_f_e_kg_m * G;
+    let gravity = p.m_f_e_kg_m * p.g_m_per_s2;
     a[(1, 0)] = -gravity / jx;
     a[(1, 2)] = 0.0;
     a[(1, 6)] = 1.0 / jx;
@@ -334,7 +334,7 @@ pub fn tandem_polys(p: &TandemParams) -> TandemPolys {
     let d_delta = Poly(vec![p.k_delta_n_m_per_rad, p.b_delta_n_m_s_per_rad, jd]);
     let (d_p, n_p) = match p.sensor {
         VerticalSensor::Pendulum => {
-            let mgl = p.m_p_kg * G * p.l_p_m;
+            let mgl = p.m_p_kg * p.g_m_per_s2 * p.l_p_m;
             (
                 Poly(vec![mgl, p.b_p_n_m_s_per_rad, p.j_pp_kg_m2]),
                 Poly(vec![mgl, 0.0, p.j_pp_kg_m2 - p.mu()]),

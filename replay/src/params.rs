@@ -6,8 +6,6 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::{ReplayError, Result};
 
-/// Standard gravity [m/s^2].
-pub const G: f64 = 9.80665;
 /// Specific gas constant of air [J/(kg K)].
 pub const R_AIR: f64 = 287.05;
 
@@ -64,6 +62,8 @@ pub struct TandemParams {
     pub b_n_m_s_per_rad: f64,
     /// Frame mass times centre-of-mass distance below the axis.
     pub m_f_e_kg_m: f64,
+    /// Local gravity. MODEL.md's reference numbers were computed with 9.81.
+    pub g_m_per_s2: f64,
     pub k_delta_n_m_per_rad: f64,
     pub b_delta_n_m_s_per_rad: f64,
     pub friction: FrictionModel,
@@ -117,6 +117,7 @@ impl Default for TandemParams {
             k_n_m_per_rad: 432.0,
             b_n_m_s_per_rad: 3.6,
             m_f_e_kg_m: 0.0,
+            g_m_per_s2: 9.81,
             k_delta_n_m_per_rad: 0.0,
             b_delta_n_m_s_per_rad: 0.064,
             friction: FrictionModel::None,
@@ -134,7 +135,8 @@ impl Default for TandemParams {
             l_p_m: 0.25,
             j_pp_kg_m2: 0.0125,
             h_p_m: 0.0,
-            b_p_n_m_s_per_rad: 0.0783,
+            // zeta_p = 0.5: 2 * 0.5 * sqrt(J_pp m_p g l_p) with g = 9.81 (MODEL.md rounds it to 0.0783)
+            b_p_n_m_s_per_rad: 0.078_302_298_8,
             r_m: 0.20,
             s0_m2: 3.0e-3,
             s_prime_m: 0.0,
@@ -166,7 +168,7 @@ impl TandemParams {
     }
     /// k' = k + m_f g e.
     pub fn k_prime(&self) -> f64 {
-        self.k_n_m_per_rad + self.m_f_e_kg_m * G
+        self.k_n_m_per_rad + self.m_f_e_kg_m * self.g_m_per_s2
     }
     /// mu = m_p l_p h_p.
     pub fn mu(&self) -> f64 {
@@ -202,6 +204,7 @@ impl TandemParams {
             ("rho0_kg_per_m3", self.rho0_kg_per_m3),
             ("t0_k", self.t0_k),
             ("tau_v_s", self.tau_v_s),
+            ("g_m_per_s2", self.g_m_per_s2),
             ("v_eps_rad_per_s", self.v_eps_rad_per_s),
             ("v_s_rad_per_s", self.v_s_rad_per_s),
         ];

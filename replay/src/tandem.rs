@@ -6,7 +6,7 @@
 //! with an ideal vertical sensor.
 
 use crate::integrate::Rhs;
-use crate::params::{FrictionModel, G, R_AIR, SpringModel, TandemParams, VerticalSensor};
+use crate::params::{FrictionModel, R_AIR, SpringModel, TandemParams, VerticalSensor};
 
 pub const N: usize = 8;
 
@@ -115,8 +115,9 @@ impl Tandem {
         }
     }
 
-    /// Air torque and the pressure derivatives of the pneumatic variant.
-    fn pneumatic(&self, q2: f64, qr: f64, qr_dot: f64, p1: f64, p2: f64) -> (f64, f64, f64) {
+    /// Air torque and the pressure derivatives (p1', p2') of the pneumatic variant at precession
+    /// angle q2, spring deflection q_r and its rate, and pressures p1, p2.
+    pub fn pressure_rates(&self, q2: f64, qr: f64, qr_dot: f64, p1: f64, p2: f64) -> (f64, f64, f64) {
         let p = &self.p;
         let (sq, cq) = qr.sin_cos();
         let (l1, l2) = (p.l0_m + p.r_m * sq, p.l0_m - p.r_m * sq);
@@ -156,7 +157,7 @@ impl Tandem {
                 -p.k_c_n_m_per_rad * q2 - p.k_cd_n_m_s_per_rad * q2d,
             ),
             SpringModel::Pneumatic => {
-                let (m_air, dp1, dp2) = self.pneumatic(q2, qr, qr_dot, s6, s7);
+                let (m_air, dp1, dp2) = self.pressure_rates(q2, qr, qr_dot, s6, s7);
                 dx[6] = dp1;
                 dx[7] = dp2;
                 (m_air, -p.k_cd_n_m_s_per_rad * q2d)
@@ -167,7 +168,8 @@ impl Tandem {
             }
         };
         let m_damp = -p.b_n_m_s_per_rad * qr_dot;
-        let m_grav = -p.m_f_e_kg_m * (q1.cos() * u.a_y0_m_per_s2 + q1.sin() * (G + u.a_z0_m_per_s2));
+        let m_grav =
+            -p.m_f_e_kg_m * (q1.cos() * u.a_y0_m_per_s2 + q1.sin() * (p.g_m_per_s2 + u.a_z0_m_per_s2));
         let q1dd = (m_spr + m_damp + m_grav + m_comp + u.m_e_n_m
             - h2 * c2 * q2d
             - 4.0 * self.delta_j * s2 * c2 * q1d * q2d)
@@ -199,7 +201,7 @@ impl Tandem {
             VerticalSensor::Pendulum => {
                 let d = q3 - q1;
                 (self.mu * (d.cos() * q1dd + d.sin() * q1d * q1d)
-                    - self.mpl * (q3.cos() * u.a_y0_m_per_s2 + q3.sin() * (G + u.a_z0_m_per_s2))
+                    - self.mpl * (q3.cos() * u.a_y0_m_per_s2 + q3.sin() * (p.g_m_per_s2 + u.a_z0_m_per_s2))
                     - p.b_p_n_m_s_per_rad * (q3d - q1d))
                     / p.j_pp_kg_m2
             }
@@ -223,7 +225,7 @@ impl Tandem {
         let (air, p1, p2) = match self.p.spring {
             SpringModel::Linear => (-self.p.k_n_m_per_rad * qr, self.p.p0_pa, self.p.p0_pa),
             SpringModel::Pneumatic => {
-                let (m_air, _, _) = self.pneumatic(x[2], qr, 0.0, x[6], x[7]);
+                let (m_air, _, _) = self.pressure_rates(x[2], qr, 0.0, x[6], x[7]);
                 (m_air, x[6], x[7])
             }
             SpringModel::Servo => {
@@ -255,7 +257,7 @@ impl Tandem {
             + 0.5 * self.j_delta * x[3] * x[3]
             + 0.5 * p.k_n_m_per_rad * (x[0] - phi0).powi(2)
             + 0.5 * p.k_delta_n_m_per_rad * x[2] * x[2]
-            - p.m_f_e_kg_m * G * x[0].cos()
+            - p.m_f_e_kg_m * p.g_m_per_s2 * x[0].cos()
     }
 }
 
