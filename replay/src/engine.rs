@@ -177,6 +177,17 @@ pub fn replay_tandem(
     t_s: &[f64],
     phi0_rad: &[f64],
 ) -> Result<TandemReplay> {
+    replay_tandem_with_progress(params, settings, t_s, phi0_rad, &mut |_| {})
+}
+
+/// [`replay_tandem`], calling `progress(samples done)` every 65 536 samples.
+pub fn replay_tandem_with_progress(
+    params: &TandemParams,
+    settings: &ReplaySettings,
+    t_s: &[f64],
+    phi0_rad: &[f64],
+    progress: &mut dyn FnMut(usize),
+) -> Result<TandemReplay> {
     params.validate()?;
     let input = Sampled::new(t_s, phi0_rad, "base angle")?;
     let model = Tandem::new(params.clone());
@@ -220,7 +231,11 @@ pub fn replay_tandem(
             ..TandemInput::default()
         };
         out.push(tb, &model, &x, &u);
+        if i % 65_536 == 65_535 {
+            progress(i + 1);
+        }
     }
+    progress(n);
     out.stats = stepper.stats;
     Ok(out)
 }

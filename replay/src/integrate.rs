@@ -50,8 +50,8 @@ impl Integrator {
 
     pub fn describe(&self) -> String {
         match self {
-            Integrator::Rk4 { dt_s } => format!("rk4 dt={dt_s}"),
-            Integrator::Dopri5 { rtol, atol } => format!("dopri5 rtol={rtol} atol={atol}"),
+            Integrator::Rk4 { dt_s } => format!("rk4 dt={dt_s:e}"),
+            Integrator::Dopri5 { rtol, atol } => format!("dopri5 rtol={rtol:e} atol={atol:e}"),
         }
     }
 }

@@ -25,6 +25,7 @@ pub mod force;
 pub mod integrate;
 pub mod linear;
 pub mod params;
+pub mod scenario;
 pub mod tandem;
 
 pub use error::{ReplayError, Result};

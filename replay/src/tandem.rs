@@ -38,6 +38,8 @@ pub struct TandemOutputs {
 pub struct Tandem {
     pub p: TandemParams,
     j_delta: f64,
+    inv_j_delta: f64,
+    inv_j_pp: f64,
     delta_j: f64,
     mu: f64,
     mpl: f64,
@@ -50,6 +52,8 @@ impl Tandem {
     pub fn new(p: TandemParams) -> Self {
         Self {
             j_delta: p.j_delta(),
+            inv_j_delta: 1.0 / p.j_delta(),
+            inv_j_pp: 1.0 / p.j_pp_kg_m2,
             delta_j: p.j_s_kg_m2 - p.j_i_kg_m2,
             mu: p.mu(),
             mpl: p.m_p_kg * p.l_p_m,
@@ -141,6 +145,7 @@ impl Tandem {
     }
 
     /// dx/dt for the state `x` under input `u`.
+    #[inline]
     pub fn derivatives(&self, x: &[f64; N], u: &TandemInput, dx: &mut [f64; N]) {
         let p = &self.p;
         let [q1, q1d, q2, q2d, q3, q3d, s6, s7] = *x;
@@ -168,8 +173,12 @@ impl Tandem {
             }
         };
         let m_damp = -p.b_n_m_s_per_rad * qr_dot;
-        let m_grav =
-            -p.m_f_e_kg_m * (q1.cos() * u.a_y0_m_per_s2 + q1.sin() * (p.g_m_per_s2 + u.a_z0_m_per_s2));
+        // Trigonometry only where its coefficient is not zero: this is the replay hot path.
+        let m_grav = if p.m_f_e_kg_m == 0.0 {
+            0.0
+        } else {
+            -p.m_f_e_kg_m * gravity_term(q1, u, p.g_m_per_s2)
+        };
         let q1dd = (m_spr + m_damp + m_grav + m_comp + u.m_e_n_m
             - h2 * c2 * q2d
             - 4.0 * self.delta_j * s2 * c2 * q1d * q2d)
@@ -184,26 +193,29 @@ impl Tandem {
             - p.b_delta_n_m_s_per_rad * q2d
             + m_corr;
         let q2dd = match p.friction {
-            FrictionModel::None => q / self.j_delta,
+            FrictionModel::None => q * self.inv_j_delta,
             FrictionModel::Karnopp => {
                 if q2d.abs() > p.v_eps_rad_per_s {
-                    (q - p.m_c_n_m * q2d.signum()) / self.j_delta
+                    (q - p.m_c_n_m * q2d.signum()) * self.inv_j_delta
                 } else {
-                    (q - q.clamp(-p.m_s_n_m, p.m_s_n_m)) / self.j_delta
+                    (q - q.clamp(-p.m_s_n_m, p.m_s_n_m)) * self.inv_j_delta
                 }
             }
             FrictionModel::Smooth => {
                 (q - p.m_c_n_m * (q2d / p.v_s_rad_per_s).tanh() - p.b_delta_prime_n_m_s_per_rad * q2d)
-                    / self.j_delta
+                    * self.inv_j_delta
             }
         };
         let q3dd = match p.sensor {
             VerticalSensor::Pendulum => {
-                let d = q3 - q1;
-                (self.mu * (d.cos() * q1dd + d.sin() * q1d * q1d)
-                    - self.mpl * (q3.cos() * u.a_y0_m_per_s2 + q3.sin() * (p.g_m_per_s2 + u.a_z0_m_per_s2))
-                    - p.b_p_n_m_s_per_rad * (q3d - q1d))
-                    / p.j_pp_kg_m2
+                let coupling = if self.mu == 0.0 {
+                    0.0
+                } else {
+                    let (sd, cd) = (q3 - q1).sin_cos();
+                    self.mu * (cd * q1dd + sd * q1d * q1d)
+                };
+                (coupling - self.mpl * gravity_term(q3, u, p.g_m_per_s2) - p.b_p_n_m_s_per_rad * (q3d - q1d))
+                    * self.inv_j_pp
             }
             VerticalSensor::Ideal => 0.0,
         };
@@ -258,6 +270,17 @@ impl Tandem {
             + 0.5 * p.k_n_m_per_rad * (x[0] - phi0).powi(2)
             + 0.5 * p.k_delta_n_m_per_rad * x[2] * x[2]
             - p.m_f_e_kg_m * p.g_m_per_s2 * x[0].cos()
+    }
+}
+
+/// cos(angle) a_y0 + sin(angle) (g + a_z0), with the cosine only under lateral acceleration.
+#[inline]
+fn gravity_term(angle: f64, u: &TandemInput, g: f64) -> f64 {
+    if u.a_y0_m_per_s2 == 0.0 {
+        angle.sin() * (g + u.a_z0_m_per_s2)
+    } else {
+        let (s, c) = angle.sin_cos();
+        c * u.a_y0_m_per_s2 + s * (g + u.a_z0_m_per_s2)
     }
 }
 

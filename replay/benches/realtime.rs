@@ -1,0 +1,148 @@
+//! Replay benchmark: Model A (nonlinear, pendulum sensor) driven by 1 h of 1 kHz stochastic base
+//! excitation (band-limited Gaussian noise, 5-9 Hz), Dormand–Prince 5(4) at rtol 1e-8, on one
+//! core; then SciPy's solve_ivp (RK45 and DOP853, same equations, same tolerances, script
+//! tools/bench/scipy_tandem.py) on the first minute of the same input, side by side.
+//!
+//! Run: `cargo bench -p replay --no-default-features --bench realtime`
+//! (`-- --seconds N` for another length, `-- --no-python` to skip SciPy). Results:
+//! docs/BENCHMARKS.md.
+
+#![allow(clippy::unwrap_used, clippy::expect_used)] // a bench binary: fail loudly
+
+use std::time::Instant;
+
+use rand::SeedableRng;
+use rand_distr::{Distribution, StandardNormal};
+use replay::engine::{self, ReplaySettings};
+use replay::integrate::Integrator;
+use replay::params::TandemParams;
+
+/// Seeded Gaussian noise through a 4th-order Butterworth-like band-pass (two biquads) around
+/// 5-9 Hz, scaled to `rms_rad`.
+fn excitation(n: usize, fs: f64, rms_rad: f64, seed: u64) -> Vec<f64> {
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let biquad = |f0: f64, q: f64| {
+        // RBJ band-pass (constant 0 dB peak gain)
+        let w0 = 2.0 * std::f64::consts::PI * f0 / fs;
+        let alpha = w0.sin() / (2.0 * q);
+        let a0 = 1.0 + alpha;
+        (
+            [alpha / a0, 0.0, -alpha / a0],
+            [-2.0 * w0.cos() / a0, (1.0 - alpha) / a0],
+        )
+    };
+    let stages = [biquad(6.0, 1.2), biquad(8.0, 1.2)];
+    let mut state = [[0.0f64; 2]; 2];
+    let mut out: Vec<f64> = (0..n)
+        .map(|_| {
+            let mut x: f64 = StandardNormal.sample(&mut rng);
+            for (k, (b, a)) in stages.iter().enumerate() {
+                let y = b[0] * x + state[k][0];
+                state[k][0] = b[1] * x - a[0] * y + state[k][1];
+                state[k][1] = b[2] * x - a[1] * y;
+                x = y;
+            }
+            x
+        })
+        .collect();
+    let rms = (out.iter().map(|v| v * v).sum::<f64>() / n as f64).sqrt();
+    for v in &mut out {
+        *v *= rms_rad / rms;
+    }
+    out
+}
+
+fn main() {
+    let args: Vec<String> = std::env::args().collect();
+    let seconds: f64 = args
+        .iter()
+        .position(|a| a == "--seconds")
+        .and_then(|i| args.get(i + 1))
+        .map_or(3600.0, |s| s.parse().unwrap());
+    let python = !args.iter().any(|a| a == "--no-python");
+    let fs = 1000.0;
+    let n = (seconds * fs) as usize + 1;
+    let t: Vec<f64> = (0..n).map(|i| i as f64 / fs).collect();
+    let phi = excitation(n, fs, 0.5f64.to_radians(), 7);
+    let p = TandemParams::default();
+
+    println!(
+        "# replay benchmark: Model A with pendulum, {seconds} s of 1 kHz base noise (5-9 Hz, 0.5 deg RMS)"
+    );
+    for (name, integrator) in [
+        (
+            "dopri5 rtol 1e-8 atol 1e-10",
+            Integrator::Dopri5 {
+                rtol: 1e-8,
+                atol: 1e-10,
+            },
+        ),
+        ("rk4 dt 1e-4 (Karnopp-ready)", Integrator::Rk4 { dt_s: 1e-4 }),
+    ] {
+        let settings = ReplaySettings {
+            integrator,
+            ..ReplaySettings::default()
+        };
+        let start = Instant::now();
+        let sim = engine::replay_tandem(&p, &settings, &t, &phi).unwrap();
+        let wall = start.elapsed().as_secs_f64();
+        let rms_in = (phi.iter().map(|v| v * v).sum::<f64>() / n as f64).sqrt();
+        let q1 = &sim.frame_angle_rad;
+        let rms_out = (q1.iter().map(|v| v * v).sum::<f64>() / n as f64).sqrt();
+        println!(
+            "rust {name:<28} {wall:>8.3} s  {:>8.0}x real time  {:>5.2} rhs evals/sample  {} steps, {} rejected  (rms q1/phi0 = {:.5})",
+            seconds / wall,
+            sim.stats.rhs_evals as f64 / n as f64,
+            sim.stats.steps,
+            sim.stats.rejected,
+            rms_out / rms_in
+        );
+    }
+
+    if python {
+        let slice_s = seconds.min(60.0);
+        let m = (slice_s * fs) as usize + 1;
+        let dir = tempfile::tempdir().unwrap();
+        let input = dir.path().join("phi0.f64");
+        let bytes: Vec<u8> = phi[..m].iter().flat_map(|v| v.to_le_bytes()).collect();
+        std::fs::write(&input, bytes).unwrap();
+        // Rust on the same slice, for the per-second comparison and the cross-check.
+        let settings = ReplaySettings::default();
+        let start = Instant::now();
+        let sim = engine::replay_tandem(&p, &settings, &t[..m], &phi[..m]).unwrap();
+        let rust_wall = start.elapsed().as_secs_f64();
+        let script = concat!(env!("CARGO_MANIFEST_DIR"), "/../tools/bench/scipy_tandem.py");
+        let out = std::process::Command::new("python3")
+            .arg(script)
+            .arg(&input)
+            .arg(fs.to_string())
+            .output();
+        match out {
+            Ok(o) if o.status.success() => {
+                let text = String::from_utf8_lossy(&o.stdout);
+                for line in text.lines() {
+                    // "<method> <wall s> <q1 at end>"
+                    let parts: Vec<&str> = line.split_whitespace().collect();
+                    if parts.len() != 3 {
+                        continue;
+                    }
+                    let wall: f64 = parts[1].parse().unwrap_or(f64::NAN);
+                    let q1_end: f64 = parts[2].parse().unwrap_or(f64::NAN);
+                    let rust_end = *sim.frame_angle_rad.last().unwrap();
+                    println!(
+                        "scipy {:<7} {slice_s} s slice: {wall:>8.2} s ({:>6.1}x real time); Rust on the same slice {rust_wall:.4} s: {:.0}x faster; q1(end) agrees to {:.1e} rad",
+                        parts[0],
+                        slice_s / wall,
+                        wall / rust_wall,
+                        (q1_end - rust_end).abs()
+                    );
+                }
+            }
+            Ok(o) => println!(
+                "scipy baseline failed: {}",
+                String::from_utf8_lossy(&o.stderr).trim()
+            ),
+            Err(e) => println!("scipy baseline not run: {e}"),
+        }
+    }
+}

@@ -1,0 +1,259 @@
+//! The `replay` binary as a user runs it: replay with provenance, reproducibility, batch and
+//! sweep, modes, scenarios, and one-line errors for bad input.
+
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)] // tests fail by panicking
+
+use std::path::Path;
+use std::process::{Command, Output};
+
+use datasets::{ChannelLayout, Field, Frame, Provenance, Recording, TimeRange, WriterOptions};
+use sha2::Digest;
+
+fn replay(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_replay"))
+        .args(args)
+        .output()
+        .expect("replay runs")
+}
+
+fn p(path: &Path) -> &str {
+    path.to_str().unwrap()
+}
+
+#[track_caller]
+fn assert_fails(out: &Output, needle: &str) {
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "stderr: {stderr}");
+    assert!(stderr.contains(needle), "{needle:?} in {stderr:?}");
+    assert!(!stderr.contains("panicked"), "{stderr}");
+}
+
+fn synth(path: &Path, seconds: f64, seed: u64) {
+    let spec = datasets::synth::SynthSpec {
+        seconds,
+        seed,
+        ..Default::default()
+    };
+    datasets::synth::write_synth(path, &spec, false).unwrap();
+}
+
+#[test]
+fn replay_writes_simulated_channels_with_provenance_and_is_reproducible() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = dir.path().join("run.mcap");
+    synth(&run, 20.0, 3);
+    let a = dir.path().join("a.sim.mcap");
+    let b = dir.path().join("b.sim.mcap");
+    for out in [&a, &b] {
+        let o = replay(&[p(&run), "--out", p(out)]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        assert!(String::from_utf8_lossy(&o.stdout).contains("wrote 20000 frames of /sim/tandem"));
+    }
+    assert_eq!(
+        std::fs::read(&a).unwrap(),
+        std::fs::read(&b).unwrap(),
+        "byte-identical replays"
+    );
+
+    let rec = Recording::open(&a).unwrap();
+    let prov: Provenance = rec.require_metadata().unwrap();
+    assert_eq!(prov.input_sha256, datasets::file_sha256(&run).unwrap());
+    assert_eq!(prov.model, "tandem");
+    assert!(prov.solver.starts_with("dopri5 rtol=1e-8"), "{}", prov.solver);
+    assert_eq!(prov.settings["interpolation"], "linear");
+    assert!(prov.parameters.contains("h_n_m_s = 7.854"), "{}", prov.parameters);
+    // The output hash is over the simulated messages, in order.
+    let mut h = sha2::Sha256::new();
+    for f in rec.frames("/sim/tandem", TimeRange::ALL).unwrap() {
+        h.update(f.unwrap().payload());
+    }
+    assert_eq!(prov.output_sha256, datasets::hex(&h.finalize()));
+    assert_eq!(rec.attachments()[0].name, "params.toml");
+    // Aligned with the input frame by frame.
+    let input = Recording::open(&run)
+        .unwrap()
+        .read_columns("/rig/samples", TimeRange::ALL)
+        .unwrap();
+    let sim = rec.read_columns("/sim/tandem", TimeRange::ALL).unwrap();
+    assert_eq!(sim.seq, input.seq);
+    assert_eq!(sim.log_time_ns, input.log_time_ns);
+    assert!(
+        sim.field("frame_angle_rad")
+            .unwrap()
+            .iter()
+            .all(|v| v.is_finite())
+    );
+    // The gyro isolates: the simulated frame moves far less than the base in 5-9 Hz, and in RMS.
+    let rms = |v: &[f64]| (v.iter().map(|x| x * x).sum::<f64>() / v.len() as f64).sqrt();
+    assert!(rms(sim.field("frame_angle_rad").unwrap()) < 0.2 * rms(input.field("base_angle_rad").unwrap()));
+}
+
+#[test]
+fn batch_and_sweep_run_every_pair_in_parallel() {
+    let dir = tempfile::tempdir().unwrap();
+    let runs = dir.path().join("runs");
+    std::fs::create_dir(&runs).unwrap();
+    synth(&runs.join("r1.mcap"), 5.0, 1);
+    synth(&runs.join("r2.mcap"), 5.0, 2);
+    let soft = dir.path().join("soft.toml");
+    let stiff = dir.path().join("stiff.toml");
+    std::fs::write(&soft, "[tandem]\nk_c_n_m_per_rad = 40.0\n").unwrap();
+    std::fs::write(&stiff, "[tandem]\nk_c_n_m_per_rad = 80.0\n").unwrap();
+    let out = dir.path().join("sims");
+    let o = replay(&[
+        "--batch",
+        p(&runs),
+        "--sweep",
+        p(&soft),
+        p(&stiff),
+        "--out",
+        p(&out),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let mut names: Vec<String> = std::fs::read_dir(&out)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    names.sort();
+    assert_eq!(
+        names,
+        [
+            "r1.soft.sim.mcap",
+            "r1.stiff.sim.mcap",
+            "r2.soft.sim.mcap",
+            "r2.stiff.sim.mcap"
+        ]
+    );
+    let prov: Provenance = Recording::open(out.join("r2.stiff.sim.mcap"))
+        .unwrap()
+        .require_metadata()
+        .unwrap();
+    assert!(
+        prov.parameters.contains("k_c_n_m_per_rad = 80.0"),
+        "{}",
+        prov.parameters
+    );
+}
+
+#[test]
+fn bad_inputs_are_one_line_errors() {
+    let dir = tempfile::tempdir().unwrap();
+    // A recording with a gap in the device counter.
+    let gap = dir.path().join("gap.mcap");
+    let layout = ChannelLayout::new(
+        "/rig/samples",
+        "gyrorig/msg/RigSamples",
+        vec![Field::new("base_angle_rad", "rad", "")],
+    )
+    .unwrap();
+    let mut w = WriterOptions::new().create(&gap).unwrap();
+    let ch = w.add_channel(&layout).unwrap();
+    for s in (0..500u64).chain(510..1000) {
+        let t = s as f64 * 1e-3;
+        let ns = 1_000_000_000 + s * 1_000_000;
+        w.write_frame(
+            ch,
+            &Frame {
+                seq: s,
+                device_time_s: t,
+                log_time_ns: ns,
+                publish_time_ns: ns,
+                values: &[0.01 * (30.0 * t).sin()],
+            },
+        )
+        .unwrap();
+    }
+    w.finish().unwrap();
+    assert_fails(
+        &replay(&[p(&gap), "--out", p(&dir.path().join("g.sim.mcap"))]),
+        "device counter jumps from 499 to 510",
+    );
+    let o = replay(&[
+        p(&gap),
+        "--allow-gaps",
+        "--out",
+        p(&dir.path().join("g.sim.mcap")),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    // The output exists now: refused without --force.
+    assert_fails(
+        &replay(&[
+            p(&gap),
+            "--allow-gaps",
+            "--out",
+            p(&dir.path().join("g.sim.mcap")),
+        ]),
+        "already exists",
+    );
+
+    assert_fails(
+        &replay(&[
+            p(&gap),
+            "--model",
+            "force",
+            "--out",
+            p(&dir.path().join("f.sim.mcap")),
+        ]),
+        "no channel has the field \"body_angle_rad\"",
+    );
+    let bad = dir.path().join("bad.toml");
+    std::fs::write(&bad, "[tandem]\nh_n_m_s = -2.0\n").unwrap();
+    assert_fails(&replay(&[p(&gap), "--params", p(&bad)]), "h_n_m_s");
+    std::fs::write(&bad, "[tandem]\nkc = 3\n").unwrap();
+    assert_fails(&replay(&[p(&gap), "--params", p(&bad)]), "unknown field `kc`");
+    let junk = dir.path().join("junk.mcap");
+    std::fs::write(&junk, b"junk").unwrap();
+    assert_fails(&replay(&[p(&junk)]), "not an MCAP file");
+    assert_fails(
+        &replay(&[p(&gap), "--rtol", "0", "--out", p(&dir.path().join("z.mcap"))]),
+        "rtol",
+    );
+    assert_fails(&replay(&[]), "no recordings given");
+}
+
+#[test]
+fn modes_report_the_verdict() {
+    let o = replay(&["modes", "--json"]);
+    assert!(o.status.success());
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(v["stable"], true);
+    assert!((v["nutation_frequency_hz_approx"].as_f64().unwrap() - 18.12).abs() < 0.01);
+    let dir = tempfile::tempdir().unwrap();
+    let unstable = dir.path().join("u.toml");
+    std::fs::write(
+        &unstable,
+        "[tandem]\nk_c_n_m_per_rad = 47.1\nb_delta_n_m_s_per_rad = 0.005\n",
+    )
+    .unwrap();
+    let text = String::from_utf8(replay(&["modes", "--params", p(&unstable)]).stdout).unwrap();
+    assert!(
+        text.contains("verdict: UNSTABLE") && text.contains("2 sign changes"),
+        "{text}"
+    );
+    let text = String::from_utf8(replay(&["modes", "--model", "force"]).stdout).unwrap();
+    assert!(text.contains("k_p,max = 16.2962"), "{text}");
+}
+
+#[test]
+fn scenarios_print_results_and_write_series() {
+    let o = replay(&["scenario", "force-lock", "--json"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let t30 = v[0]["rows"][0]["simulated"].as_f64().unwrap();
+    assert!((t30 - 5.012).abs() < 2e-3, "{t30}");
+    let dir = tempfile::tempdir().unwrap();
+    let f = dir.path().join("tilt.mcap");
+    let o = replay(&["scenario", "tandem-tilt", "--out", p(&f)]);
+    assert!(o.status.success());
+    let text = String::from_utf8(o.stdout).unwrap();
+    assert!(
+        text.contains("q2 (precession) at 20 s") && text.contains("13.757"),
+        "{text}"
+    );
+    let cols = Recording::open(&f)
+        .unwrap()
+        .read_columns("/sim/scenario", TimeRange::ALL)
+        .unwrap();
+    assert_eq!(cols.len(), 4001);
+    assert_fails(&replay(&["scenario", "nope"]), "unknown scenario");
+}
