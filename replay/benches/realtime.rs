@@ -77,6 +77,13 @@ fn main() {
                 atol: 1e-10,
             },
         ),
+        (
+            "dopri5 rtol 1e-8 atol 1e-8",
+            Integrator::Dopri5 {
+                rtol: 1e-8,
+                atol: 1e-8,
+            },
+        ),
         ("rk4 dt 1e-4 (Karnopp-ready)", Integrator::Rk4 { dt_s: 1e-4 }),
     ] {
         let settings = ReplaySettings {
@@ -98,6 +105,9 @@ fn main() {
             rms_out / rms_in
         );
     }
+
+    #[cfg(feature = "compare-ode-solvers")]
+    ode_solvers_slice(&p, &t, &phi, fs, seconds.min(60.0));
 
     if python {
         let slice_s = seconds.min(60.0);
@@ -145,4 +155,75 @@ fn main() {
             Err(e) => println!("scipy baseline not run: {e}"),
         }
     }
+}
+
+/// The same replay with the `ode_solvers` crate's Dopri5, one solver per sample interval (the
+/// only way to respect the input's kinks with it), on a slice.
+#[cfg(feature = "compare-ode-solvers")]
+fn ode_solvers_slice(p: &TandemParams, t: &[f64], phi: &[f64], fs: f64, slice_s: f64) {
+    use ode_solvers::{OutputType, SVector, System};
+    type State = SVector<f64, 8>;
+    struct Seg<'a> {
+        model: &'a replay::tandem::Tandem,
+        t0: f64,
+        v0: f64,
+        slope: f64,
+    }
+    impl System<f64, State> for Seg<'_> {
+        fn system(&self, t: f64, y: &State, dy: &mut State) {
+            let x: [f64; 8] = std::array::from_fn(|i| y[i]);
+            let u = replay::tandem::TandemInput {
+                phi0_rad: self.v0 + self.slope * (t - self.t0),
+                phi0_dot_rad_per_s: self.slope,
+                ..Default::default()
+            };
+            let mut d = [0.0; 8];
+            self.model.derivatives(&x, &u, &mut d);
+            for i in 0..8 {
+                dy[i] = d[i];
+            }
+        }
+    }
+    let m = (slice_s * fs) as usize + 1;
+    let model = replay::tandem::Tandem::new(p.clone());
+    let mut y = State::from_column_slice(&model.rest_state(phi[0]));
+    let start = Instant::now();
+    // h = 0: its automatic initial step on each interval (it cannot carry the step size over).
+    let h = 0.0;
+    for i in 0..m - 1 {
+        let slope = (phi[i + 1] - phi[i]) * fs;
+        let seg = Seg {
+            model: &model,
+            t0: t[i],
+            v0: phi[i],
+            slope,
+        };
+        let mut s = ode_solvers::Dopri5::from_param(
+            seg,
+            t[i],
+            t[i + 1],
+            1.0,
+            y,
+            1e-8,
+            1e-10,
+            0.9,
+            0.04,
+            0.2,
+            10.0,
+            1.0,
+            h,
+            100_000,
+            1000,
+            OutputType::Sparse,
+        );
+        s.integrate().unwrap();
+        y = *s.y_out().last().unwrap();
+    }
+    let wall = start.elapsed().as_secs_f64();
+    let ours = engine::replay_tandem(p, &ReplaySettings::default(), &t[..m], &phi[..m]).unwrap();
+    println!(
+        "ode_solvers 0.6 Dopri5 {slice_s} s slice: {wall:>8.3} s ({:>6.0}x real time); q1(end) differs from ours by {:.1e} rad",
+        slice_s / wall,
+        (y[0] - ours.frame_angle_rad[m - 1]).abs()
+    );
 }

@@ -240,6 +240,21 @@ pub fn replay_tandem_with_progress(
     Ok(out)
 }
 
+/// The two-axis bed (MODEL.md 2.10): two decoupled tandem axes, each driven by its own base
+/// angle, with its own parameters. Returns (outer, inner).
+pub fn replay_two_axis(
+    params: &crate::params::TwoAxisParams,
+    settings: &ReplaySettings,
+    t_s: &[f64],
+    phi_outer_rad: &[f64],
+    phi_inner_rad: &[f64],
+) -> Result<(TandemReplay, TandemReplay)> {
+    Ok((
+        replay_tandem(&params.outer, settings, t_s, phi_outer_rad)?,
+        replay_tandem(&params.inner, settings, t_s, phi_inner_rad)?,
+    ))
+}
+
 /// The initial state for a replay.
 pub fn initial_tandem(model: &Tandem, initial: InitialCondition, phi0: f64) -> [f64; tandem::N] {
     let mut x = model.rest_state(phi0);
@@ -367,6 +382,25 @@ mod tests {
                 .to_string()
                 .contains("h_n_m_s")
         );
+    }
+
+    #[test]
+    fn two_axes_are_independent_tandems() {
+        let t: Vec<f64> = (0..3000).map(|i| i as f64 * 1e-3).collect();
+        let a: Vec<f64> = t.iter().map(|t| 0.01 * (40.0 * t).sin()).collect();
+        let b: Vec<f64> = t.iter().map(|t| 0.02 * (25.0 * t).cos()).collect();
+        let two = crate::params::TwoAxisParams {
+            outer: TandemParams {
+                j_f_kg_m2: 4.5,
+                ..TandemParams::default()
+            },
+            inner: TandemParams::default(),
+        };
+        let s = ReplaySettings::default();
+        let (outer, inner) = replay_two_axis(&two, &s, &t, &a, &b).unwrap();
+        assert_eq!(outer, replay_tandem(&two.outer, &s, &t, &a).unwrap());
+        assert_eq!(inner, replay_tandem(&two.inner, &s, &t, &b).unwrap());
+        assert_ne!(outer.frame_angle_rad, inner.frame_angle_rad);
     }
 
     #[test]

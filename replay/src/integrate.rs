@@ -6,9 +6,12 @@
 //! of the interpolated input. The adaptive stepper carries its step size from one interval to
 //! the next. No allocation happens while integrating.
 //!
-//! Written here rather than taken from a crate: the replay engine makes one short integration
-//! per input sample (3.6 M per hour at 1 kHz), and the crates at hand (`ode_solvers`) allocate
-//! their result vectors on every call and offer no way to stop at a kink and carry the step.
+//! Written here rather than taken from a crate, after measuring `ode_solvers` 0.6 (Dopri5 with
+//! the same Hairer step control) driven the only way it can respect the kinks, one solver per
+//! sample interval: as fast (1339x against 1410x real time on the replay benchmark) and equal to
+//! 1e-11 rad, but it needs a second nalgebra (0.34 beside our 0.35), cannot carry its step size
+//! from one interval to the next, has no fixed-step dense output, and reports steps only into its
+//! own output vectors. See docs/BENCHMARKS.md.
 
 use serde::{Deserialize, Serialize};
 

@@ -375,6 +375,16 @@ impl ForceParams {
     }
 }
 
+fn prefix_key(e: ReplayError, prefix: &str) -> ReplayError {
+    match e {
+        ReplayError::Param { key, reason } => ReplayError::Param {
+            key: format!("{prefix}{key}"),
+            reason,
+        },
+        other => other,
+    }
+}
+
 fn check(key: &str, v: f64, ok: bool, reason: &str) -> Result<()> {
     if !v.is_finite() {
         return Err(ReplayError::Param {
@@ -391,7 +401,17 @@ fn check(key: &str, v: f64, ok: bool, reason: &str) -> Result<()> {
     Ok(())
 }
 
-/// A parameter file: `[tandem]` and/or `[force]` tables.
+/// The two-axis bed in a double Cardan suspension (MODEL.md 2.10): linearized, the axes
+/// decouple into two tandem platforms, each with its own parameters (the outer axis carries the
+/// inner gimbal and the bed; the inner axis the bed alone).
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TwoAxisParams {
+    pub outer: TandemParams,
+    pub inner: TandemParams,
+}
+
+/// A parameter file: `[tandem]`, `[force]` and/or `[two_axis.outer]` + `[two_axis.inner]`.
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ParamFile {
@@ -399,6 +419,8 @@ pub struct ParamFile {
     pub tandem: Option<TandemParams>,
     #[serde(default)]
     pub force: Option<ForceParams>,
+    #[serde(default)]
+    pub two_axis: Option<TwoAxisParams>,
 }
 
 impl ParamFile {
@@ -415,6 +437,10 @@ impl ParamFile {
         }
         if let Some(f) = &file.force {
             f.validate()?;
+        }
+        if let Some(t) = &file.two_axis {
+            t.outer.validate().map_err(|e| prefix_key(e, "two_axis.outer."))?;
+            t.inner.validate().map_err(|e| prefix_key(e, "two_axis.inner."))?;
         }
         Ok(file)
     }
@@ -457,6 +483,18 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(err.contains("rubber") || err.contains("variant"), "{err}");
+    }
+
+    #[test]
+    fn two_axis_tables_are_checked_per_axis() {
+        let f = ParamFile::parse("[two_axis.outer]\nj_f_kg_m2 = 4.5\n[two_axis.inner]\nj_f_kg_m2 = 2.0\n")
+            .unwrap();
+        let t = f.two_axis.unwrap();
+        assert_eq!((t.outer.j_f_kg_m2, t.inner.j_f_kg_m2), (4.5, 2.0));
+        let err = ParamFile::parse("[two_axis.inner]\nh_n_m_s = 0.0\n")
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("two_axis.inner.h_n_m_s"), "{err}");
     }
 
     #[test]

@@ -257,3 +257,59 @@ fn scenarios_print_results_and_write_series() {
     assert_eq!(cols.len(), 4001);
     assert_fails(&replay(&["scenario", "nope"]), "unknown scenario");
 }
+
+#[test]
+fn two_axis_replays_each_axis_as_its_own_tandem() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = dir.path().join("bed.mcap");
+    let layout = ChannelLayout::new(
+        "/rig/samples",
+        "gyrorig/msg/RigSamples",
+        vec![
+            Field::new("base_angle_outer_rad", "rad", "outer"),
+            Field::new("base_angle_inner_rad", "rad", "inner"),
+        ],
+    )
+    .unwrap();
+    let mut w = WriterOptions::new().create(&run).unwrap();
+    let ch = w.add_channel(&layout).unwrap();
+    for s in 0..3000u64 {
+        let t = s as f64 * 1e-3;
+        let ns = 1_000_000_000 + s * 1_000_000;
+        let v = [0.01 * (35.0 * t).sin(), 0.02 * (50.0 * t).cos()];
+        w.write_frame(
+            ch,
+            &Frame {
+                seq: s,
+                device_time_s: t,
+                log_time_ns: ns,
+                publish_time_ns: ns,
+                values: &v,
+            },
+        )
+        .unwrap();
+    }
+    w.finish().unwrap();
+    let two = dir.path().join("two.mcap");
+    let o = replay(&[p(&run), "--model", "two-axis", "--out", p(&two)]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let one = dir.path().join("one.mcap");
+    let o = replay(&[p(&run), "--field", "base_angle_inner_rad", "--out", p(&one)]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let a = Recording::open(&two)
+        .unwrap()
+        .read_columns("/sim/two_axis", TimeRange::ALL)
+        .unwrap();
+    let b = Recording::open(&one)
+        .unwrap()
+        .read_columns("/sim/tandem", TimeRange::ALL)
+        .unwrap();
+    assert_eq!(
+        a.field("frame_angle_inner_rad").unwrap(),
+        b.field("frame_angle_rad").unwrap()
+    );
+    assert_ne!(
+        a.field("frame_angle_outer_rad").unwrap(),
+        a.field("frame_angle_inner_rad").unwrap()
+    );
+}

@@ -18,7 +18,7 @@ use rayon::prelude::*;
 use replay::engine::{self, InitialCondition, Interpolation, ReplaySettings};
 use replay::integrate::Integrator;
 use replay::linear;
-use replay::params::{ForceParams, ParamFile, TandemParams};
+use replay::params::{ForceParams, ParamFile, TandemParams, TwoAxisParams};
 use replay::{ReplayError, scenario};
 use sha2::Digest;
 
@@ -40,6 +40,8 @@ struct Cli {
 enum Model {
     Tandem,
     Force,
+    /// Two decoupled tandem axes (fields base_angle_outer_rad and base_angle_inner_rad).
+    TwoAxis,
 }
 
 impl Model {
@@ -47,6 +49,7 @@ impl Model {
         match self {
             Model::Tandem => "tandem",
             Model::Force => "force",
+            Model::TwoAxis => "two_axis",
         }
     }
 }
@@ -183,12 +186,14 @@ fn load_params(path: Option<&Path>) -> anyhow::Result<ParamFile> {
         None => Ok(ParamFile {
             tandem: Some(TandemParams::default()),
             force: Some(ForceParams::default()),
+            two_axis: Some(TwoAxisParams::default()),
         }),
         Some(p) => {
             let text = std::fs::read_to_string(p).with_context(|| format!("{}", p.display()))?;
             let mut file = ParamFile::parse(&text).with_context(|| format!("{}", p.display()))?;
             file.tandem.get_or_insert_with(TandemParams::default);
             file.force.get_or_insert_with(ForceParams::default);
+            file.two_axis.get_or_insert_with(TwoAxisParams::default);
             Ok(file)
         }
     }
@@ -198,58 +203,15 @@ fn modes(model: Model, params: Option<&Path>, json: bool) -> anyhow::Result<()> 
     let file = load_params(params)?;
     let source = params.map_or("MODEL.md defaults".to_owned(), |p| p.display().to_string());
     let (report, text) = match model {
-        Model::Tandem => {
-            let p = file.tandem.unwrap_or_default();
-            p.validate()?;
-            let ss = match p.spring {
-                replay::params::SpringModel::Servo => linear::tandem_servo_state_space(&p),
-                _ => linear::tandem_state_space(&p),
-            };
-            let eig = linear::eigenvalues(&ss.a);
-            let m = linear::modes(&eig);
-            let delta = linear::tandem_polys(&p).delta;
-            let routh = linear::routh(&delta);
-            let (lhs, rhs) = linear::tandem_stability_rule(&p);
-            let stable = eig.iter().all(|l| l.re < 0.0);
-            let report = serde_json::json!({
-                "model": "tandem", "parameters": source,
-                "passive_frequency_hz": linear::tandem_passive_hz(&p),
-                "nutation_frequency_hz_approx": linear::tandem_nutation_hz(&p),
-                "modes": m,
-                "characteristic_polynomial_high_first": delta.high_first(),
-                "routh": routh,
-                "stability_rule": {"feedback_rate_per_s": lhs, "damping_rate_per_s": rhs, "holds": lhs < rhs},
-                "stable": stable,
-            });
-            let mut t = format!("model tandem ({source})\n");
-            t += &format!(
-                "no-gyro frame frequency   {:.4} Hz\n",
-                linear::tandem_passive_hz(&p)
-            );
-            t += &format!(
-                "nutation (approximation)  {:.4} Hz\n",
-                linear::tandem_nutation_hz(&p)
-            );
-            t += &modes_table(&m);
-            t += &format!(
-                "characteristic polynomial (s^n .. s^0): {:?}\n",
-                delta.high_first()
-            );
-            t += &format!(
-                "Routh first column: {:?}, {} sign changes\n",
-                routh
-                    .first_column
-                    .iter()
-                    .map(|v| format!("{v:.6e}"))
-                    .collect::<Vec<_>>(),
-                routh.sign_changes
-            );
-            t += &format!(
-                "stability rule (k_c + k_k)/2H = {lhs:.4} /s {} b/J_x + b_d/J_d = {rhs:.4} /s\n",
-                if lhs < rhs { "<" } else { ">=" }
-            );
-            t += &format!("verdict: {}\n", if stable { "STABLE" } else { "UNSTABLE" });
-            (report, t)
+        Model::Tandem => tandem_modes(&file.tandem.unwrap_or_default(), "tandem", &source)?,
+        Model::TwoAxis => {
+            let two = file.two_axis.unwrap_or_default();
+            let (outer, outer_text) = tandem_modes(&two.outer, "two-axis, outer axis", &source)?;
+            let (inner, inner_text) = tandem_modes(&two.inner, "two-axis, inner axis", &source)?;
+            (
+                serde_json::json!({"outer": outer, "inner": inner}),
+                format!("{outer_text}\n{inner_text}"),
+            )
         }
         Model::Force => {
             let p = file.force.unwrap_or_default();
@@ -286,6 +248,59 @@ fn modes(model: Model, params: Option<&Path>, json: bool) -> anyhow::Result<()> 
     } else {
         out(&text)
     }
+}
+
+fn tandem_modes(p: &TandemParams, label: &str, source: &str) -> anyhow::Result<(serde_json::Value, String)> {
+    p.validate()?;
+    let ss = match p.spring {
+        replay::params::SpringModel::Servo => linear::tandem_servo_state_space(p),
+        _ => linear::tandem_state_space(p),
+    };
+    let eig = linear::eigenvalues(&ss.a);
+    let m = linear::modes(&eig);
+    let delta = linear::tandem_polys(p).delta;
+    let routh = linear::routh(&delta);
+    let (lhs, rhs) = linear::tandem_stability_rule(p);
+    let stable = eig.iter().all(|l| l.re < 0.0);
+    let report = serde_json::json!({
+        "model": label, "parameters": source,
+        "passive_frequency_hz": linear::tandem_passive_hz(p),
+        "nutation_frequency_hz_approx": linear::tandem_nutation_hz(p),
+        "modes": m,
+        "characteristic_polynomial_high_first": delta.high_first(),
+        "routh": routh,
+        "stability_rule": {"feedback_rate_per_s": lhs, "damping_rate_per_s": rhs, "holds": lhs < rhs},
+        "stable": stable,
+    });
+    let mut t = format!("model {label} ({source})\n");
+    t += &format!(
+        "no-gyro frame frequency   {:.4} Hz\n",
+        linear::tandem_passive_hz(p)
+    );
+    t += &format!(
+        "nutation (approximation)  {:.4} Hz\n",
+        linear::tandem_nutation_hz(p)
+    );
+    t += &modes_table(&m);
+    t += &format!(
+        "characteristic polynomial (s^n .. s^0): {:?}\n",
+        delta.high_first()
+    );
+    t += &format!(
+        "Routh first column: {:?}, {} sign changes\n",
+        routh
+            .first_column
+            .iter()
+            .map(|v| format!("{v:.6e}"))
+            .collect::<Vec<_>>(),
+        routh.sign_changes
+    );
+    t += &format!(
+        "stability rule (k_c + k_k)/2H = {lhs:.4} /s {} b/J_x + b_d/J_d = {rhs:.4} /s\n",
+        if lhs < rhs { "<" } else { ">=" }
+    );
+    t += &format!("verdict: {}\n", if stable { "STABLE" } else { "UNSTABLE" });
+    Ok((report, t))
 }
 
 fn modes_table(m: &[linear::Mode]) -> String {
@@ -553,6 +568,7 @@ fn replay_one(a: &RunArgs, job: &Job, bar: Option<&indicatif::ProgressBar>) -> a
         match a.model {
             Model::Tandem => "base_angle_rad",
             Model::Force => "body_angle_rad",
+            Model::TwoAxis => "base_angle_outer_rad",
         }
         .to_owned()
     });
@@ -649,9 +665,61 @@ fn replay_one(a: &RunArgs, job: &Job, bar: Option<&indicatif::ProgressBar>) -> a
             let toml = ParamFile {
                 tandem: Some(p),
                 force: None,
+                two_axis: None,
             }
             .to_toml();
             (layout, cols, toml, sim.lock_flag_samples)
+        }
+        Model::TwoAxis => {
+            let two = file.two_axis.clone().unwrap_or_default();
+            let Some(inner_values) = cols.field("base_angle_inner_rad") else {
+                bail!(
+                    "{}: channel {topic} has no field \"base_angle_inner_rad\" for the inner axis",
+                    job.input.display()
+                );
+            };
+            let (outer, inner) = engine::replay_two_axis(&two, &s, &t, values, inner_values)?;
+            progress(t.len());
+            let layout = ChannelLayout::new(
+                "/sim/two_axis",
+                "gyrorig/msg/SimTwoAxis",
+                vec![
+                    Field::new(
+                        "frame_angle_outer_rad",
+                        "rad",
+                        "simulated outer gimbal angle, absolute",
+                    ),
+                    Field::new(
+                        "precession_angle_outer_rad",
+                        "rad",
+                        "simulated outer tandem precession",
+                    ),
+                    Field::new(
+                        "frame_angle_inner_rad",
+                        "rad",
+                        "simulated bed angle about the inner axis, absolute",
+                    ),
+                    Field::new(
+                        "precession_angle_inner_rad",
+                        "rad",
+                        "simulated inner tandem precession",
+                    ),
+                ],
+            )?;
+            let lock = outer.lock_flag_samples + inner.lock_flag_samples;
+            let cols = vec![
+                outer.frame_angle_rad,
+                outer.precession_angle_rad,
+                inner.frame_angle_rad,
+                inner.precession_angle_rad,
+            ];
+            let toml = ParamFile {
+                tandem: None,
+                force: None,
+                two_axis: Some(two),
+            }
+            .to_toml();
+            (layout, cols, toml, lock)
         }
         Model::Force => {
             let p = file.force.clone().unwrap_or_default();
@@ -692,6 +760,7 @@ fn replay_one(a: &RunArgs, job: &Job, bar: Option<&indicatif::ProgressBar>) -> a
             let toml = ParamFile {
                 tandem: None,
                 force: Some(p),
+                two_axis: None,
             }
             .to_toml();
             (layout, cols, toml, sim.lock_flag_samples)

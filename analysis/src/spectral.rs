@@ -1,0 +1,650 @@
+//! Welch PSD, CSD and coherence, defined exactly as SciPy's `welch`, `csd` and `coherence`
+//! (`scipy.signal._spectral_py._spectral_helper` with `boundary=None, padded=False`).
+//!
+//! - segments of `nperseg` samples every `nperseg - noverlap`, as many as fit
+//!   (`(n - noverlap) / step`);
+//! - each segment detrended (none, constant, linear), multiplied by the window, zero-padded to
+//!   `nfft`, transformed (`rfft` one-sided, `fft` two-sided);
+//! - `Pxy = conj(X) Y`, scaled by `1 / (fs sum w^2)` (density) or `1 / (sum w)^2` (spectrum);
+//!   one-sided bins other than DC and (even `nfft`) Nyquist doubled;
+//! - averaged by the mean, or by the median of real and imaginary parts divided by SciPy's
+//!   median bias.
+//!
+//! FFT plans, the window and all scratch are made once in [`Welch::new`]; segments are spread over
+//! all cores in fixed blocks whose partial sums are added in order, so results do not depend on
+//! the number of threads. [`WelchStream`] consumes samples as they come in bounded memory.
+
+use std::sync::Arc;
+
+use rayon::prelude::*;
+use realfft::RealFftPlanner;
+use rustfft::FftPlanner;
+use rustfft::num_complex::Complex;
+
+use crate::error::{AnalysisError, Result};
+use crate::window::WindowKind;
+
+pub type C64 = Complex<f64>;
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Detrend {
+    None,
+    Constant,
+    Linear,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Scaling {
+    /// Power spectral density [unit^2/Hz].
+    Density,
+    /// Power spectrum [unit^2].
+    Spectrum,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Average {
+    Mean,
+    Median,
+}
+
+/// Welch settings; `None` means SciPy's default (`noverlap = nperseg / 2`, `nfft = nperseg`).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct WelchSettings {
+    pub fs_hz: f64,
+    pub window: WindowKind,
+    /// Symmetric window instead of SciPy's periodic default.
+    pub symmetric_window: bool,
+    pub nperseg: usize,
+    pub noverlap: Option<usize>,
+    pub nfft: Option<usize>,
+    pub detrend: Detrend,
+    pub scaling: Scaling,
+    pub onesided: bool,
+    pub average: Average,
+}
+
+impl WelchSettings {
+    /// SciPy's defaults for a given rate and segment length (Hann, half overlap, constant
+    /// detrend, density, one-sided, mean).
+    pub fn new(fs_hz: f64, nperseg: usize) -> Self {
+        Self {
+            fs_hz,
+            window: WindowKind::Hann,
+            symmetric_window: false,
+            nperseg,
+            noverlap: None,
+            nfft: None,
+            detrend: Detrend::Constant,
+            scaling: Scaling::Density,
+            onesided: true,
+            average: Average::Mean,
+        }
+    }
+    pub fn noverlap(&self) -> usize {
+        self.noverlap.unwrap_or(self.nperseg / 2)
+    }
+    pub fn nfft(&self) -> usize {
+        self.nfft.unwrap_or(self.nperseg)
+    }
+    /// Frequency resolution fs / nfft [Hz].
+    pub fn resolution_hz(&self) -> f64 {
+        self.fs_hz / self.nfft() as f64
+    }
+    /// Segments that fit in `n` samples.
+    pub fn segments(&self, n: usize) -> usize {
+        let step = self.nperseg - self.noverlap();
+        if n < self.nperseg {
+            0
+        } else {
+            (n - self.noverlap()) / step
+        }
+    }
+    pub fn validate(&self) -> Result<()> {
+        if !(self.fs_hz.is_finite() && self.fs_hz > 0.0) {
+            return Err(AnalysisError::BadSetting {
+                name: "fs",
+                reason: format!("{} must be > 0", self.fs_hz),
+            });
+        }
+        if self.nperseg < 2 {
+            return Err(AnalysisError::BadSetting {
+                name: "nperseg",
+                reason: format!("{} must be >= 2", self.nperseg),
+            });
+        }
+        if self.noverlap() >= self.nperseg {
+            return Err(AnalysisError::BadOverlap {
+                noverlap: self.noverlap(),
+                nperseg: self.nperseg,
+            });
+        }
+        if self.nfft() < self.nperseg {
+            return Err(AnalysisError::BadNfft {
+                nfft: self.nfft(),
+                nperseg: self.nperseg,
+            });
+        }
+        Ok(())
+    }
+}
+
+/// Auto and cross spectra of two signals on the same segments.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CrossSpectra {
+    pub f_hz: Vec<f64>,
+    pub pxx: Vec<f64>,
+    pub pyy: Vec<f64>,
+    /// conj(X) Y averaged: SciPy's `csd(x, y)`.
+    pub pxy: Vec<C64>,
+    pub segments: usize,
+    pub settings: WelchSettings,
+}
+
+impl CrossSpectra {
+    /// Magnitude-squared coherence |Pxy|^2 / (Pxx Pyy) (0 where a power is 0).
+    pub fn coherence(&self) -> Vec<f64> {
+        self.pxy
+            .iter()
+            .zip(self.pxx.iter().zip(&self.pyy))
+            .map(|(pxy, (pxx, pyy))| {
+                let d = pxx * pyy;
+                if d > 0.0 { pxy.norm_sqr() / d } else { 0.0 }
+            })
+            .collect()
+    }
+}
+
+/// A Welch estimator: plans, window and scratch made once.
+pub struct Welch {
+    s: WelchSettings,
+    window: Vec<f64>,
+    scale: f64,
+    r2c: Arc<dyn realfft::RealToComplex<f64>>,
+    c2c: Arc<dyn rustfft::Fft<f64>>,
+}
+
+impl std::fmt::Debug for Welch {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Welch")
+            .field("settings", &self.s)
+            .finish_non_exhaustive()
+    }
+}
+
+/// Per-thread work space.
+struct Scratch {
+    seg: Vec<f64>,
+    spec_x: Vec<C64>,
+    spec_y: Vec<C64>,
+    cbuf: Vec<C64>,
+    fft_scratch: Vec<C64>,
+}
+
+impl Welch {
+    pub fn new(settings: WelchSettings) -> Result<Self> {
+        settings.validate()?;
+        let window = settings.window.make(settings.nperseg, settings.symmetric_window);
+        let scale = match settings.scaling {
+            Scaling::Density => 1.0 / (settings.fs_hz * window.iter().map(|w| w * w).sum::<f64>()),
+            Scaling::Spectrum => 1.0 / window.iter().sum::<f64>().powi(2),
+        };
+        let nfft = settings.nfft();
+        let r2c = RealFftPlanner::<f64>::new().plan_fft_forward(nfft);
+        let c2c = FftPlanner::<f64>::new().plan_fft_forward(nfft);
+        Ok(Self {
+            s: settings,
+            window,
+            scale,
+            r2c,
+            c2c,
+        })
+    }
+
+    pub fn settings(&self) -> &WelchSettings {
+        &self.s
+    }
+
+    pub fn window(&self) -> &[f64] {
+        &self.window
+    }
+
+    /// Bins of the result: nfft/2 + 1 one-sided, nfft two-sided.
+    pub fn bins(&self) -> usize {
+        if self.s.onesided {
+            self.s.nfft() / 2 + 1
+        } else {
+            self.s.nfft()
+        }
+    }
+
+    /// Frequencies of the bins (numpy's rfftfreq / fftfreq order).
+    pub fn frequencies(&self) -> Vec<f64> {
+        let nfft = self.s.nfft();
+        let df = self.s.fs_hz / nfft as f64;
+        (0..self.bins())
+            .map(|k| {
+                if self.s.onesided || k < nfft.div_ceil(2) {
+                    k as f64 * df
+                } else {
+                    (k as f64 - nfft as f64) * df
+                }
+            })
+            .collect()
+    }
+
+    fn scratch(&self) -> Scratch {
+        let nfft = self.s.nfft();
+        let len = self.r2c.get_scratch_len().max(self.c2c.get_inplace_scratch_len());
+        Scratch {
+            seg: vec![0.0; nfft],
+            spec_x: vec![C64::new(0.0, 0.0); self.bins()],
+            spec_y: vec![C64::new(0.0, 0.0); self.bins()],
+            cbuf: vec![C64::new(0.0, 0.0); nfft],
+            fft_scratch: vec![C64::new(0.0, 0.0); len],
+        }
+    }
+
+    /// Detrended, windowed, zero-padded segment -> spectrum in `out`.
+    fn transform(&self, data: &[f64], sc: &mut Scratch, which_y: bool) {
+        let n = self.s.nperseg;
+        let seg = &mut sc.seg;
+        match self.s.detrend {
+            Detrend::None => seg[..n].copy_from_slice(data),
+            Detrend::Constant => {
+                let mean = data.iter().sum::<f64>() / n as f64;
+                for (o, x) in seg[..n].iter_mut().zip(data) {
+                    *o = x - mean;
+                }
+            }
+            Detrend::Linear => {
+                let mean = data.iter().sum::<f64>() / n as f64;
+                let tm = (n - 1) as f64 / 2.0;
+                let (mut sxy, mut sxx) = (0.0, 0.0);
+                for (i, x) in data.iter().enumerate() {
+                    let d = i as f64 - tm;
+                    sxy += d * (x - mean);
+                    sxx += d * d;
+                }
+                let slope = sxy / sxx;
+                for (i, (o, x)) in seg[..n].iter_mut().zip(data).enumerate() {
+                    *o = x - mean - slope * (i as f64 - tm);
+                }
+            }
+        }
+        for (o, w) in seg[..n].iter_mut().zip(&self.window) {
+            *o *= w;
+        }
+        for o in &mut seg[n..] {
+            *o = 0.0;
+        }
+        let out = if which_y { &mut sc.spec_y } else { &mut sc.spec_x };
+        if self.s.onesided {
+            // realfft returns an error only for buffers of the wrong length, which Scratch rules out.
+            let _ = self.r2c.process_with_scratch(seg, out, &mut sc.fft_scratch);
+        } else {
+            for (c, &r) in sc.cbuf.iter_mut().zip(seg.iter()) {
+                *c = C64::new(r, 0.0);
+            }
+            self.c2c.process_with_scratch(&mut sc.cbuf, &mut sc.fft_scratch);
+            out.copy_from_slice(&sc.cbuf);
+        }
+    }
+
+    /// Auto and cross spectra of `x` and `y` (equal lengths).
+    pub fn cross(&self, x: &[f64], y: &[f64]) -> Result<CrossSpectra> {
+        if x.len() != y.len() {
+            return Err(AnalysisError::LengthMismatch {
+                x: x.len(),
+                y: y.len(),
+            });
+        }
+        check_finite(x, "x")?;
+        check_finite(y, "y")?;
+        let k = self.s.segments(x.len());
+        if k == 0 {
+            return Err(AnalysisError::TooFewSamples {
+                got: x.len(),
+                nperseg: self.s.nperseg,
+            });
+        }
+        let step = self.s.nperseg - self.s.noverlap();
+        let bins = self.bins();
+        let (pxx, pyy, pxy) = match self.s.average {
+            Average::Mean => {
+                // Fixed blocks of segments, summed in order: the same result on any core count.
+                const BLOCK: usize = 32;
+                let blocks: Vec<(Vec<f64>, Vec<f64>, Vec<C64>)> = (0..k.div_ceil(BLOCK))
+                    .into_par_iter()
+                    .map(|b| {
+                        let mut sc = self.scratch();
+                        let mut acc = (vec![0.0; bins], vec![0.0; bins], vec![C64::new(0.0, 0.0); bins]);
+                        for i in b * BLOCK..((b + 1) * BLOCK).min(k) {
+                            let r = i * step..i * step + self.s.nperseg;
+                            self.transform(&x[r.clone()], &mut sc, false);
+                            self.transform(&y[r], &mut sc, true);
+                            for j in 0..bins {
+                                let (a, c) = (sc.spec_x[j], sc.spec_y[j]);
+                                acc.0[j] += a.norm_sqr();
+                                acc.1[j] += c.norm_sqr();
+                                acc.2[j] += a.conj() * c;
+                            }
+                        }
+                        acc
+                    })
+                    .collect();
+                let mut total = (vec![0.0; bins], vec![0.0; bins], vec![C64::new(0.0, 0.0); bins]);
+                for (a, b, c) in blocks {
+                    for j in 0..bins {
+                        total.0[j] += a[j];
+                        total.1[j] += b[j];
+                        total.2[j] += c[j];
+                    }
+                }
+                let kf = k as f64;
+                (
+                    total.0.iter().map(|v| v / kf).collect::<Vec<_>>(),
+                    total.1.iter().map(|v| v / kf).collect::<Vec<_>>(),
+                    total.2.iter().map(|v| v / kf).collect::<Vec<_>>(),
+                )
+            }
+            Average::Median => {
+                let per_seg: Vec<(Vec<f64>, Vec<f64>, Vec<C64>)> = (0..k)
+                    .into_par_iter()
+                    .map(|i| {
+                        let mut sc = self.scratch();
+                        let r = i * step..i * step + self.s.nperseg;
+                        self.transform(&x[r.clone()], &mut sc, false);
+                        self.transform(&y[r], &mut sc, true);
+                        (
+                            sc.spec_x.iter().map(|a| a.norm_sqr()).collect(),
+                            sc.spec_y.iter().map(|a| a.norm_sqr()).collect(),
+                            sc.spec_x
+                                .iter()
+                                .zip(&sc.spec_y)
+                                .map(|(a, c)| a.conj() * c)
+                                .collect(),
+                        )
+                    })
+                    .collect();
+                let bias = median_bias(k);
+                let mut pxx = vec![0.0; bins];
+                let mut pyy = vec![0.0; bins];
+                let mut pxy = vec![C64::new(0.0, 0.0); bins];
+                let mut col = vec![0.0; k];
+                for j in 0..bins {
+                    col.iter_mut().zip(&per_seg).for_each(|(c, s)| *c = s.0[j]);
+                    pxx[j] = median(&mut col) / bias;
+                    col.iter_mut().zip(&per_seg).for_each(|(c, s)| *c = s.1[j]);
+                    pyy[j] = median(&mut col) / bias;
+                    col.iter_mut().zip(&per_seg).for_each(|(c, s)| *c = s.2[j].re);
+                    let re = median(&mut col);
+                    col.iter_mut().zip(&per_seg).for_each(|(c, s)| *c = s.2[j].im);
+                    let im = median(&mut col);
+                    pxy[j] = C64::new(re, im) / bias;
+                }
+                (pxx, pyy, pxy)
+            }
+        };
+        Ok(self.finish(pxx, pyy, pxy, k))
+    }
+
+    /// Scaling and one-sided doubling, as SciPy applies them (scale before averaging is the same
+    /// linear operation, applied after here).
+    fn finish(&self, mut pxx: Vec<f64>, mut pyy: Vec<f64>, mut pxy: Vec<C64>, k: usize) -> CrossSpectra {
+        let nfft = self.s.nfft();
+        for j in 0..pxx.len() {
+            let doubled = self.s.onesided && j > 0 && (nfft % 2 == 1 || j < pxx.len() - 1);
+            let f = if doubled { 2.0 * self.scale } else { self.scale };
+            pxx[j] *= f;
+            pyy[j] *= f;
+            pxy[j] *= f;
+        }
+        CrossSpectra {
+            f_hz: self.frequencies(),
+            pxx,
+            pyy,
+            pxy,
+            segments: k,
+            settings: self.s,
+        }
+    }
+
+    /// PSD of one signal (SciPy's `welch`).
+    pub fn psd(&self, x: &[f64]) -> Result<(Vec<f64>, Vec<f64>, usize)> {
+        let c = self.cross(x, x)?;
+        Ok((c.f_hz, c.pxx, c.segments))
+    }
+}
+
+/// Streaming Welch (mean averaging): feed samples as they arrive; memory is one segment per
+/// signal plus the accumulators, whatever the length of the recording.
+pub struct WelchStream {
+    welch: Welch,
+    sc: Scratch,
+    buf_x: std::collections::VecDeque<f64>,
+    buf_y: std::collections::VecDeque<f64>,
+    seg_x: Vec<f64>,
+    seg_y: Vec<f64>,
+    acc: (Vec<f64>, Vec<f64>, Vec<C64>),
+    segments: usize,
+}
+
+impl WelchStream {
+    pub fn new(settings: WelchSettings) -> Result<Self> {
+        if settings.average != Average::Mean {
+            return Err(AnalysisError::BadSetting {
+                name: "average",
+                reason: "streaming needs mean averaging (the median needs every segment)".into(),
+            });
+        }
+        let welch = Welch::new(settings)?;
+        let bins = welch.bins();
+        let sc = welch.scratch();
+        let n = settings.nperseg;
+        Ok(Self {
+            welch,
+            sc,
+            buf_x: std::collections::VecDeque::with_capacity(n),
+            buf_y: std::collections::VecDeque::with_capacity(n),
+            seg_x: vec![0.0; n],
+            seg_y: vec![0.0; n],
+            acc: (vec![0.0; bins], vec![0.0; bins], vec![C64::new(0.0, 0.0); bins]),
+            segments: 0,
+        })
+    }
+
+    /// Feeds paired samples (non-finite samples are an error, and are not taken).
+    pub fn push(&mut self, x: &[f64], y: &[f64]) -> Result<()> {
+        if x.len() != y.len() {
+            return Err(AnalysisError::LengthMismatch {
+                x: x.len(),
+                y: y.len(),
+            });
+        }
+        check_finite(x, "x")?;
+        check_finite(y, "y")?;
+        let n = self.welch.s.nperseg;
+        let step = n - self.welch.s.noverlap();
+        for (&a, &b) in x.iter().zip(y) {
+            self.buf_x.push_back(a);
+            self.buf_y.push_back(b);
+            if self.buf_x.len() == n {
+                for (o, v) in self.seg_x.iter_mut().zip(&self.buf_x) {
+                    *o = *v;
+                }
+                for (o, v) in self.seg_y.iter_mut().zip(&self.buf_y) {
+                    *o = *v;
+                }
+                let seg_x = std::mem::take(&mut self.seg_x);
+                let seg_y = std::mem::take(&mut self.seg_y);
+                self.welch.transform(&seg_x, &mut self.sc, false);
+                self.welch.transform(&seg_y, &mut self.sc, true);
+                self.seg_x = seg_x;
+                self.seg_y = seg_y;
+                for j in 0..self.acc.0.len() {
+                    let (p, q) = (self.sc.spec_x[j], self.sc.spec_y[j]);
+                    self.acc.0[j] += p.norm_sqr();
+                    self.acc.1[j] += q.norm_sqr();
+                    self.acc.2[j] += p.conj() * q;
+                }
+                self.segments += 1;
+                self.buf_x.drain(..step);
+                self.buf_y.drain(..step);
+            }
+        }
+        Ok(())
+    }
+
+    pub fn segments(&self) -> usize {
+        self.segments
+    }
+
+    /// The estimate so far (an error before the first full segment).
+    pub fn estimate(&self) -> Result<CrossSpectra> {
+        if self.segments == 0 {
+            return Err(AnalysisError::TooFewSamples {
+                got: self.buf_x.len(),
+                nperseg: self.welch.s.nperseg,
+            });
+        }
+        let k = self.segments as f64;
+        Ok(self.welch.finish(
+            self.acc.0.iter().map(|v| v / k).collect(),
+            self.acc.1.iter().map(|v| v / k).collect(),
+            self.acc.2.iter().map(|v| v / k).collect(),
+            self.segments,
+        ))
+    }
+}
+
+/// SciPy's `_median_bias`: the median of chi-square(2)/2 samples is biased low by this factor.
+pub fn median_bias(n: usize) -> f64 {
+    let m = (n.saturating_sub(1)) / 2;
+    1.0 + (1..=m)
+        .map(|i| {
+            let ii2 = 2.0 * i as f64;
+            1.0 / (ii2 + 1.0) - 1.0 / ii2
+        })
+        .sum::<f64>()
+}
+
+/// numpy's median (mean of the two middle values for even n).
+fn median(v: &mut [f64]) -> f64 {
+    v.sort_by(f64::total_cmp);
+    let n = v.len();
+    if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        0.5 * (v[n / 2 - 1] + v[n / 2])
+    }
+}
+
+fn check_finite(x: &[f64], channel: &'static str) -> Result<()> {
+    match x.iter().position(|v| !v.is_finite()) {
+        Some(index) => Err(AnalysisError::NonFinite {
+            channel,
+            index,
+            value: x[index],
+        }),
+        None => Ok(()),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn noise(n: usize, seed: u64) -> Vec<f64> {
+        // xorshift uniform in [-0.5, 0.5): variance 1/12
+        let mut s = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1;
+        (0..n)
+            .map(|_| {
+                s ^= s << 13;
+                s ^= s >> 7;
+                s ^= s << 17;
+                (s >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+            })
+            .collect()
+    }
+
+    #[test]
+    fn white_noise_psd_level_is_variance_over_half_fs() {
+        let fs = 1000.0;
+        let x = noise(2_000_000, 3);
+        let w = Welch::new(WelchSettings::new(fs, 1024)).unwrap();
+        let (f, p, k) = w.psd(&x).unwrap();
+        assert_eq!(f.len(), 513);
+        assert!(k > 3000);
+        let mean: f64 = p[1..512].iter().sum::<f64>() / 511.0;
+        let want = (1.0 / 12.0) / (fs / 2.0);
+        assert!((mean / want - 1.0).abs() < 0.01, "{mean} vs {want}");
+    }
+
+    #[test]
+    fn streaming_equals_batch() {
+        let x = noise(50_000, 1);
+        let y: Vec<f64> = x.iter().zip(noise(50_000, 2)).map(|(a, b)| 0.5 * a + b).collect();
+        let s = WelchSettings {
+            nperseg: 500,
+            noverlap: Some(123),
+            ..WelchSettings::new(100.0, 500)
+        };
+        let batch = Welch::new(s).unwrap().cross(&x, &y).unwrap();
+        let mut st = WelchStream::new(s).unwrap();
+        for (a, b) in x.chunks(777).zip(y.chunks(777)) {
+            st.push(a, b).unwrap();
+        }
+        let stream = st.estimate().unwrap();
+        assert_eq!(stream.segments, batch.segments);
+        for (a, b) in stream.pxy.iter().zip(&batch.pxy) {
+            assert!((a - b).norm() <= 1e-12 * b.norm().max(1e-300), "{a} {b}");
+        }
+    }
+
+    #[test]
+    fn bad_settings_are_named() {
+        let s = WelchSettings::new(100.0, 256);
+        assert!(matches!(
+            Welch::new(WelchSettings {
+                noverlap: Some(256),
+                ..s
+            }),
+            Err(AnalysisError::BadOverlap { .. })
+        ));
+        assert!(matches!(
+            Welch::new(WelchSettings { nfft: Some(100), ..s }),
+            Err(AnalysisError::BadNfft { .. })
+        ));
+        let w = Welch::new(s).unwrap();
+        assert!(matches!(
+            w.psd(&[0.0; 100]),
+            Err(AnalysisError::TooFewSamples {
+                got: 100,
+                nperseg: 256
+            })
+        ));
+        assert!(matches!(
+            w.cross(&[0.0; 300], &[0.0; 301]),
+            Err(AnalysisError::LengthMismatch { .. })
+        ));
+        let mut bad = vec![0.0; 300];
+        bad[7] = f64::NAN;
+        assert!(w.psd(&bad).unwrap_err().to_string().contains("sample 7"));
+    }
+
+    #[test]
+    fn median_bias_matches_scipy() {
+        // scipy.signal._spectral_py._median_bias(n) for n = 1, 2, 3, 10
+        assert_eq!(median_bias(1), 1.0);
+        assert_eq!(median_bias(2), 1.0);
+        assert!((median_bias(3) - (1.0 + 1.0 / 3.0 - 0.5)).abs() < 1e-15);
+        assert!(
+            (median_bias(10) - 0.7456349206349207).abs() < 1e-15,
+            "{}",
+            median_bias(10)
+        );
+    }
+}
