@@ -251,12 +251,18 @@ impl Welch {
     fn transform(&self, data: &[f64], sc: &mut Scratch, which_y: bool) {
         let n = self.s.nperseg;
         let seg = &mut sc.seg;
+        let w = &self.window;
+        // Detrend and window in one pass over the segment.
         match self.s.detrend {
-            Detrend::None => seg[..n].copy_from_slice(data),
+            Detrend::None => {
+                for ((o, x), w) in seg[..n].iter_mut().zip(data).zip(w) {
+                    *o = x * w;
+                }
+            }
             Detrend::Constant => {
                 let mean = data.iter().sum::<f64>() / n as f64;
-                for (o, x) in seg[..n].iter_mut().zip(data) {
-                    *o = x - mean;
+                for ((o, x), w) in seg[..n].iter_mut().zip(data).zip(w) {
+                    *o = (x - mean) * w;
                 }
             }
             Detrend::Linear => {
@@ -269,13 +275,10 @@ impl Welch {
                     sxx += d * d;
                 }
                 let slope = sxy / sxx;
-                for (i, (o, x)) in seg[..n].iter_mut().zip(data).enumerate() {
-                    *o = x - mean - slope * (i as f64 - tm);
+                for (i, ((o, x), w)) in seg[..n].iter_mut().zip(data).zip(w).enumerate() {
+                    *o = (x - mean - slope * (i as f64 - tm)) * w;
                 }
             }
-        }
-        for (o, w) in seg[..n].iter_mut().zip(&self.window) {
-            *o *= w;
         }
         for o in &mut seg[n..] {
             *o = 0.0;
