@@ -20,6 +20,7 @@
 
 mod error;
 pub mod frf;
+pub mod metrics;
 pub mod sampling;
 pub mod spectral;
 pub mod window;

@@ -1,0 +1,246 @@
+//! The `analyze` binary as a user runs it, on reference recordings with known answers.
+
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)] // tests fail by panicking
+
+use std::path::Path;
+use std::process::{Command, Output};
+
+use datasets::synth::{SynthSpec, write_synth};
+use datasets::{ChannelLayout, Field, Frame, WriterOptions};
+
+fn analyze(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_analyze"))
+        .args(args)
+        .output()
+        .expect("analyze runs")
+}
+
+fn p(path: &Path) -> &str {
+    path.to_str().unwrap()
+}
+
+#[track_caller]
+fn assert_fails(out: &Output, needle: &str) {
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "stderr: {stderr}");
+    assert_eq!(stderr.trim_end().lines().count(), 1, "one line: {stderr:?}");
+    assert!(stderr.contains(needle), "{needle:?} in {stderr:?}");
+}
+
+fn json(out: &Output) -> serde_json::Value {
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    serde_json::from_slice(&out.stdout).unwrap()
+}
+
+fn floats(v: &serde_json::Value) -> Vec<f64> {
+    v.as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_f64().unwrap())
+        .collect()
+}
+
+#[test]
+fn spectra_and_frf_recover_the_synthetic_system() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = dir.path().join("synth.mcap");
+    let spec = SynthSpec {
+        seconds: 300.0,
+        seed: 4,
+        ..SynthSpec::default()
+    };
+    write_synth(&run, &spec, false).unwrap();
+    // White base angle, std 0.01 rad at 1 kHz: density 1e-4 / 500 rad^2/Hz.
+    let v = json(&analyze(&[
+        "spectra",
+        p(&run),
+        "--fields",
+        "base_angle_rad",
+        "--json",
+    ]));
+    let psd = floats(&v["base_angle_rad"]["psd"]);
+    let mean = psd[1..psd.len() - 1].iter().sum::<f64>() / (psd.len() - 2) as f64;
+    assert!((mean / 2e-7 - 1.0).abs() < 0.02, "{mean}");
+    // H1 equals the digital biquad that made the data; coherence 1 away from the resonance.
+    let v = json(&analyze(&["frf", p(&run), "--nperseg", "16384", "--json"]));
+    let f = floats(&v["f_hz"]);
+    let (h1, coh) = (floats(&v["h1_abs"]), floats(&v["coherence"]));
+    let q = spec.biquad();
+    let mut checked = 0;
+    for j in 0..f.len() {
+        // Away from the resonance: its memory (1/(zeta w0) = 1.7 s against 16 s segments) biases
+        // H1 by about a percent within a few Hz of f0 = 1.9 Hz.
+        if f[j] < 5.0 || f[j] > 100.0 {
+            continue;
+        }
+        let (re, im) = q.response(f[j], spec.fs_hz);
+        let want = (re * re + im * im).sqrt();
+        assert!(
+            (h1[j] / want - 1.0).abs() < 0.01,
+            "f {}: |H1| {} vs {want}",
+            f[j],
+            h1[j]
+        );
+        assert!(coh[j] > 0.99, "f {}: coherence {}", f[j], coh[j]);
+        checked += 1;
+    }
+    assert!(checked > 1000, "{checked}");
+    let text = String::from_utf8(analyze(&["frf", p(&run), "--band", "5-9"]).stdout).unwrap();
+    assert!(
+        text.contains("band 5-9 Hz") && text.contains("model |T|"),
+        "{text}"
+    );
+}
+
+#[test]
+fn metrics_pass_and_fail_against_tolerances() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = dir.path().join("run.mcap");
+    write_synth(
+        &run,
+        &SynthSpec {
+            seconds: 60.0,
+            frame_noise_std_rad: 1e-4,
+            ..SynthSpec::default()
+        },
+        false,
+    )
+    .unwrap();
+    // The "simulation" here is the measurement itself renamed: fit 100 %, FRF error 0.
+    let sim = dir.path().join("sim.mcap");
+    let rec = datasets::Recording::open(&run).unwrap();
+    let cols = rec
+        .read_columns("/rig/samples", datasets::TimeRange::ALL)
+        .unwrap();
+    let layout = ChannelLayout::new(
+        "/sim/tandem",
+        "gyrorig/msg/SimTandem",
+        vec![Field::new("frame_angle_rad", "rad", "")],
+    )
+    .unwrap();
+    let mut w = WriterOptions::new().create(&sim).unwrap();
+    let ch = w.add_channel(&layout).unwrap();
+    for i in 0..cols.len() {
+        let v = [cols.field("frame_angle_rad").unwrap()[i]];
+        w.write_frame(
+            ch,
+            &Frame {
+                seq: cols.seq[i],
+                device_time_s: cols.device_time_s[i],
+                log_time_ns: cols.log_time_ns[i],
+                publish_time_ns: cols.publish_time_ns[i],
+                values: &v,
+            },
+        )
+        .unwrap();
+    }
+    w.finish().unwrap();
+    let good = dir.path().join("good.toml");
+    std::fs::write(
+        &good,
+        "[tolerances]\nmin_fit_percent = 99.0\nmax_frf_error = 1e-6\nmax_band_transmissibility = 0.5\n",
+    )
+    .unwrap();
+    let v = json(&analyze(&[
+        "metrics",
+        p(&run),
+        "--sim",
+        p(&sim),
+        "--tolerances",
+        p(&good),
+        "--json",
+    ]));
+    assert_eq!(v["pass"], true);
+    assert!((v["fit_percent"].as_f64().unwrap() - 100.0).abs() < 1e-9);
+    let strict = dir.path().join("strict.toml");
+    std::fs::write(
+        &strict,
+        "[tolerances]\nband_hz = \"5-9\"\nmax_band_transmissibility = 0.01\n",
+    )
+    .unwrap();
+    let out = analyze(&["metrics", p(&run), "--sim", p(&sim), "--tolerances", p(&strict)]);
+    assert_eq!(out.status.code(), Some(4), "a failed tolerance");
+    assert!(String::from_utf8_lossy(&out.stdout).contains("FAIL max |H1| in band"));
+}
+
+#[test]
+fn bad_inputs_are_one_line_errors() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = dir.path().join("run.mcap");
+    write_synth(
+        &run,
+        &SynthSpec {
+            seconds: 2.0,
+            ..SynthSpec::default()
+        },
+        false,
+    )
+    .unwrap();
+    assert_fails(
+        &analyze(&["spectra", p(&run), "--window", "kaiser"]),
+        "unknown window \"kaiser\"",
+    );
+    assert_fails(
+        &analyze(&["spectra", p(&run), "--nperseg", "256", "--noverlap", "256"]),
+        "noverlap = 256 must be less than nperseg = 256",
+    );
+    assert_fails(
+        &analyze(&["spectra", p(&run), "--nperseg", "4096"]),
+        "2000 samples are fewer than nperseg = 4096",
+    );
+    assert_fails(
+        &analyze(&["frf", p(&run), "--input", "nope_rad"]),
+        "no field \"nope_rad\"",
+    );
+    assert_fails(&analyze(&["frf", p(&run), "--band", "9-5"]), "band");
+    assert_fails(
+        &analyze(&["spectra", p(&run), "--topic", "/rig/other"]),
+        "no channel \"/rig/other\"",
+    );
+    // Zeros, and a gap in the device counter.
+    let odd = dir.path().join("odd.mcap");
+    let layout = ChannelLayout::new(
+        "/rig/samples",
+        "gyrorig/msg/RigSamples",
+        vec![
+            Field::new("base_angle_rad", "rad", ""),
+            Field::new("frame_angle_rad", "rad", ""),
+        ],
+    )
+    .unwrap();
+    let mut w = WriterOptions::new().create(&odd).unwrap();
+    let ch = w.add_channel(&layout).unwrap();
+    for s in (0..3000u64).chain(3100..6000) {
+        let t = s as f64 * 1e-3;
+        let ns = 1_000_000_000 + s * 1_000_000;
+        w.write_frame(
+            ch,
+            &Frame {
+                seq: s,
+                device_time_s: t,
+                log_time_ns: ns,
+                publish_time_ns: ns,
+                values: &[0.0, (7.0 * t).sin()],
+            },
+        )
+        .unwrap();
+    }
+    w.finish().unwrap();
+    assert_fails(
+        &analyze(&["frf", p(&odd)]),
+        "sampling is not uniform: 1 gap(s) in the device counter, 100 samples missing",
+    );
+    assert_fails(
+        &analyze(&["frf", p(&odd), "--resample"]),
+        "base_angle_rad is all zero",
+    );
+    let v = json(&analyze(&[
+        "spectra",
+        p(&odd),
+        "--fields",
+        "frame_angle_rad",
+        "--resample",
+        "--json",
+    ]));
+    assert!(v["frame_angle_rad"]["segments"].as_u64().unwrap() > 0);
+}
