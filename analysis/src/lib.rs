@@ -21,6 +21,7 @@
 mod error;
 pub mod frf;
 pub mod metrics;
+pub mod report;
 pub mod sampling;
 pub mod spectral;
 pub mod window;

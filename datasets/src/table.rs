@@ -109,3 +109,20 @@ pub fn read_parquet(path: &Path) -> Result<DataFrame> {
     let file = File::open(path).at(path)?;
     ParquetReader::new(file).finish().map_err(table_err(path))
 }
+
+/// Writes named f64 columns (equal lengths) as a table: for tools that compute results and want
+/// them as Parquet/CSV without knowing polars.
+pub fn write_columns(
+    columns: &[(&str, &[f64])],
+    path: &Path,
+    format: TableFormat,
+    overwrite: bool,
+) -> Result<()> {
+    let height = columns.first().map_or(0, |c| c.1.len());
+    let cols: Vec<Column> = columns
+        .iter()
+        .map(|(name, v)| Column::new((*name).into(), *v))
+        .collect();
+    let mut df = DataFrame::new(height, cols).map_err(table_err(path))?;
+    write_table(&mut df, path, format, overwrite)
+}

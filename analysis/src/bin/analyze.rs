@@ -97,6 +97,32 @@ enum Command {
         #[command(flatten)]
         spectral: SpectralArgs,
     },
+    /// The validation report: HTML (inline SVG plots) and Markdown, with Parquet/CSV tables.
+    Report {
+        file: PathBuf,
+        #[arg(long)]
+        sim: Option<PathBuf>,
+        #[arg(long)]
+        tolerances: Option<PathBuf>,
+        /// Tandem parameter file for the analytic FRF (default: the simulation's, else MODEL.md's).
+        #[arg(long)]
+        params: Option<PathBuf>,
+        /// Output directory (created if missing).
+        #[arg(long)]
+        out: PathBuf,
+        #[arg(long)]
+        force: bool,
+        #[arg(long, default_value = "/rig/samples")]
+        topic: String,
+        #[arg(long, default_value = "/sim/tandem")]
+        sim_topic: String,
+        #[arg(long, default_value = "base_angle_rad")]
+        input: String,
+        #[arg(long, default_value = "frame_angle_rad")]
+        output: String,
+        #[command(flatten)]
+        spectral: SpectralArgs,
+    },
     /// Measured against simulated: fit %, RMS attenuation, FRF error weighted by coherence, band
     /// transmissibility, and pass/fail against a tolerance file.
     Metrics {
@@ -122,6 +148,94 @@ enum Command {
 enum Outcome {
     Done,
     ChecksFailed,
+}
+
+/// Measured against simulated.
+struct Comparison {
+    fit: f64,
+    att_m: f64,
+    att_s: f64,
+    frf_err: f64,
+    used: usize,
+    min_coh: f64,
+    band: Band,
+    bmean: f64,
+    bmax: f64,
+    smean: f64,
+    smax: f64,
+    checks: Vec<Check>,
+    simf: Frf,
+}
+
+#[allow(clippy::too_many_arguments)]
+fn compare(
+    file: &Path,
+    m: &Signals,
+    sim: &Path,
+    s: &Signals,
+    input: &str,
+    output: &str,
+    welch: &Welch,
+    meas: &Frf,
+    tol: &Tolerances,
+) -> anyhow::Result<Comparison> {
+    let band = tol.band()?;
+    let (x, y) = (field(m, input, file)?, field(m, output, file)?);
+    let ys = field(s, output, sim)?;
+    if m.cols.seq != s.cols.seq {
+        bail!(
+            "{} and {}: the simulated frames are not the measured ones (device counters differ); replay this recording",
+            file.display(),
+            sim.display()
+        );
+    }
+    let simf = Frf::from_cross(&welch.cross(x, ys)?, welch.window());
+    let min_coh = tol.min_coherence.unwrap_or(0.5);
+    let fit = metrics::nrmse_fit_percent(y, ys)?;
+    let att_m = metrics::rms_attenuation(x, y)?;
+    let att_s = metrics::rms_attenuation(x, ys)?;
+    let (frf_err, used) =
+        metrics::weighted_frf_error(&meas.f_hz, &meas.h1, &simf.h1, &meas.coherence, band, min_coh)?;
+    let (bmean, bmax, _) = metrics::band_transmissibility(&meas.f_hz, &meas.h1, band)?;
+    let (smean, smax, _) = metrics::band_transmissibility(&simf.f_hz, &simf.h1, band)?;
+    let mut checks = Vec::new();
+    if let Some(l) = tol.max_band_transmissibility {
+        checks.push(Check::at_most("max |H1| in band", bmax, l));
+    }
+    if let Some(l) = tol.max_mean_band_transmissibility {
+        checks.push(Check::at_most("mean |H1| in band", bmean, l));
+    }
+    if let Some(l) = tol.min_fit_percent {
+        checks.push(Check::at_least("fit [%]", fit, l));
+    }
+    if let Some(l) = tol.max_frf_error {
+        checks.push(Check::at_most("coherence-weighted FRF error", frf_err, l));
+    }
+    Ok(Comparison {
+        fit,
+        att_m,
+        att_s,
+        frf_err,
+        used,
+        min_coh,
+        band,
+        bmean,
+        bmax,
+        smean,
+        smax,
+        checks,
+        simf,
+    })
+}
+
+fn read_tolerances(path: Option<&Path>) -> anyhow::Result<Tolerances> {
+    match path {
+        Some(p) => Ok(Tolerances::parse(
+            &std::fs::read_to_string(p).with_context(|| p.display().to_string())?,
+        )
+        .with_context(|| p.display().to_string())?),
+        None => Ok(Tolerances::default()),
+    }
 }
 
 fn main() -> ExitCode {
@@ -425,86 +539,28 @@ fn run(cli: Cli) -> anyhow::Result<Outcome> {
             output,
             spectral,
         } => {
-            let tol = match &tolerances {
-                Some(p) => {
-                    Tolerances::parse(&std::fs::read_to_string(p).with_context(|| p.display().to_string())?)
-                        .with_context(|| p.display().to_string())?
-                }
-                None => Tolerances::default(),
-            };
-            let band = tol.band()?;
+            let tol = read_tolerances(tolerances.as_deref())?;
             let m = load(&file, &topic, spectral.resample)?;
             let s = load(&sim, &sim_topic, spectral.resample)?;
             let (x, y) = (field(&m, &input, &file)?, field(&m, &output, &file)?);
-            let ys = field(&s, &output, &sim)?;
-            if m.cols.seq != s.cols.seq {
-                bail!(
-                    "{} and {}: the simulated frames are not the measured ones (device counters differ); replay this recording",
-                    file.display(),
-                    sim.display()
-                );
-            }
             not_all_zero(x, &input)?;
             let ws = settings(&spectral, m.fs_hz, m.cols.len())?;
             let welch = Welch::new(ws)?;
             let meas = Frf::from_cross(&welch.cross(x, y)?, welch.window());
-            let simf = Frf::from_cross(&welch.cross(x, ys)?, welch.window());
-            let min_coh = tol.min_coherence.unwrap_or(0.5);
-            let fit = metrics::nrmse_fit_percent(y, ys)?;
-            let att_m = metrics::rms_attenuation(x, y)?;
-            let att_s = metrics::rms_attenuation(x, ys)?;
-            let (frf_err, used) =
-                metrics::weighted_frf_error(&meas.f_hz, &meas.h1, &simf.h1, &meas.coherence, band, min_coh)?;
-            let (bmean, bmax, _) = metrics::band_transmissibility(&meas.f_hz, &meas.h1, band)?;
-            let (smean, smax, _) = metrics::band_transmissibility(&simf.f_hz, &simf.h1, band)?;
-            let mut checks = Vec::new();
-            if let Some(l) = tol.max_band_transmissibility {
-                checks.push(Check::at_most("max |H1| in band", bmax, l));
-            }
-            if let Some(l) = tol.max_mean_band_transmissibility {
-                checks.push(Check::at_most("mean |H1| in band", bmean, l));
-            }
-            if let Some(l) = tol.min_fit_percent {
-                checks.push(Check::at_least("fit [%]", fit, l));
-            }
-            if let Some(l) = tol.max_frf_error {
-                checks.push(Check::at_most("coherence-weighted FRF error", frf_err, l));
-            }
-            let pass = checks.iter().all(|c| c.pass);
+            let c = compare(&file, &m, &sim, &s, &input, &output, &welch, &meas, &tol)?;
+            let pass = c.checks.iter().all(|c| c.pass);
             if spectral.json {
                 let v = serde_json::json!({
-                    "fit_percent": fit, "rms_attenuation_measured": att_m, "rms_attenuation_simulated": att_s,
-                    "frf_error": frf_err, "frf_error_bins": used, "min_coherence": min_coh, "band": band,
-                    "band_mean_h1_measured": bmean, "band_max_h1_measured": bmax,
-                    "band_mean_h1_simulated": smean, "band_max_h1_simulated": smax,
-                    "checks": checks, "pass": pass,
+                    "fit_percent": c.fit, "rms_attenuation_measured": c.att_m, "rms_attenuation_simulated": c.att_s,
+                    "frf_error": c.frf_err, "frf_error_bins": c.used, "min_coherence": c.min_coh, "band": c.band,
+                    "band_mean_h1_measured": c.bmean, "band_max_h1_measured": c.bmax,
+                    "band_mean_h1_simulated": c.smean, "band_max_h1_simulated": c.smax,
+                    "checks": c.checks, "pass": pass,
                 });
                 out(&format!("{v}\n"))?;
             } else {
                 let mut t = format!("{} against {}\n{}\n", file.display(), sim.display(), m.note);
-                t += &format!("fit (NRMSE, whole record, replay's initial condition)  {fit:.2} %\n");
-                t +=
-                    &format!("RMS attenuation {output}/{input}: measured {att_m:.5}, simulated {att_s:.5}\n");
-                t += &format!(
-                    "band {}-{} Hz: |H1| measured mean {bmean:.5} max {bmax:.5}; simulated mean {smean:.5} max {smax:.5}\n",
-                    band.lo_hz, band.hi_hz
-                );
-                t += &format!(
-                    "FRF error weighted by coherence ({used} bins with coherence >= {min_coh}): {frf_err:.4}\n"
-                );
-                for c in &checks {
-                    t += &format!(
-                        "{} {:<32} {:.5} {} {}\n",
-                        if c.pass { "PASS" } else { "FAIL" },
-                        c.name,
-                        c.value,
-                        c.relation,
-                        c.limit
-                    );
-                }
-                if checks.is_empty() {
-                    t += "no tolerances given (--tolerances FILE): nothing to pass or fail\n";
-                }
+                t += &metrics_text(&c, &input, &output);
                 out(&t)?;
             }
             Ok(if pass {
@@ -512,6 +568,33 @@ fn run(cli: Cli) -> anyhow::Result<Outcome> {
             } else {
                 Outcome::ChecksFailed
             })
+        }
+        Command::Report {
+            file,
+            sim,
+            tolerances,
+            params,
+            out: dir,
+            force,
+            topic,
+            sim_topic,
+            input,
+            output,
+            spectral,
+        } => {
+            let job = ReportJob {
+                file,
+                sim,
+                tolerances,
+                params,
+                dir,
+                force,
+                topic,
+                sim_topic,
+                input,
+                output,
+            };
+            report(&job, &spectral)
         }
     }
 }
@@ -525,4 +608,517 @@ fn tandem_params(path: Option<&Path>) -> anyhow::Result<replay::params::TandemPa
             Ok(f.tandem.unwrap_or_default())
         }
     }
+}
+
+fn metrics_text(c: &Comparison, input: &str, output: &str) -> String {
+    let mut t = format!(
+        "fit (NRMSE, whole record, replay's initial condition)  {:.2} %\n",
+        c.fit
+    );
+    t += &format!(
+        "RMS attenuation {output}/{input}: measured {:.5}, simulated {:.5}\n",
+        c.att_m, c.att_s
+    );
+    t += &format!(
+        "band {}-{} Hz: |H1| measured mean {:.5} max {:.5}; simulated mean {:.5} max {:.5}\n",
+        c.band.lo_hz, c.band.hi_hz, c.bmean, c.bmax, c.smean, c.smax
+    );
+    t += &format!(
+        "FRF error weighted by coherence ({} bins with coherence >= {}): {:.4}\n",
+        c.used, c.min_coh, c.frf_err
+    );
+    for ch in &c.checks {
+        t += &format!(
+            "{} {:<32} {:.5} {} {}\n",
+            if ch.pass { "PASS" } else { "FAIL" },
+            ch.name,
+            ch.value,
+            ch.relation,
+            ch.limit
+        );
+    }
+    if c.checks.is_empty() {
+        t += "no tolerances given (--tolerances FILE): nothing to pass or fail\n";
+    }
+    t
+}
+
+struct ReportJob {
+    file: PathBuf,
+    sim: Option<PathBuf>,
+    tolerances: Option<PathBuf>,
+    params: Option<PathBuf>,
+    dir: PathBuf,
+    force: bool,
+    topic: String,
+    sim_topic: String,
+    input: String,
+    output: String,
+}
+
+fn kv(k: &str, v: impl std::fmt::Display) -> (String, String) {
+    (k.to_owned(), v.to_string())
+}
+
+fn report(job: &ReportJob, spectral: &SpectralArgs) -> anyhow::Result<Outcome> {
+    use analysis::report::{Curve, Plot, ReportInput, Section, Verdict};
+    use datasets::table::{TableFormat, write_columns};
+    let html_path = job.dir.join("report.html");
+    if html_path.exists() && !job.force {
+        bail!(
+            "{}: already exists (use --force to overwrite)",
+            html_path.display()
+        );
+    }
+    let tol = read_tolerances(job.tolerances.as_deref())?;
+    let band = tol.band()?;
+    let m = load(&job.file, &job.topic, spectral.resample)?;
+    let (x, y) = (
+        field(&m, &job.input, &job.file)?,
+        field(&m, &job.output, &job.file)?,
+    );
+    not_all_zero(x, &job.input)?;
+    not_all_zero(y, &job.output)?;
+    let ws = settings(spectral, m.fs_hz, m.cols.len())?;
+    let welch = Welch::new(ws)?;
+    let cross = welch.cross(x, y)?;
+    let meas = Frf::from_cross(&cross, welch.window());
+    let (px_lo, px_hi) = psd_band(&cross.pxx, meas.edof, spectral.level)?;
+    let (py_lo, py_hi) = psd_band(&cross.pyy, meas.edof, spectral.level)?;
+    let (h_lo, h_hi, _) = frf_band(&meas.h1, &meas.coherence, meas.edof, spectral.level)?;
+    let rec = Recording::open(&job.file)?;
+    let info = datasets::RecordingInfo::of(&rec)?;
+
+    // The simulation, its provenance, and the parameters of the analytic FRF.
+    let mut sim_data = None;
+    let mut params_source = "MODEL.md defaults".to_owned();
+    let mut p = replay::params::TandemParams::default();
+    if let Some(sim) = &job.sim {
+        let s = load(sim, &job.sim_topic, spectral.resample)?;
+        let c = compare(
+            &job.file,
+            &m,
+            sim,
+            &s,
+            &job.input,
+            &job.output,
+            &welch,
+            &meas,
+            &tol,
+        )?;
+        let prov = Recording::open(sim)?.metadata::<datasets::Provenance>()?;
+        if let Some(pr) = &prov {
+            if let Ok(f) = replay::params::ParamFile::parse(&pr.parameters) {
+                if let Some(t) = f.tandem {
+                    p = t;
+                    params_source = format!("the simulation's ({})", sim.display());
+                }
+            }
+        }
+        sim_data = Some((s, c, prov));
+    }
+    if let Some(path) = &job.params {
+        p = tandem_params(Some(path))?;
+        params_source = path.display().to_string();
+    }
+    let analytic: Vec<C64> = meas
+        .f_hz
+        .iter()
+        .map(|f| {
+            let t = replay::linear::tandem_transmissibility(&p, *f);
+            C64::new(t.re, t.im)
+        })
+        .collect();
+
+    // Sections.
+    let mut sections = Vec::new();
+    let mut run = Section {
+        title: "Run".into(),
+        rows: vec![kv("file", job.file.display())],
+    };
+    if let Some(r) = &info.run {
+        run.rows.extend([
+            kv("run id", &r.run_id),
+            kv("start (UTC)", &r.start_time_utc),
+            kv("operator", &r.operator),
+            kv("note", &r.note),
+            kv("recorded with", format!("{} {}", r.tool, r.tool_version)),
+        ]);
+    }
+    if let Some(rig) = &info.rig {
+        run.rows.extend([
+            kv("rig profile", &rig.profile),
+            kv("source", &rig.source),
+            kv("nominal rate [Hz]", rig.sample_rate_hz),
+        ]);
+    }
+    sections.push(run);
+    let mut health = Section {
+        title: "Acquisition health".into(),
+        rows: vec![kv("sampling check", &m.note)],
+    };
+    match &info.health {
+        Some(h) => health.rows.extend([
+            kv("frames", h.frames),
+            kv(
+                "rate from the device counter [Hz]",
+                format!("{:.4}", h.fs_device_hz),
+            ),
+            kv(
+                "jitter rms / max [s]",
+                format!("{:.3e} / {:.3e}", h.jitter_rms_s, h.jitter_max_s),
+            ),
+            kv(
+                "gaps (frames missing)",
+                format!("{} ({})", h.gaps, h.frames_missing),
+            ),
+            kv("CRC failures", h.crc_failures),
+            kv("resyncs", h.resyncs),
+            kv("drops", h.drops),
+            kv("rebuilt by recover", h.recovered),
+        ]),
+        None => health.rows.push(kv("health record", "none in the recording")),
+    }
+    sections.push(health);
+    sections.push(Section {
+        title: "Analysis settings".into(),
+        rows: vec![
+            kv("input -> output", format!("{} -> {}", job.input, job.output)),
+            kv("window", ws.window.scipy_name()),
+            kv(
+                "nperseg / noverlap / nfft",
+                format!("{} / {} / {}", ws.nperseg, ws.noverlap(), ws.nfft()),
+            ),
+            kv("resolution [Hz]", format!("{:.4}", ws.resolution_hz())),
+            kv("averages (segments)", meas.segments),
+            kv("equivalent degrees of freedom", format!("{:.1}", meas.edof)),
+            kv("confidence level", spectral.level),
+            kv("band [Hz]", format!("{}-{}", band.lo_hz, band.hi_hz)),
+            kv("analytic FRF parameters", &params_source),
+        ],
+    });
+    let (bmean, bmax, _) = metrics::band_transmissibility(&meas.f_hz, &meas.h1, band)?;
+    let (amean, amax, _) = metrics::band_transmissibility(&meas.f_hz, &analytic, band)?;
+    let mut fit = Section {
+        title: "Fit metrics".into(),
+        rows: vec![
+            kv(
+                "|H1| measured in band, mean / max",
+                format!("{bmean:.5} / {bmax:.5}"),
+            ),
+            kv(
+                "|T| linearized model in band, mean / max",
+                format!("{amean:.5} / {amax:.5}"),
+            ),
+            kv(
+                "RMS attenuation measured",
+                format!("{:.5}", metrics::rms_attenuation(x, y)?),
+            ),
+        ],
+    };
+    let mut verdicts = Vec::new();
+    let mut pass = true;
+    if let Some((_, c, prov)) = &sim_data {
+        fit.rows.extend([
+            kv("fit (NRMSE, whole record) [%]", format!("{:.2}", c.fit)),
+            kv("RMS attenuation simulated", format!("{:.5}", c.att_s)),
+            kv(
+                "|H1| simulated in band, mean / max",
+                format!("{:.5} / {:.5}", c.smean, c.smax),
+            ),
+            kv(
+                &format!(
+                    "FRF error weighted by coherence ({} bins, coherence >= {})",
+                    c.used, c.min_coh
+                ),
+                format!("{:.4}", c.frf_err),
+            ),
+        ]);
+        for ch in &c.checks {
+            verdicts.push(Verdict {
+                name: ch.name.clone(),
+                value: format!("{:.5}", ch.value),
+                limit: format!("{} {}", ch.relation, ch.limit),
+                pass: ch.pass,
+            });
+        }
+        pass = c.checks.iter().all(|c| c.pass);
+        if let Some(pr) = prov {
+            let mut rows = vec![
+                kv(
+                    "simulation file",
+                    job.sim
+                        .as_ref()
+                        .map(|s| s.display().to_string())
+                        .unwrap_or_default(),
+                ),
+                kv("input file", &pr.input_file),
+                kv("input sha256", &pr.input_sha256),
+                kv("model", &pr.model),
+                kv("solver", &pr.solver),
+                kv("output sha256", &pr.output_sha256),
+                kv("replay version", &pr.tool_version),
+            ];
+            rows.extend(pr.settings.iter().map(|(k, v)| kv(k, v)));
+            sections.push(Section {
+                title: "Provenance of the simulation".into(),
+                rows,
+            });
+        }
+    }
+    sections.insert(2, fit);
+    sections.push(Section {
+        title: "This report".into(),
+        rows: vec![
+            kv("analyze version", env!("CARGO_PKG_VERSION")),
+            kv("recording sha256", datasets::file_sha256(&job.file)?),
+        ],
+    });
+
+    // Plots.
+    let deg = |v: &[f64]| v.iter().map(|r| r.to_degrees()).collect::<Vec<_>>();
+    let t0 = m.cols.device_time_s[0];
+    let n_show = (10.0 * m.fs_hz) as usize;
+    let n_show = n_show.min(m.cols.len());
+    let stride = (n_show / 3000).max(1);
+    let idx: Vec<usize> = (0..n_show).step_by(stride).collect();
+    let t: Vec<f64> = idx.iter().map(|&i| m.cols.device_time_s[i] - t0).collect();
+    let pick = |v: &[f64]| idx.iter().map(|&i| v[i].to_degrees()).collect::<Vec<_>>();
+    let mut trace = vec![Curve {
+        label: format!("{} measured", job.output),
+        x: t.clone(),
+        y: pick(y),
+        band: None,
+    }];
+    if let Some((s, _, _)) = &sim_data {
+        trace.push(Curve {
+            label: format!("{} simulated", job.output),
+            x: t.clone(),
+            y: pick(field(
+                s,
+                &job.output,
+                job.sim.as_deref().unwrap_or(Path::new("")),
+            )?),
+            band: None,
+        });
+    }
+    let f = &meas.f_hz;
+    let pos: Vec<usize> = (1..f.len()).collect();
+    let sel = |v: &[f64]| pos.iter().map(|&i| v[i]).collect::<Vec<_>>();
+    let fx = sel(f);
+    let mut mag = vec![
+        Curve {
+            label: "H1 measured".into(),
+            x: fx.clone(),
+            y: sel(&meas.h1.iter().map(|h| h.norm()).collect::<Vec<_>>()),
+            band: Some((sel(&h_lo), sel(&h_hi))),
+        },
+        Curve {
+            label: "linearized model".into(),
+            x: fx.clone(),
+            y: sel(&analytic.iter().map(|h| h.norm()).collect::<Vec<_>>()),
+            band: None,
+        },
+    ];
+    let mut phase = vec![
+        Curve {
+            label: "H1 measured".into(),
+            x: fx.clone(),
+            y: sel(&deg(&meas.h1_phase_unwrapped())),
+            band: None,
+        },
+        Curve {
+            label: "linearized model".into(),
+            x: fx.clone(),
+            y: sel(&deg(&analysis::frf::unwrap(
+                &analytic.iter().map(|h| h.arg()).collect::<Vec<_>>(),
+            ))),
+            band: None,
+        },
+    ];
+    let mut coh = vec![Curve {
+        label: "measured".into(),
+        x: fx.clone(),
+        y: sel(&meas.coherence),
+        band: None,
+    }];
+    if let Some((_, c, _)) = &sim_data {
+        mag.insert(
+            1,
+            Curve {
+                label: "H1 simulated".into(),
+                x: fx.clone(),
+                y: sel(&c.simf.h1.iter().map(|h| h.norm()).collect::<Vec<_>>()),
+                band: None,
+            },
+        );
+        phase.insert(
+            1,
+            Curve {
+                label: "H1 simulated".into(),
+                x: fx.clone(),
+                y: sel(&deg(&c.simf.h1_phase_unwrapped())),
+                band: None,
+            },
+        );
+        coh.push(Curve {
+            label: "simulated".into(),
+            x: fx.clone(),
+            y: sel(&c.simf.coherence),
+            band: None,
+        });
+    }
+    let unit = |name: &str| {
+        m.cols
+            .fields
+            .iter()
+            .find(|f| f.0 == name)
+            .map_or(String::new(), |f| f.1.clone())
+    };
+    let plots = vec![
+        Plot {
+            name: "base".into(),
+            title: format!("{} (first {:.0} s)", job.input, t.last().copied().unwrap_or(0.0)),
+            x_label: "t [s]".into(),
+            y_label: "[deg]".into(),
+            log_x: false,
+            log_y: false,
+            curves: vec![Curve {
+                label: format!("{} measured", job.input),
+                x: t.clone(),
+                y: pick(x),
+                band: None,
+            }],
+        },
+        Plot {
+            name: "traces".into(),
+            title: format!("{} measured and simulated", job.output),
+            x_label: "t [s]".into(),
+            y_label: "[deg]".into(),
+            log_x: false,
+            log_y: false,
+            curves: trace,
+        },
+        Plot {
+            name: "psd".into(),
+            title: format!("PSD with {:.0} % confidence bands", 100.0 * spectral.level),
+            x_label: "f [Hz]".into(),
+            y_label: format!("[{}^2/Hz]", unit(&job.input)),
+            log_x: true,
+            log_y: true,
+            curves: vec![
+                Curve {
+                    label: job.input.clone(),
+                    x: fx.clone(),
+                    y: sel(&cross.pxx),
+                    band: Some((sel(&px_lo), sel(&px_hi))),
+                },
+                Curve {
+                    label: job.output.clone(),
+                    x: fx.clone(),
+                    y: sel(&cross.pyy),
+                    band: Some((sel(&py_lo), sel(&py_hi))),
+                },
+            ],
+        },
+        Plot {
+            name: "frf_magnitude".into(),
+            title: format!("|H| {} -> {}", job.input, job.output),
+            x_label: "f [Hz]".into(),
+            y_label: "|H| [1]".into(),
+            log_x: true,
+            log_y: true,
+            curves: mag,
+        },
+        Plot {
+            name: "frf_phase".into(),
+            title: "phase".into(),
+            x_label: "f [Hz]".into(),
+            y_label: "[deg]".into(),
+            log_x: true,
+            log_y: false,
+            curves: phase,
+        },
+        Plot {
+            name: "coherence".into(),
+            title: "coherence".into(),
+            x_label: "f [Hz]".into(),
+            y_label: "gamma^2".into(),
+            log_x: true,
+            log_y: false,
+            curves: coh,
+        },
+    ];
+    let title = format!(
+        "Validation report: {}",
+        info.run
+            .as_ref()
+            .map_or_else(|| job.file.display().to_string(), |r| r.run_id.clone())
+    );
+    let rendered = analysis::report::render(&ReportInput {
+        title,
+        sections,
+        verdicts: verdicts.clone(),
+        plots,
+    })
+    .map_err(|e| anyhow::anyhow!("drawing the plots: {e}"))?;
+
+    std::fs::create_dir_all(&job.dir).with_context(|| job.dir.display().to_string())?;
+    let write = |name: &str, text: &str| -> anyhow::Result<()> {
+        let path = job.dir.join(name);
+        std::fs::write(&path, text).with_context(|| path.display().to_string())
+    };
+    write("report.html", &rendered.html)?;
+    write("report.md", &rendered.markdown)?;
+    for (name, text) in &rendered.svgs {
+        write(name, text)?;
+    }
+    let h1_abs: Vec<f64> = meas.h1.iter().map(|h| h.norm()).collect();
+    let h1_phase = meas.h1_phase_unwrapped();
+    let a_abs: Vec<f64> = analytic.iter().map(|h| h.norm()).collect();
+    let frf_cols: Vec<(&str, &[f64])> = vec![
+        ("f_hz", f),
+        ("h1_abs", &h1_abs),
+        ("h1_abs_lo", &h_lo),
+        ("h1_abs_hi", &h_hi),
+        ("h1_phase_rad", &h1_phase),
+        ("coherence", &meas.coherence),
+        ("model_abs", &a_abs),
+    ];
+    let spectra_cols: Vec<(&str, &[f64])> = vec![
+        ("f_hz", f),
+        ("psd_input", &cross.pxx),
+        ("psd_input_lo", &px_lo),
+        ("psd_input_hi", &px_hi),
+        ("psd_output", &cross.pyy),
+        ("psd_output_lo", &py_lo),
+        ("psd_output_hi", &py_hi),
+    ];
+    for (stem, cols) in [("frf", &frf_cols), ("spectra", &spectra_cols)] {
+        write_columns(
+            cols,
+            &job.dir.join(format!("{stem}.parquet")),
+            TableFormat::Parquet,
+            true,
+        )?;
+        write_columns(cols, &job.dir.join(format!("{stem}.csv")), TableFormat::Csv, true)?;
+    }
+    out(&format!(
+        "wrote {} (plots inline), {} and {} SVG plots, frf and spectra tables (.parquet, .csv) to {}{}\n",
+        html_path.display(),
+        job.dir.join("report.md").display(),
+        rendered.svgs.len(),
+        job.dir.display(),
+        match (&sim_data, verdicts.is_empty(), pass) {
+            (None, _, _) => "",
+            (Some(_), true, _) => "; no tolerances given, nothing to pass or fail",
+            (Some(_), false, true) => "; verdict PASS",
+            (Some(_), false, false) => "; verdict FAIL",
+        }
+    ))?;
+    Ok(if pass {
+        Outcome::Done
+    } else {
+        Outcome::ChecksFailed
+    })
 }

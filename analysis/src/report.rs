@@ -1,0 +1,371 @@
+//! The validation report: HTML (self-contained, inline SVG plots drawn with plotters) and
+//! Markdown (the same tables, plots as SVG files beside it). Pure: data in, strings out; the
+//! `analyze report` command gathers the data and writes the files.
+
+use plotters::prelude::*;
+
+/// A curve on a plot.
+#[derive(Debug, Clone)]
+pub struct Curve {
+    pub label: String,
+    pub x: Vec<f64>,
+    pub y: Vec<f64>,
+    /// Optional confidence band (lo, hi) drawn shaded behind the curve.
+    pub band: Option<(Vec<f64>, Vec<f64>)>,
+}
+
+/// One plot.
+#[derive(Debug, Clone)]
+pub struct Plot {
+    /// File stem for the Markdown version (`psd`, `frf_mag`, ...).
+    pub name: String,
+    pub title: String,
+    pub x_label: String,
+    pub y_label: String,
+    pub log_x: bool,
+    pub log_y: bool,
+    pub curves: Vec<Curve>,
+}
+
+/// A section of key/value rows.
+#[derive(Debug, Clone, Default)]
+pub struct Section {
+    pub title: String,
+    pub rows: Vec<(String, String)>,
+}
+
+/// A pass/fail verdict line.
+#[derive(Debug, Clone)]
+pub struct Verdict {
+    pub name: String,
+    pub value: String,
+    pub limit: String,
+    pub pass: bool,
+}
+
+#[derive(Debug, Clone, Default)]
+pub struct ReportInput {
+    pub title: String,
+    pub sections: Vec<Section>,
+    pub verdicts: Vec<Verdict>,
+    pub plots: Vec<Plot>,
+}
+
+/// The rendered report.
+#[derive(Debug, Clone)]
+pub struct Rendered {
+    pub html: String,
+    pub markdown: String,
+    /// (file name, SVG text) for the Markdown version.
+    pub svgs: Vec<(String, String)>,
+}
+
+const COLORS: [RGBColor; 5] = [
+    RGBColor(31, 119, 180),
+    RGBColor(214, 39, 40),
+    RGBColor(44, 160, 44),
+    RGBColor(255, 127, 14),
+    RGBColor(148, 103, 189),
+];
+
+fn finite_range(values: impl Iterator<Item = f64>, log: bool) -> (f64, f64) {
+    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+    for v in values {
+        if v.is_finite() && (!log || v > 0.0) {
+            lo = lo.min(v);
+            hi = hi.max(v);
+        }
+    }
+    if !lo.is_finite() || !hi.is_finite() {
+        return if log { (1e-3, 1.0) } else { (0.0, 1.0) };
+    }
+    if log {
+        (lo * 0.8, hi * 1.25)
+    } else if hi - lo < 1e-300 {
+        (lo - 1.0, hi + 1.0)
+    } else {
+        let pad = 0.05 * (hi - lo);
+        (lo - pad, hi + pad)
+    }
+}
+
+/// Tick labels: plain for ordinary magnitudes, exponent form for small and large ones.
+fn tick(v: f64) -> String {
+    let a = v.abs();
+    if v == 0.0 {
+        "0".into()
+    } else if (1e-3..1e4).contains(&a) {
+        let s = format!("{v:.3}");
+        let s = s.trim_end_matches('0').trim_end_matches('.');
+        s.to_owned()
+    } else {
+        format!("{v:.0e}")
+    }
+}
+
+fn draw<DB: DrawingBackend>(root: DrawingArea<DB, plotters::coord::Shift>, p: &Plot) -> Result<(), String>
+where
+    DB::ErrorType: 'static,
+{
+    root.fill(&WHITE).map_err(|e| e.to_string())?;
+    let xs = || p.curves.iter().flat_map(|c| c.x.iter().copied());
+    let ys = || {
+        p.curves.iter().flat_map(|c| {
+            c.y.iter()
+                .copied()
+                .chain(c.band.iter().flat_map(|(a, b)| a.iter().chain(b.iter()).copied()))
+        })
+    };
+    let (x0, x1) = finite_range(xs(), p.log_x);
+    let (y0, y1) = finite_range(ys(), p.log_y);
+    let mut builder = ChartBuilder::on(&root);
+    builder
+        .caption(&p.title, ("sans-serif", 18))
+        .margin(12)
+        .x_label_area_size(36)
+        .y_label_area_size(64);
+    macro_rules! body {
+        ($chart:expr) => {{
+            let mut chart = $chart;
+            chart
+                .configure_mesh()
+                .x_desc(p.x_label.as_str())
+                .y_desc(p.y_label.as_str())
+                .x_label_formatter(&|v| tick(*v))
+                .y_label_formatter(&|v| tick(*v))
+                .light_line_style(RGBColor(235, 235, 235))
+                .draw()
+                .map_err(|e| e.to_string())?;
+            for (i, c) in p.curves.iter().enumerate() {
+                let color = COLORS[i % COLORS.len()];
+                let ok = |x: f64, y: f64| {
+                    x.is_finite() && y.is_finite() && (!p.log_x || x > 0.0) && (!p.log_y || y > 0.0)
+                };
+                if let Some((lo, hi)) = &c.band {
+                    let mut poly: Vec<(f64, f64)> =
+                        c.x.iter()
+                            .zip(hi)
+                            .filter(|(x, y)| ok(**x, **y))
+                            .map(|(x, y)| (*x, *y))
+                            .collect();
+                    let back: Vec<(f64, f64)> =
+                        c.x.iter()
+                            .zip(lo)
+                            .filter(|(x, y)| ok(**x, **y))
+                            .map(|(x, y)| (*x, *y))
+                            .collect();
+                    poly.extend(back.into_iter().rev());
+                    if poly.len() > 2 {
+                        chart
+                            .draw_series(std::iter::once(Polygon::new(poly, color.mix(0.18))))
+                            .map_err(|e| e.to_string())?;
+                    }
+                }
+                let pts: Vec<(f64, f64)> =
+                    c.x.iter()
+                        .zip(&c.y)
+                        .filter(|(x, y)| ok(**x, **y))
+                        .map(|(x, y)| (*x, *y))
+                        .collect();
+                chart
+                    .draw_series(LineSeries::new(pts, color.stroke_width(2)))
+                    .map_err(|e| e.to_string())?
+                    .label(c.label.as_str())
+                    .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], color.stroke_width(2)));
+            }
+            chart
+                .configure_series_labels()
+                .background_style(WHITE.mix(0.85))
+                .border_style(BLACK.mix(0.3))
+                .draw()
+                .map_err(|e| e.to_string())?;
+        }};
+    }
+    match (p.log_x, p.log_y) {
+        (true, true) => body!(
+            builder
+                .build_cartesian_2d((x0..x1).log_scale(), (y0..y1).log_scale())
+                .map_err(|e| e.to_string())?
+        ),
+        (true, false) => body!(
+            builder
+                .build_cartesian_2d((x0..x1).log_scale(), y0..y1)
+                .map_err(|e| e.to_string())?
+        ),
+        (false, true) => body!(
+            builder
+                .build_cartesian_2d(x0..x1, (y0..y1).log_scale())
+                .map_err(|e| e.to_string())?
+        ),
+        (false, false) => body!(
+            builder
+                .build_cartesian_2d(x0..x1, y0..y1)
+                .map_err(|e| e.to_string())?
+        ),
+    }
+    root.present().map_err(|e| e.to_string())?;
+    Ok(())
+}
+
+/// One plot as SVG text.
+pub fn svg(p: &Plot) -> Result<String, String> {
+    let mut s = String::new();
+    {
+        let root = SVGBackend::with_string(&mut s, (900, 420)).into_drawing_area();
+        draw(root, p)?;
+    }
+    Ok(s)
+}
+
+fn esc(s: &str) -> String {
+    s.replace('&', "&amp;")
+        .replace('<', "&lt;")
+        .replace('>', "&gt;")
+        .replace('"', "&quot;")
+}
+
+fn md_cell(s: &str) -> String {
+    s.replace('|', "\\|").replace('\n', " ")
+}
+
+/// Renders the report.
+pub fn render(input: &ReportInput) -> Result<Rendered, String> {
+    let mut svgs = Vec::new();
+    for p in &input.plots {
+        svgs.push((format!("{}.svg", p.name), svg(p)?));
+    }
+    let mut html = format!(
+        "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\"><title>{}</title>\n<style>\
+body{{font-family:sans-serif;max-width:960px;margin:2em auto;color:#222}}\
+table{{border-collapse:collapse;margin:0.5em 0 1.5em}}td,th{{border:1px solid #ccc;padding:3px 8px;text-align:left;font-size:14px}}\
+.pass{{color:#1a7f37;font-weight:bold}}.fail{{color:#c62828;font-weight:bold}}figure{{margin:1em 0}}\
+</style></head><body>\n<h1>{}</h1>\n",
+        esc(&input.title),
+        esc(&input.title)
+    );
+    let mut md = format!("# {}\n\n", input.title);
+    if !input.verdicts.is_empty() {
+        let all = input.verdicts.iter().all(|v| v.pass);
+        html += &format!(
+            "<h2>Verdict: <span class=\"{}\">{}</span></h2>\n<table><tr><th>check</th><th>value</th><th>limit</th><th></th></tr>\n",
+            if all { "pass" } else { "fail" },
+            if all { "PASS" } else { "FAIL" }
+        );
+        md += &format!(
+            "## Verdict: {}\n\n| check | value | limit | |\n|---|---|---|---|\n",
+            if all { "PASS" } else { "FAIL" }
+        );
+        for v in &input.verdicts {
+            let word = if v.pass { "PASS" } else { "FAIL" };
+            html += &format!(
+                "<tr><td>{}</td><td>{}</td><td>{}</td><td class=\"{}\">{word}</td></tr>\n",
+                esc(&v.name),
+                esc(&v.value),
+                esc(&v.limit),
+                if v.pass { "pass" } else { "fail" }
+            );
+            md += &format!(
+                "| {} | {} | {} | {word} |\n",
+                md_cell(&v.name),
+                md_cell(&v.value),
+                md_cell(&v.limit)
+            );
+        }
+        html += "</table>\n";
+        md += "\n";
+    }
+    for s in &input.sections {
+        html += &format!("<h2>{}</h2>\n<table>\n", esc(&s.title));
+        md += &format!("## {}\n\n| | |\n|---|---|\n", s.title);
+        for (k, v) in &s.rows {
+            html += &format!("<tr><th>{}</th><td>{}</td></tr>\n", esc(k), esc(v));
+            md += &format!("| {} | {} |\n", md_cell(k), md_cell(v));
+        }
+        html += "</table>\n";
+        md += "\n";
+    }
+    html += "<h2>Plots</h2>\n";
+    md += "## Plots\n\n";
+    for (p, (file, text)) in input.plots.iter().zip(&svgs) {
+        html += &format!("<figure id=\"{}\">{}</figure>\n", esc(&p.name), text);
+        md += &format!("![{}]({})\n\n", p.title, file);
+    }
+    html += "</body></html>\n";
+    Ok(Rendered {
+        html,
+        markdown: md,
+        svgs,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn renders_every_plot_kind_and_escapes_text() {
+        let x: Vec<f64> = (1..200).map(|i| i as f64 * 0.1).collect();
+        let y: Vec<f64> = x.iter().map(|v| 1.0 / v).collect();
+        let band = Some((
+            y.iter().map(|v| v * 0.8).collect(),
+            y.iter().map(|v| v * 1.2).collect(),
+        ));
+        let mut plots = Vec::new();
+        for (i, (lx, ly)) in [(true, true), (true, false), (false, true), (false, false)]
+            .into_iter()
+            .enumerate()
+        {
+            plots.push(Plot {
+                name: format!("p{i}"),
+                title: format!("plot {i} <&>"),
+                x_label: "f [Hz]".into(),
+                y_label: "|H|".into(),
+                log_x: lx,
+                log_y: ly,
+                curves: vec![Curve {
+                    label: "measured".into(),
+                    x: x.clone(),
+                    y: y.clone(),
+                    band: band.clone(),
+                }],
+            });
+        }
+        // A curve with NaNs and non-positive values on log axes is drawn without them.
+        plots[0].curves.push(Curve {
+            label: "gaps".into(),
+            x: vec![0.0, 1.0, 2.0],
+            y: vec![f64::NAN, -1.0, 0.5],
+            band: None,
+        });
+        let r = render(&ReportInput {
+            title: "run <1>".into(),
+            sections: vec![Section {
+                title: "Run".into(),
+                rows: vec![("note".into(), "a | b".into())],
+            }],
+            verdicts: vec![Verdict {
+                name: "fit".into(),
+                value: "90".into(),
+                limit: ">= 80".into(),
+                pass: true,
+            }],
+            plots,
+        })
+        .unwrap();
+        assert_eq!(r.html.matches("<svg").count(), 4);
+        assert!(r.html.contains("run &lt;1&gt;") && r.html.contains("Verdict: <span class=\"pass\">PASS"));
+        assert!(r.markdown.contains("a \\| b") && r.markdown.contains("![plot 0 <&>](p0.svg)"));
+        assert_eq!(r.svgs.len(), 4);
+        // empty curves still render (a record too short for a band, say)
+        let empty = Plot {
+            name: "e".into(),
+            title: "e".into(),
+            x_label: "".into(),
+            y_label: "".into(),
+            log_x: true,
+            log_y: true,
+            curves: vec![],
+        };
+        assert!(svg(&empty).unwrap().contains("<svg"));
+    }
+}

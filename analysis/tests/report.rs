@@ -1,0 +1,193 @@
+//! `analyze report` end to end: the files it writes, its tables read back, and the HTML opened
+//! in a real browser (Debian's chromium, headless), whose screenshot must show the plots.
+
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)] // tests fail by panicking
+
+use std::path::Path;
+use std::process::Command;
+
+use datasets::synth::{SynthSpec, write_synth};
+use datasets::{ChannelLayout, Field, Frame, Recording, TimeRange, WriterOptions};
+
+fn p(path: &Path) -> &str {
+    path.to_str().unwrap()
+}
+
+/// A "simulation" that is the measured frame angle slightly scaled: known fit and FRF error.
+fn fake_sim(run: &Path, sim: &Path, gain: f64) {
+    let cols = Recording::open(run)
+        .unwrap()
+        .read_columns("/rig/samples", TimeRange::ALL)
+        .unwrap();
+    let layout = ChannelLayout::new(
+        "/sim/tandem",
+        "gyrorig/msg/SimTandem",
+        vec![Field::new("frame_angle_rad", "rad", "")],
+    )
+    .unwrap();
+    let mut w = WriterOptions::new().create(sim).unwrap();
+    let ch = w.add_channel(&layout).unwrap();
+    for i in 0..cols.len() {
+        let v = [gain * cols.field("frame_angle_rad").unwrap()[i]];
+        w.write_frame(
+            ch,
+            &Frame {
+                seq: cols.seq[i],
+                device_time_s: cols.device_time_s[i],
+                log_time_ns: cols.log_time_ns[i],
+                publish_time_ns: cols.publish_time_ns[i],
+                values: &v,
+            },
+        )
+        .unwrap();
+    }
+    w.write_metadata(&datasets::Provenance {
+        input_file: run.display().to_string(),
+        input_sha256: datasets::file_sha256(run).unwrap(),
+        model: "gain".into(),
+        parameters: "[tandem]\nk_c_n_m_per_rad = 50.0\n".into(),
+        solver: "none".into(),
+        output_sha256: "00".into(),
+        ..Default::default()
+    })
+    .unwrap();
+    w.finish().unwrap();
+}
+
+#[test]
+fn report_files_tables_and_browser_rendering() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = dir.path().join("run.mcap");
+    write_synth(
+        &run,
+        &SynthSpec {
+            seconds: 60.0,
+            frame_noise_std_rad: 1e-4,
+            ..SynthSpec::default()
+        },
+        false,
+    )
+    .unwrap();
+    let sim = dir.path().join("sim.mcap");
+    fake_sim(&run, &sim, 1.1);
+    let tol = dir.path().join("tol.toml");
+    std::fs::write(&tol, "[tolerances]\nmax_frf_error = 0.2\nmin_fit_percent = 80\n").unwrap();
+    let out = dir.path().join("report");
+    let o = Command::new(env!("CARGO_BIN_EXE_analyze"))
+        .args([
+            "report",
+            p(&run),
+            "--sim",
+            p(&sim),
+            "--tolerances",
+            p(&tol),
+            "--out",
+            p(&out),
+        ])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(String::from_utf8_lossy(&o.stdout).contains("verdict PASS"));
+
+    let html = std::fs::read_to_string(out.join("report.html")).unwrap();
+    assert_eq!(html.matches("<svg").count(), 6, "six inline plots");
+    for needle in [
+        "Acquisition health",
+        "Analysis settings",
+        "Provenance of the simulation",
+        "Fit metrics",
+        "PASS",
+        "equivalent degrees of freedom",
+        "analytic FRF parameters</th><td>the simulation's (",
+    ] {
+        assert!(html.contains(needle), "{needle}");
+    }
+    // gain 1.1: H1_sim = 1.1 H1_meas in every bin, so the FRF error is 0.1/1.1 = 0.0909
+    assert!(html.contains("<td>0.0909</td>"), "FRF error shown");
+    let md = std::fs::read_to_string(out.join("report.md")).unwrap();
+    assert!(
+        md.contains("![") && md.contains("frf_magnitude.svg") && md.contains("| fit [%] |"),
+        "{md}"
+    );
+    assert!(
+        std::fs::read_to_string(out.join("psd.svg"))
+            .unwrap()
+            .starts_with("<svg")
+    );
+    let frf = datasets::table::read_parquet(&out.join("frf.parquet")).unwrap();
+    assert_eq!(frf.height(), 2049);
+    let csv = std::fs::read_to_string(out.join("spectra.csv")).unwrap();
+    assert!(csv.starts_with("f_hz,psd_input,"), "{}", &csv[..60]);
+
+    // A second report refuses to overwrite the first.
+    let again = Command::new(env!("CARGO_BIN_EXE_analyze"))
+        .args(["report", p(&run), "--out", p(&out)])
+        .output()
+        .unwrap();
+    assert_eq!(again.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&again.stderr).contains("already exists"));
+
+    // The browser: a screenshot of the page must show the plots' lines, not a blank page.
+    let chromium = std::env::var("CHROMIUM").unwrap_or_else(|_| "/usr/bin/chromium".into());
+    assert!(
+        Path::new(&chromium).exists(),
+        "chromium not found at {chromium} (.ci/run installs Debian's chromium)"
+    );
+    let shot = dir.path().join("shot.png");
+    let profile = dir.path().join("chromium-profile");
+    let url = format!("file://{}", out.join("report.html").display());
+    let o = Command::new(&chromium)
+        .args([
+            "--headless",
+            "--no-sandbox",
+            "--disable-gpu",
+            "--disable-quic",
+            "--no-first-run",
+            "--disable-background-networking",
+            "--disable-component-update",
+            "--disable-sync",
+            &format!("--user-data-dir={}", profile.display()),
+            "--window-size=1000,4200",
+            &format!("--screenshot={}", shot.display()),
+            &url,
+        ])
+        .output()
+        .unwrap();
+    assert!(
+        shot.exists(),
+        "no screenshot: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let decoder = png::Decoder::new(std::io::BufReader::new(std::fs::File::open(&shot).unwrap()));
+    let mut reader = decoder.read_info().unwrap();
+    let mut buf = vec![0; reader.output_buffer_size()];
+    let info = reader.next_frame(&mut buf).unwrap();
+    let channels = info.color_type.samples();
+    let px = &buf[..info.buffer_size()];
+    let (mut blue, mut red, mut dark) = (0usize, 0usize, 0usize);
+    for c in px.chunks(channels) {
+        let (r, g, b) = (c[0] as i32, c[1] as i32, c[2] as i32);
+        if (r - 31).abs() < 40 && (g - 119).abs() < 40 && (b - 180).abs() < 40 {
+            blue += 1;
+        }
+        if (r - 214).abs() < 40 && (g - 39).abs() < 40 && (b - 40).abs() < 40 {
+            red += 1;
+        }
+        if r + g + b < 200 {
+            dark += 1;
+        }
+    }
+    let total = px.len() / channels;
+    assert!(
+        blue > total / 200,
+        "measured curves drawn: {blue} blue pixels of {total}"
+    );
+    assert!(
+        red > total / 1000,
+        "simulated curves drawn: {red} red pixels of {total}"
+    );
+    assert!(
+        dark > total / 500,
+        "text and axes drawn: {dark} dark pixels of {total}"
+    );
+}
