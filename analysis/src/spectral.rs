@@ -252,21 +252,23 @@ impl Welch {
         let n = self.s.nperseg;
         let seg = &mut sc.seg;
         let w = &self.window;
-        // Detrend and window in one pass over the segment.
+        // Detrend and window in one pass over the segment (index loops over equal-length slices,
+        // and a sum with eight accumulators, so that both vectorize).
+        let (out, data, w) = (&mut seg[..n], &data[..n], &w[..n]);
         match self.s.detrend {
             Detrend::None => {
-                for ((o, x), w) in seg[..n].iter_mut().zip(data).zip(w) {
-                    *o = x * w;
+                for i in 0..n {
+                    out[i] = data[i] * w[i];
                 }
             }
             Detrend::Constant => {
-                let mean = data.iter().sum::<f64>() / n as f64;
-                for ((o, x), w) in seg[..n].iter_mut().zip(data).zip(w) {
-                    *o = (x - mean) * w;
+                let mean = sum(data) / n as f64;
+                for i in 0..n {
+                    out[i] = (data[i] - mean) * w[i];
                 }
             }
             Detrend::Linear => {
-                let mean = data.iter().sum::<f64>() / n as f64;
+                let mean = sum(data) / n as f64;
                 let tm = (n - 1) as f64 / 2.0;
                 let (mut sxy, mut sxx) = (0.0, 0.0);
                 for (i, x) in data.iter().enumerate() {
@@ -275,8 +277,8 @@ impl Welch {
                     sxx += d * d;
                 }
                 let slope = sxy / sxx;
-                for (i, ((o, x), w)) in seg[..n].iter_mut().zip(data).zip(w).enumerate() {
-                    *o = (x - mean - slope * (i as f64 - tm)) * w;
+                for i in 0..n {
+                    out[i] = (data[i] - mean - slope * (i as f64 - tm)) * w[i];
                 }
             }
         }
@@ -521,6 +523,21 @@ impl WelchStream {
             self.segments,
         ))
     }
+}
+
+/// A sum with eight independent accumulators (vectorizes; rounding like numpy's pairwise sum,
+/// not like a sequential one).
+fn sum(x: &[f64]) -> f64 {
+    let mut acc = [0.0f64; 8];
+    let chunks = x.chunks_exact(8);
+    let rest = chunks.remainder();
+    for c in chunks {
+        for k in 0..8 {
+            acc[k] += c[k];
+        }
+    }
+    let tail: f64 = rest.iter().sum();
+    ((acc[0] + acc[1]) + (acc[2] + acc[3])) + ((acc[4] + acc[5]) + (acc[6] + acc[7])) + tail
 }
 
 /// SciPy's `_median_bias`: the median of chi-square(2)/2 samples is biased low by this factor.
