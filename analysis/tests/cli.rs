@@ -85,6 +85,15 @@ fn spectra_and_frf_recover_the_synthetic_system() {
         checked += 1;
     }
     assert!(checked > 1000, "{checked}");
+    let table = dir.path().join("frf.parquet");
+    assert!(
+        analyze(&["frf", p(&run), "--parquet", p(&table)])
+            .status
+            .success()
+    );
+    let df = datasets::table::read_parquet(&table).unwrap();
+    assert_eq!(df.height(), 2049);
+    assert!(df.column("h1_db").is_ok() && df.column("coherence").is_ok());
     let text = String::from_utf8(analyze(&["frf", p(&run), "--band", "5-9"]).stdout).unwrap();
     assert!(
         text.contains("band 5-9 Hz") && text.contains("model |T|"),

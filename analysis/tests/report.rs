@@ -116,6 +116,9 @@ fn report_files_tables_and_browser_rendering() {
     );
     let frf = datasets::table::read_parquet(&out.join("frf.parquet")).unwrap();
     assert_eq!(frf.height(), 2049);
+    let m = datasets::table::read_parquet(&out.join("metrics.parquet")).unwrap();
+    let err = m.column("frf_error").unwrap().f64().unwrap().get(0).unwrap();
+    assert!((err - 0.1 / 1.1).abs() < 1e-9, "{err}");
     let csv = std::fs::read_to_string(out.join("spectra.csv")).unwrap();
     assert!(csv.starts_with("f_hz,psd_input,"), "{}", &csv[..60]);
 

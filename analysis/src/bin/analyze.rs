@@ -64,6 +64,9 @@ struct SpectralArgs {
     level: f64,
     #[arg(long)]
     json: bool,
+    /// Also write the result as a Parquet table.
+    #[arg(long, value_name = "FILE")]
+    parquet: Option<PathBuf>,
 }
 
 #[derive(Subcommand)]
@@ -165,6 +168,8 @@ struct Comparison {
     smax: f64,
     checks: Vec<Check>,
     simf: Frf,
+    peak_m: f64,
+    peak_s: f64,
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -211,7 +216,11 @@ fn compare(
     if let Some(l) = tol.max_frf_error {
         checks.push(Check::at_most("coherence-weighted FRF error", frf_err, l));
     }
+    let peak = |v: &[f64]| v.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+    let (peak_m, peak_s) = (peak(y), peak(ys));
     Ok(Comparison {
+        peak_m,
+        peak_s,
         fit,
         att_m,
         att_s,
@@ -439,6 +448,26 @@ fn run(cli: Cli) -> anyhow::Result<Outcome> {
                     serde_json::json!({"f_hz": c.f_hz, "psd": c.pxx, "lo": lo, "hi": hi, "segments": c.segments, "edof": frf.edof, "unit": unit}),
                 );
             }
+            if let Some(path) = &spectral.parquet {
+                let mut cols: Vec<(String, Vec<f64>)> = Vec::new();
+                for (i, name) in names.iter().enumerate() {
+                    let v = &json[name.as_str()];
+                    let get = |k: &str| {
+                        v[k].as_array()
+                            .map(|a| a.iter().filter_map(|x| x.as_f64()).collect::<Vec<f64>>())
+                            .unwrap_or_default()
+                    };
+                    if i == 0 {
+                        cols.push(("f_hz".into(), get("f_hz")));
+                    }
+                    cols.push((format!("psd_{name}"), get("psd")));
+                    cols.push((format!("psd_{name}_lo"), get("lo")));
+                    cols.push((format!("psd_{name}_hi"), get("hi")));
+                }
+                let refs: Vec<(&str, &[f64])> =
+                    cols.iter().map(|(n, v)| (n.as_str(), v.as_slice())).collect();
+                datasets::table::write_columns(&refs, path, datasets::table::TableFormat::Parquet, false)?;
+            }
             if spectral.json {
                 json.insert("settings".into(), serde_json::to_value(ws)?);
                 out(&format!("{}\n", serde_json::Value::Object(json)))?;
@@ -476,12 +505,31 @@ fn run(cli: Cli) -> anyhow::Result<Outcome> {
                 .collect();
             let (mean, max, bins) = metrics::band_transmissibility(&frf.f_hz, &frf.h1, band)?;
             let (amean, amax, _) = metrics::band_transmissibility(&frf.f_hz, &analytic, band)?;
+            if let Some(path) = &spectral.parquet {
+                let h1_abs: Vec<f64> = frf.h1.iter().map(|h| h.norm()).collect();
+                let h2_abs: Vec<f64> = frf.h2.iter().map(|h| h.norm()).collect();
+                let a_abs: Vec<f64> = analytic.iter().map(|h| h.norm()).collect();
+                let (db, phase) = (frf.h1_db(), frf.h1_phase_unwrapped());
+                let cols: Vec<(&str, &[f64])> = vec![
+                    ("f_hz", &frf.f_hz),
+                    ("h1_abs", &h1_abs),
+                    ("h1_db", &db),
+                    ("h1_phase_rad", &phase),
+                    ("h2_abs", &h2_abs),
+                    ("coherence", &frf.coherence),
+                    ("h1_abs_lo", &lo),
+                    ("h1_abs_hi", &hi),
+                    ("model_abs", &a_abs),
+                ];
+                datasets::table::write_columns(&cols, path, datasets::table::TableFormat::Parquet, false)?;
+            }
             if spectral.json {
                 let v = serde_json::json!({
                     "f_hz": frf.f_hz,
                     "h1_re": frf.h1.iter().map(|h| h.re).collect::<Vec<_>>(),
                     "h1_im": frf.h1.iter().map(|h| h.im).collect::<Vec<_>>(),
                     "h1_abs": frf.h1.iter().map(|h| h.norm()).collect::<Vec<_>>(),
+                    "h1_db": frf.h1_db(),
                     "h1_phase_rad": frf.h1_phase_unwrapped(),
                     "h2_abs": frf.h2.iter().map(|h| h.norm()).collect::<Vec<_>>(),
                     "coherence": frf.coherence,
@@ -549,12 +597,16 @@ fn run(cli: Cli) -> anyhow::Result<Outcome> {
             let meas = Frf::from_cross(&welch.cross(x, y)?, welch.window());
             let c = compare(&file, &m, &sim, &s, &input, &output, &welch, &meas, &tol)?;
             let pass = c.checks.iter().all(|c| c.pass);
+            if let Some(path) = &spectral.parquet {
+                write_metrics_table(&c, path, datasets::table::TableFormat::Parquet, false)?;
+            }
             if spectral.json {
                 let v = serde_json::json!({
                     "fit_percent": c.fit, "rms_attenuation_measured": c.att_m, "rms_attenuation_simulated": c.att_s,
                     "frf_error": c.frf_err, "frf_error_bins": c.used, "min_coherence": c.min_coh, "band": c.band,
                     "band_mean_h1_measured": c.bmean, "band_max_h1_measured": c.bmax,
                     "band_mean_h1_simulated": c.smean, "band_max_h1_simulated": c.smax,
+                    "peak_measured": c.peak_m, "peak_simulated": c.peak_s,
                     "checks": c.checks, "pass": pass,
                 });
                 out(&format!("{v}\n"))?;
@@ -608,6 +660,34 @@ fn tandem_params(path: Option<&Path>) -> anyhow::Result<replay::params::TandemPa
             Ok(f.tandem.unwrap_or_default())
         }
     }
+}
+
+/// The metrics as a one-row table.
+fn write_metrics_table(
+    c: &Comparison,
+    path: &Path,
+    format: datasets::table::TableFormat,
+    overwrite: bool,
+) -> anyhow::Result<()> {
+    let values = [
+        ("fit_percent", c.fit),
+        ("rms_attenuation_measured", c.att_m),
+        ("rms_attenuation_simulated", c.att_s),
+        ("peak_measured", c.peak_m),
+        ("peak_simulated", c.peak_s),
+        ("frf_error", c.frf_err),
+        ("frf_error_bins", c.used as f64),
+        ("band_lo_hz", c.band.lo_hz),
+        ("band_hi_hz", c.band.hi_hz),
+        ("band_mean_h1_measured", c.bmean),
+        ("band_max_h1_measured", c.bmax),
+        ("band_mean_h1_simulated", c.smean),
+        ("band_max_h1_simulated", c.smax),
+        ("pass", if c.checks.iter().all(|k| k.pass) { 1.0 } else { 0.0 }),
+    ];
+    let cols: Vec<(&str, Vec<f64>)> = values.iter().map(|(n, v)| (*n, vec![*v])).collect();
+    let refs: Vec<(&str, &[f64])> = cols.iter().map(|(n, v)| (*n, v.as_slice())).collect();
+    Ok(datasets::table::write_columns(&refs, path, format, overwrite)?)
 }
 
 fn metrics_text(c: &Comparison, input: &str, output: &str) -> String {
@@ -823,6 +903,10 @@ fn report(job: &ReportJob, spectral: &SpectralArgs) -> anyhow::Result<Outcome> {
             kv("fit (NRMSE, whole record) [%]", format!("{:.2}", c.fit)),
             kv("RMS attenuation simulated", format!("{:.5}", c.att_s)),
             kv(
+                "peak output, measured / simulated",
+                format!("{:.4e} / {:.4e}", c.peak_m, c.peak_s),
+            ),
+            kv(
                 "|H1| simulated in band, mean / max",
                 format!("{:.5} / {:.5}", c.smean, c.smax),
             ),
@@ -856,6 +940,7 @@ fn report(job: &ReportJob, spectral: &SpectralArgs) -> anyhow::Result<Outcome> {
                 kv("input sha256", &pr.input_sha256),
                 kv("model", &pr.model),
                 kv("solver", &pr.solver),
+                kv("parameters", pr.parameters.replace('\n', "; ")),
                 kv("output sha256", &pr.output_sha256),
                 kv("replay version", &pr.tool_version),
             ];
@@ -1104,7 +1189,7 @@ fn report(job: &ReportJob, spectral: &SpectralArgs) -> anyhow::Result<Outcome> {
         write_columns(cols, &job.dir.join(format!("{stem}.csv")), TableFormat::Csv, true)?;
     }
     out(&format!(
-        "wrote {} (plots inline), {} and {} SVG plots, frf and spectra tables (.parquet, .csv) to {}{}\n",
+        "wrote {} (plots inline), {} and {} SVG plots, frf, spectra (and with --sim metrics) tables (.parquet, .csv) to {}{}\n",
         html_path.display(),
         job.dir.join("report.md").display(),
         rendered.svgs.len(),
