@@ -1188,6 +1188,10 @@ fn report(job: &ReportJob, spectral: &SpectralArgs) -> anyhow::Result<Outcome> {
         )?;
         write_columns(cols, &job.dir.join(format!("{stem}.csv")), TableFormat::Csv, true)?;
     }
+    if let Some((_, c, _)) = &sim_data {
+        write_metrics_table(c, &job.dir.join("metrics.parquet"), TableFormat::Parquet, true)?;
+        write_metrics_table(c, &job.dir.join("metrics.csv"), TableFormat::Csv, true)?;
+    }
     out(&format!(
         "wrote {} (plots inline), {} and {} SVG plots, frf, spectra (and with --sim metrics) tables (.parquet, .csv) to {}{}\n",
         html_path.display(),
