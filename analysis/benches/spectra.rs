@@ -61,7 +61,7 @@ fn main() {
     };
     let (t_all, frf) = best_of(3, run);
     let one = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap();
-    let (t_one, _) = best_of(3, || one.install(run));
+    let (t_one, _) = best_of(5, || one.install(run));
 
     // The floor: the same 2 K real FFTs of 4096 points, nothing else, one thread.
     let mut planner = realfft::RealFftPlanner::<f64>::new();
@@ -69,7 +69,7 @@ fn main() {
     let mut input = vec![0.0; 4096];
     let mut output = fft.make_output_vec();
     let mut scratch = fft.make_scratch_vec();
-    let (t_fft, _) = best_of(3, || {
+    let (t_fft, _) = best_of(5, || {
         let mut acc = 0.0;
         for seg in 0..k {
             for sig in [&x, &y] {

@@ -330,12 +330,7 @@ impl Welch {
                             let r = i * step..i * step + self.s.nperseg;
                             self.transform(&x[r.clone()], &mut sc, false);
                             self.transform(&y[r], &mut sc, true);
-                            for j in 0..bins {
-                                let (a, c) = (sc.spec_x[j], sc.spec_y[j]);
-                                acc.0[j] += a.norm_sqr();
-                                acc.1[j] += c.norm_sqr();
-                                acc.2[j] += a.conj() * c;
-                            }
+                            accumulate(&sc.spec_x, &sc.spec_y, &mut acc.0, &mut acc.1, &mut acc.2);
                         }
                         acc
                     })
@@ -489,12 +484,13 @@ impl WelchStream {
                 self.welch.transform(&seg_y, &mut self.sc, true);
                 self.seg_x = seg_x;
                 self.seg_y = seg_y;
-                for j in 0..self.acc.0.len() {
-                    let (p, q) = (self.sc.spec_x[j], self.sc.spec_y[j]);
-                    self.acc.0[j] += p.norm_sqr();
-                    self.acc.1[j] += q.norm_sqr();
-                    self.acc.2[j] += p.conj() * q;
-                }
+                accumulate(
+                    &self.sc.spec_x,
+                    &self.sc.spec_y,
+                    &mut self.acc.0,
+                    &mut self.acc.1,
+                    &mut self.acc.2,
+                );
                 self.segments += 1;
                 self.buf_x.drain(..step);
                 self.buf_y.drain(..step);
@@ -522,6 +518,21 @@ impl WelchStream {
             self.acc.2.iter().map(|v| v / k).collect(),
             self.segments,
         ))
+    }
+}
+
+/// Adds |X|^2, |Y|^2 and conj(X) Y of one segment to the sums (equal-length slices, so the
+/// loop has no bounds checks and vectorizes).
+#[inline]
+fn accumulate(x: &[C64], y: &[C64], pxx: &mut [f64], pyy: &mut [f64], pxy: &mut [C64]) {
+    let n = pxx.len();
+    let (x, y, pyy, pxy) = (&x[..n], &y[..n], &mut pyy[..n], &mut pxy[..n]);
+    for j in 0..n {
+        let (a, c) = (x[j], y[j]);
+        pxx[j] += a.re * a.re + a.im * a.im;
+        pyy[j] += c.re * c.re + c.im * c.im;
+        pxy[j].re += a.re * c.re + a.im * c.im;
+        pxy[j].im += a.re * c.im - a.im * c.re;
     }
 }
 

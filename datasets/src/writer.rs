@@ -86,9 +86,12 @@ impl WriterOptions {
         self
     }
 
-    /// Creates the file and the writer.
+    /// Creates the file (and its folder, if missing) and the writer.
     pub fn create(self, path: impl AsRef<Path>) -> Result<RecordingWriter> {
         let path = path.as_ref().to_path_buf();
+        if let Some(parent) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
+            std::fs::create_dir_all(parent).at(parent)?;
+        }
         if self.chunk_size == 0 {
             return Err(DatasetError::BadSetting {
                 name: "chunk_size",
