@@ -306,8 +306,8 @@ impl Welch {
                 y: y.len(),
             });
         }
-        check_finite(x, "x")?;
-        check_finite(y, "y")?;
+        // Non-finite samples are found after the fact: a NaN or infinity in any segment makes its
+        // bins non-finite, which costs a check over the bins instead of a pass over the input.
         let k = self.s.segments(x.len());
         if k == 0 {
             return Err(AnalysisError::TooFewSamples {
@@ -369,6 +369,15 @@ impl Welch {
                         )
                     })
                     .collect();
+                // A NaN would sort to the end and vanish from a median: look for it here.
+                if !per_seg.iter().all(|(a, b, c)| {
+                    a.iter().chain(b).all(|v| v.is_finite())
+                        && c.iter().all(|v| v.re.is_finite() && v.im.is_finite())
+                }) {
+                    let used = (k - 1) * step + self.s.nperseg;
+                    check_finite(&x[..used], "x")?;
+                    check_finite(&y[..used], "y")?;
+                }
                 let bias = median_bias(k);
                 let mut pxx = vec![0.0; bins];
                 let mut pyy = vec![0.0; bins];
@@ -388,6 +397,17 @@ impl Welch {
                 (pxx, pyy, pxy)
             }
         };
+        if !pxx.iter().chain(&pyy).all(|v| v.is_finite())
+            || !pxy.iter().all(|v| v.re.is_finite() && v.im.is_finite())
+        {
+            let used = (k - 1) * step + self.s.nperseg;
+            check_finite(&x[..used], "x")?;
+            check_finite(&y[..used], "y")?;
+            return Err(AnalysisError::BadSetting {
+                name: "input",
+                reason: "the spectra overflowed (values too large to square)".into(),
+            });
+        }
         Ok(self.finish(pxx, pyy, pxy, k))
     }
 
@@ -664,6 +684,15 @@ mod tests {
         let mut bad = vec![0.0; 300];
         bad[7] = f64::NAN;
         assert!(w.psd(&bad).unwrap_err().to_string().contains("sample 7"));
+        let median = Welch::new(WelchSettings {
+            average: Average::Median,
+            noverlap: Some(0),
+            ..s
+        })
+        .unwrap();
+        let mut bad = vec![0.0; 1024];
+        bad[600] = f64::INFINITY;
+        assert!(median.psd(&bad).unwrap_err().to_string().contains("sample 600"));
     }
 
     #[test]
