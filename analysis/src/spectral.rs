@@ -323,17 +323,19 @@ impl Welch {
                 const BLOCK: usize = 32;
                 let blocks: Vec<(Vec<f64>, Vec<f64>, Vec<C64>)> = (0..k.div_ceil(BLOCK))
                     .into_par_iter()
-                    .map(|b| {
-                        let mut sc = self.scratch();
-                        let mut acc = (vec![0.0; bins], vec![0.0; bins], vec![C64::new(0.0, 0.0); bins]);
-                        for i in b * BLOCK..((b + 1) * BLOCK).min(k) {
-                            let r = i * step..i * step + self.s.nperseg;
-                            self.transform(&x[r.clone()], &mut sc, false);
-                            self.transform(&y[r], &mut sc, true);
-                            accumulate(&sc.spec_x, &sc.spec_y, &mut acc.0, &mut acc.1, &mut acc.2);
-                        }
-                        acc
-                    })
+                    .map_init(
+                        || self.scratch(),
+                        |sc, b| {
+                            let mut acc = (vec![0.0; bins], vec![0.0; bins], vec![C64::new(0.0, 0.0); bins]);
+                            for i in b * BLOCK..((b + 1) * BLOCK).min(k) {
+                                let r = i * step..i * step + self.s.nperseg;
+                                self.transform(&x[r.clone()], sc, false);
+                                self.transform(&y[r], sc, true);
+                                accumulate(&sc.spec_x, &sc.spec_y, &mut acc.0, &mut acc.1, &mut acc.2);
+                            }
+                            acc
+                        },
+                    )
                     .collect();
                 let mut total = (vec![0.0; bins], vec![0.0; bins], vec![C64::new(0.0, 0.0); bins]);
                 for (a, b, c) in blocks {
@@ -353,21 +355,23 @@ impl Welch {
             Average::Median => {
                 let per_seg: Vec<(Vec<f64>, Vec<f64>, Vec<C64>)> = (0..k)
                     .into_par_iter()
-                    .map(|i| {
-                        let mut sc = self.scratch();
-                        let r = i * step..i * step + self.s.nperseg;
-                        self.transform(&x[r.clone()], &mut sc, false);
-                        self.transform(&y[r], &mut sc, true);
-                        (
-                            sc.spec_x.iter().map(|a| a.norm_sqr()).collect(),
-                            sc.spec_y.iter().map(|a| a.norm_sqr()).collect(),
-                            sc.spec_x
-                                .iter()
-                                .zip(&sc.spec_y)
-                                .map(|(a, c)| a.conj() * c)
-                                .collect(),
-                        )
-                    })
+                    .map_init(
+                        || self.scratch(),
+                        |sc, i| {
+                            let r = i * step..i * step + self.s.nperseg;
+                            self.transform(&x[r.clone()], sc, false);
+                            self.transform(&y[r], sc, true);
+                            (
+                                sc.spec_x.iter().map(|a| a.norm_sqr()).collect(),
+                                sc.spec_y.iter().map(|a| a.norm_sqr()).collect(),
+                                sc.spec_x
+                                    .iter()
+                                    .zip(&sc.spec_y)
+                                    .map(|(a, c)| a.conj() * c)
+                                    .collect(),
+                            )
+                        },
+                    )
                     .collect();
                 // A NaN would sort to the end and vanish from a median: look for it here.
                 if !per_seg.iter().all(|(a, b, c)| {

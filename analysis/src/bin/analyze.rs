@@ -15,6 +15,7 @@ use analysis::window::WindowKind;
 use anyhow::{Context, bail};
 use clap::{Args, Parser, Subcommand, ValueEnum};
 use datasets::{Columns, Recording, TimeRange};
+use rayon::prelude::*;
 
 #[derive(Parser)]
 #[command(
@@ -416,37 +417,35 @@ fn run(cli: Cli) -> anyhow::Result<Outcome> {
                 "  {:<26} {:>9} {:>8} {:>12} {:>12} {:>10}\n",
                 "field", "segments", "edof", "rms", "peak [Hz]", "unit"
             );
-            for name in &names {
-                let x = field(&s, name, &file)?;
-                not_all_zero(x, name)?;
-                let c = welch.cross(x, x)?;
-                let frf = Frf::from_cross(&c, welch.window());
-                let (lo, hi) = psd_band(&c.pxx, frf.edof, spectral.level)?;
-                let peak = c
-                    .pxx
-                    .iter()
-                    .enumerate()
-                    .skip(1)
-                    .fold((0, 0.0), |m, (i, &v)| if v > m.1 { (i, v) } else { m });
-                let unit = s
-                    .cols
-                    .fields
-                    .iter()
-                    .find(|f| &f.0 == name)
-                    .map_or("", |f| f.1.as_str());
-                text += &format!(
-                    "  {:<26} {:>9} {:>8.1} {:>12.4e} {:>12.4} {:>10}\n",
-                    name,
-                    c.segments,
-                    frf.edof,
-                    metrics::rms(x),
-                    c.f_hz[peak.0],
-                    format!("{unit}^2/Hz")
-                );
-                json.insert(
-                    name.clone(),
-                    serde_json::json!({"f_hz": c.f_hz, "psd": c.pxx, "lo": lo, "hi": hi, "segments": c.segments, "edof": frf.edof, "unit": unit}),
-                );
+            // Channels are independent: estimate them in parallel, report them in order.
+            let results: Vec<anyhow::Result<(String, serde_json::Value)>> = names
+                .par_iter()
+                .map(|name| {
+                    let x = field(&s, name, &file)?;
+                    not_all_zero(x, name)?;
+                    let c = welch.cross(x, x)?;
+                    let frf = Frf::from_cross(&c, welch.window());
+                    let (lo, hi) = psd_band(&c.pxx, frf.edof, spectral.level)?;
+                    let peak =
+                        c.pxx.iter().enumerate().skip(1).fold((0, 0.0), |m, (i, &v)| if v > m.1 { (i, v) } else { m });
+                    let unit = s.cols.fields.iter().find(|f| &f.0 == name).map_or("", |f| f.1.as_str());
+                    let line = format!(
+                        "  {:<26} {:>9} {:>8.1} {:>12.4e} {:>12.4} {:>10}\n",
+                        name,
+                        c.segments,
+                        frf.edof,
+                        metrics::rms(x),
+                        c.f_hz[peak.0],
+                        format!("{unit}^2/Hz")
+                    );
+                    let v = serde_json::json!({"f_hz": c.f_hz, "psd": c.pxx, "lo": lo, "hi": hi, "segments": c.segments, "edof": frf.edof, "unit": unit});
+                    Ok((line, v))
+                })
+                .collect();
+            for (name, r) in names.iter().zip(results) {
+                let (line, v) = r?;
+                text += &line;
+                json.insert(name.clone(), v);
             }
             if let Some(path) = &spectral.parquet {
                 let mut cols: Vec<(String, Vec<f64>)> = Vec::new();
