@@ -2,7 +2,8 @@
 //! 50 % overlap), against the bare FFT time of the same segments and SciPy doing welch, welch
 //! and csd on the same data (tools/bench/scipy_spectra.py).
 //!
-//! Run: `cargo bench -p analysis --bench spectra` (`-- --samples N`, `-- --no-python`).
+//! Run: `cargo bench -p analysis --bench spectra` (`-- --samples N`, `-- --no-python`). The one-core run and the FFT floor are measured
+//! interleaved, best of 7 each.
 //! Results: docs/BENCHMARKS.md.
 
 #![allow(clippy::unwrap_used, clippy::expect_used)] // a bench binary: fail loudly
@@ -61,15 +62,13 @@ fn main() {
     };
     let (t_all, frf) = best_of(3, run);
     let one = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap();
-    let (t_one, _) = best_of(5, || one.install(run));
-
     // The floor: the same 2 K real FFTs of 4096 points, nothing else, one thread.
     let mut planner = realfft::RealFftPlanner::<f64>::new();
     let fft = planner.plan_fft_forward(4096);
     let mut input = vec![0.0; 4096];
     let mut output = fft.make_output_vec();
     let mut scratch = fft.make_scratch_vec();
-    let (t_fft, _) = best_of(5, || {
+    let mut floor = || {
         let mut acc = 0.0;
         for seg in 0..k {
             for sig in [&x, &y] {
@@ -80,7 +79,13 @@ fn main() {
             }
         }
         acc
-    });
+    };
+    // Interleaved, best of 7 each: this machine's speed drifts from minute to minute.
+    let (mut t_one, mut t_fft) = (f64::INFINITY, f64::INFINITY);
+    for _ in 0..7 {
+        t_one = t_one.min(best_of(1, || one.install(run)).0);
+        t_fft = t_fft.min(best_of(1, &mut floor).0);
+    }
     let mid = frf.coherence.len() / 2;
     println!("rust      H1+H2+coherence, all cores  {t_all:>8.4} s");
     println!(
