@@ -113,3 +113,23 @@ impl<T> IoContext<T> for std::result::Result<T, mcap::McapError> {
         })
     }
 }
+
+/// Opens `path` for writing: a new file, or (with `overwrite`) a truncated one. An existing file
+/// without `overwrite` is [`DatasetError::OutputExists`] and stays untouched.
+pub(crate) fn create_output(path: &std::path::Path, overwrite: bool) -> Result<std::fs::File> {
+    let file = if overwrite {
+        std::fs::File::create(path)
+    } else {
+        std::fs::OpenOptions::new()
+            .write(true)
+            .create_new(true)
+            .open(path)
+    };
+    match file {
+        Ok(f) => Ok(f),
+        Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => Err(DatasetError::OutputExists {
+            path: path.to_path_buf(),
+        }),
+        Err(e) => Err(e).at(path),
+    }
+}

@@ -14,9 +14,11 @@ use crate::error::{DatasetError, IoContext, Result};
 use crate::layout::{ChannelLayout, MESSAGE_ENCODING};
 use crate::meta::{self, MetadataRecord};
 
-const MAGIC: &[u8; 8] = b"\x89MCAP0\r\n";
-const OP_CHUNK: u8 = 0x06;
-const OP_FOOTER: u8 = 0x02;
+/// MCAP magic and the opcodes this crate walks by hand (recovery shares them).
+pub(crate) const MAGIC: &[u8; 8] = b"\x89MCAP0\r\n";
+pub(crate) const OP_CHUNK: u8 = 0x06;
+pub(crate) const OP_FOOTER: u8 = 0x02;
+pub(crate) const OP_DATA_END: u8 = 0x0F;
 
 /// A half-open range of host receive times (`log_time`), ns since the Unix epoch.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -268,9 +270,9 @@ impl Recording {
         };
         let mut pos = MAGIC.len();
         while completeness.is_none() {
-            let (op, body) = match next_record(&map, pos) {
-                RecordAt::Record { op, body } => (op, body),
-                RecordAt::End => {
+            let (op, body) = match record_at(&map, pos) {
+                Some(record) => record,
+                None => {
                     completeness = Some(Completeness::Truncated {
                         valid_bytes: pos as u64,
                     });
@@ -484,31 +486,13 @@ fn channel_info(ch: &mcap::Channel<'_>, frames: u64) -> Result<ChannelInfo> {
     })
 }
 
-enum RecordAt {
-    Record {
-        op: u8,
-        body: std::ops::Range<usize>,
-    },
-    /// Nothing complete at this offset: the end of the valid data.
-    End,
-}
-
-/// The top-level record starting at `pos`: opcode, then a u64 length, then the body.
-fn next_record(buf: &[u8], pos: usize) -> RecordAt {
-    let Some(head) = buf.get(pos..pos + 9) else {
-        return RecordAt::End;
-    };
-    let mut len = [0u8; 8];
-    len.copy_from_slice(&head[1..9]);
-    let len = u64::from_le_bytes(len);
-    let start = pos + 9;
-    match usize::try_from(len).ok().and_then(|l| start.checked_add(l)) {
-        Some(end) if end <= buf.len() => RecordAt::Record {
-            op: head[0],
-            body: start..end,
-        },
-        _ => RecordAt::End,
-    }
+/// The top-level record starting at `pos`: opcode, then a u64 length, then the body; `None` if
+/// nothing complete starts there (the end of the valid data).
+pub(crate) fn record_at(buf: &[u8], pos: usize) -> Option<(u8, std::ops::Range<usize>)> {
+    let head = buf.get(pos..pos.checked_add(9)?)?;
+    let len = usize::try_from(u64::from_le_bytes(head[1..9].try_into().ok()?)).ok()?;
+    let end = (pos + 9).checked_add(len)?;
+    (end <= buf.len()).then_some((head[0], pos + 9..end))
 }
 
 /// Frames of one channel over a time range; see [`Recording::frames`].

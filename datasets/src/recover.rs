@@ -11,15 +11,12 @@ use std::path::{Path, PathBuf};
 
 use mcap::records::Record;
 
-use crate::error::{DatasetError, IoContext, Result};
+use crate::error::{DatasetError, IoContext, Result, create_output};
 use crate::health::HealthTracker;
 use crate::layout::ChannelLayout;
 use crate::meta::{self, Health, MetadataRecord};
 
-const MAGIC: &[u8; 8] = b"\x89MCAP0\r\n";
-const OP_CHUNK: u8 = 0x06;
-const OP_DATA_END: u8 = 0x0F;
-const OP_FOOTER: u8 = 0x02;
+use crate::reader::{MAGIC, OP_CHUNK, OP_DATA_END, OP_FOOTER, record_at};
 
 /// What a recovery saved and lost.
 #[derive(Debug, Clone, Default, PartialEq, Eq, serde::Serialize)]
@@ -174,13 +171,6 @@ fn decode_chunk(body: &[u8]) -> Option<Vec<Record<'static>>> {
         .ok()
 }
 
-fn record_at(buf: &[u8], pos: usize) -> Option<(u8, std::ops::Range<usize>)> {
-    let head = buf.get(pos..pos.checked_add(9)?)?;
-    let len = usize::try_from(u64::from_le_bytes(head[1..9].try_into().ok()?)).ok()?;
-    let end = (pos + 9).checked_add(len)?;
-    (end <= buf.len()).then_some((head[0], pos + 9..end))
-}
-
 /// The next offset after `from` where a complete, decodable chunk starts.
 fn resync(buf: &[u8], from: usize) -> Option<usize> {
     (from..buf.len()).find(|&p| {
@@ -209,23 +199,7 @@ pub fn recover(input: &Path, output: &Path, overwrite: bool) -> Result<RecoveryR
         Ok(Some(s)) => s.stats.map(|s| s.message_count),
         _ => None,
     };
-    let out_file = if overwrite {
-        File::create(output)
-    } else {
-        std::fs::OpenOptions::new()
-            .write(true)
-            .create_new(true)
-            .open(output)
-    };
-    let out_file = match out_file {
-        Ok(f) => f,
-        Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
-            return Err(DatasetError::OutputExists {
-                path: output.to_path_buf(),
-            });
-        }
-        Err(e) => return Err(e).at(output),
-    };
+    let out_file = create_output(output, overwrite)?;
     let out = mcap::WriteOptions::new()
         .profile("ros2")
         .compression(Some(mcap::Compression::Zstd))

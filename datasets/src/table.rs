@@ -7,7 +7,7 @@ use std::path::Path;
 use polars::prelude::*;
 
 use crate::catalog::CatalogEntry;
-use crate::error::{DatasetError, IoContext, Result};
+use crate::error::{DatasetError, IoContext, Result, create_output};
 use crate::reader::Columns;
 
 fn table_err(path: &Path) -> impl Fn(PolarsError) -> DatasetError + '_ {
@@ -70,23 +70,7 @@ pub enum TableFormat {
 
 /// Writes a table to `path`, refusing an existing file unless `overwrite`.
 pub fn write_table(df: &mut DataFrame, path: &Path, format: TableFormat, overwrite: bool) -> Result<()> {
-    let file = if overwrite {
-        File::create(path)
-    } else {
-        std::fs::OpenOptions::new()
-            .write(true)
-            .create_new(true)
-            .open(path)
-    };
-    let file = match file {
-        Ok(f) => f,
-        Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
-            return Err(DatasetError::OutputExists {
-                path: path.to_path_buf(),
-            });
-        }
-        Err(e) => return Err(e).at(path),
-    };
+    let file = create_output(path, overwrite)?;
     match format {
         TableFormat::Parquet => {
             ParquetWriter::new(file)

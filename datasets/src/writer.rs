@@ -7,12 +7,12 @@
 //! killed at any moment leaves every frame older than about one interval in complete chunks.
 
 use std::borrow::Cow;
-use std::fs::{File, OpenOptions};
+use std::fs::File;
 use std::io::BufWriter;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
-use crate::error::{DatasetError, IoContext, Result};
+use crate::error::{DatasetError, IoContext, Result, create_output};
 use crate::layout::{ChannelLayout, MESSAGE_ENCODING, SCHEMA_ENCODING};
 use crate::meta::{self, MetadataRecord};
 
@@ -98,18 +98,7 @@ impl WriterOptions {
                 reason: "must be > 0".into(),
             });
         }
-        let file = if self.overwrite {
-            File::create(&path)
-        } else {
-            OpenOptions::new().write(true).create_new(true).open(&path)
-        };
-        let file = match file {
-            Ok(f) => f,
-            Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
-                return Err(DatasetError::OutputExists { path });
-            }
-            Err(e) => return Err(e).at(&path),
-        };
+        let file = create_output(&path, self.overwrite)?;
         let compression = match self.compression {
             Compression::Zstd => Some(mcap::Compression::Zstd),
             Compression::Lz4 => Some(mcap::Compression::Lz4),
