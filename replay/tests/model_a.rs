@@ -7,7 +7,7 @@
 mod common;
 
 use common::*;
-use replay::engine::{self, InitialCondition, Interpolation, ReplaySettings};
+use replay::engine::{self, InitialCondition, ReplaySettings};
 use replay::integrate::{Integrator, Stepper};
 use replay::linear::{self, Poly};
 use replay::params::{FrictionModel, SpringModel, TandemParams, VerticalSensor};
@@ -212,23 +212,9 @@ fn hurwitz_violation_goes_unstable() {
 
 /// Sine of amplitude `amp` deg at `f`, nonlinear model, fit over 9-12 s.
 fn sine_response(p: &TandemParams, f: f64, amp_deg: f64, integrator: Integrator, t_end: f64) -> (f64, f64) {
-    let fs = 2000.0;
-    let n = (t_end * fs) as usize + 1;
-    let t: Vec<f64> = (0..n).map(|i| i as f64 / fs).collect();
-    let w = 2.0 * std::f64::consts::PI * f;
-    let phi: Vec<f64> = t.iter().map(|t| amp_deg.to_radians() * (w * t).sin()).collect();
-    // Exact derivative between samples would need a smooth input: use many samples (linear
-    // interpolation error at 2 kHz is below 1e-5 relative at 9 Hz... checked against 4 kHz).
-    let settings = ReplaySettings {
-        integrator,
-        interpolation: Interpolation::Linear,
-        initial: InitialCondition::Rest,
-    };
-    let sim = engine::replay_tandem(p, &settings, &t, &phi).unwrap();
-    let from = ((t_end - 3.0) * fs) as usize;
-    let (a1, _) = sine_fit(&t[from..], &sim.frame_angle_rad[from..], f);
-    let (a2, _) = sine_fit(&t[from..], &sim.precession_angle_rad[from..], f);
-    (a1 / amp_deg.to_radians(), a2.to_degrees())
+    // The library's sine experiment (2 kHz samples, fit over the last 3 s), as the scenarios run it.
+    let (ratio, q2_deg, _, _) = replay::scenario::tandem_sine(p, f, amp_deg, integrator, t_end).unwrap();
+    (ratio, q2_deg)
 }
 
 #[test]

@@ -44,20 +44,9 @@ pub fn assert_rel(reference: f64, value: f64, rel: f64) {
     );
 }
 
-/// Least-squares fit of a sin(wt) + b cos(wt) + c to samples; returns (amplitude, phase) of
-/// a sin(wt) + b cos(wt) = A sin(wt + phase).
-pub fn sine_fit(t: &[f64], y: &[f64], f_hz: f64) -> (f64, f64) {
-    let w = 2.0 * std::f64::consts::PI * f_hz;
-    let mut m = nalgebra::Matrix3::<f64>::zeros();
-    let mut v = nalgebra::Vector3::<f64>::zeros();
-    for (&t, &y) in t.iter().zip(y) {
-        let row = nalgebra::Vector3::new((w * t).sin(), (w * t).cos(), 1.0);
-        m += row * row.transpose();
-        v += row * y;
-    }
-    let x = m.lu().solve(&v).unwrap();
-    (x[0].hypot(x[1]), x[1].atan2(x[0]))
-}
+/// Least-squares sine fit: (amplitude, phase) of a sin(wt) + b cos(wt), offset removed.
+#[allow(unused_imports)] // used by model_b, not model_a
+pub use replay::scenario::sine_fit;
 
 pub fn deg(rad: f64) -> f64 {
     rad.to_degrees()
