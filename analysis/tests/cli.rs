@@ -2,6 +2,8 @@
 
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)] // tests fail by panicking
 
+mod common;
+
 use std::path::Path;
 use std::process::{Command, Output};
 
@@ -117,33 +119,7 @@ fn metrics_pass_and_fail_against_tolerances() {
     .unwrap();
     // The "simulation" here is the measurement itself renamed: fit 100 %, FRF error 0.
     let sim = dir.path().join("sim.mcap");
-    let rec = datasets::Recording::open(&run).unwrap();
-    let cols = rec
-        .read_columns("/rig/samples", datasets::TimeRange::ALL)
-        .unwrap();
-    let layout = ChannelLayout::new(
-        "/sim/tandem",
-        "gyrorig/msg/SimTandem",
-        vec![Field::new("frame_angle_rad", "rad", "")],
-    )
-    .unwrap();
-    let mut w = WriterOptions::new().create(&sim).unwrap();
-    let ch = w.add_channel(&layout).unwrap();
-    for i in 0..cols.len() {
-        let v = [cols.field("frame_angle_rad").unwrap()[i]];
-        w.write_frame(
-            ch,
-            &Frame {
-                seq: cols.seq[i],
-                device_time_s: cols.device_time_s[i],
-                log_time_ns: cols.log_time_ns[i],
-                publish_time_ns: cols.publish_time_ns[i],
-                values: &v,
-            },
-        )
-        .unwrap();
-    }
-    w.finish().unwrap();
+    common::fake_sim(&run, &sim, 1.0);
     let good = dir.path().join("good.toml");
     std::fs::write(
         &good,

@@ -3,55 +3,15 @@
 
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)] // tests fail by panicking
 
+mod common;
+
 use std::path::Path;
 use std::process::Command;
 
 use datasets::synth::{SynthSpec, write_synth};
-use datasets::{ChannelLayout, Field, Frame, Recording, TimeRange, WriterOptions};
 
 fn p(path: &Path) -> &str {
     path.to_str().unwrap()
-}
-
-/// A "simulation" that is the measured frame angle slightly scaled: known fit and FRF error.
-fn fake_sim(run: &Path, sim: &Path, gain: f64) {
-    let cols = Recording::open(run)
-        .unwrap()
-        .read_columns("/rig/samples", TimeRange::ALL)
-        .unwrap();
-    let layout = ChannelLayout::new(
-        "/sim/tandem",
-        "gyrorig/msg/SimTandem",
-        vec![Field::new("frame_angle_rad", "rad", "")],
-    )
-    .unwrap();
-    let mut w = WriterOptions::new().create(sim).unwrap();
-    let ch = w.add_channel(&layout).unwrap();
-    for i in 0..cols.len() {
-        let v = [gain * cols.field("frame_angle_rad").unwrap()[i]];
-        w.write_frame(
-            ch,
-            &Frame {
-                seq: cols.seq[i],
-                device_time_s: cols.device_time_s[i],
-                log_time_ns: cols.log_time_ns[i],
-                publish_time_ns: cols.publish_time_ns[i],
-                values: &v,
-            },
-        )
-        .unwrap();
-    }
-    w.write_metadata(&datasets::Provenance {
-        input_file: run.display().to_string(),
-        input_sha256: datasets::file_sha256(run).unwrap(),
-        model: "gain".into(),
-        parameters: "[tandem]\nk_c_n_m_per_rad = 50.0\n".into(),
-        solver: "none".into(),
-        output_sha256: "00".into(),
-        ..Default::default()
-    })
-    .unwrap();
-    w.finish().unwrap();
 }
 
 #[test]
@@ -69,7 +29,7 @@ fn report_files_tables_and_browser_rendering() {
     )
     .unwrap();
     let sim = dir.path().join("sim.mcap");
-    fake_sim(&run, &sim, 1.1);
+    common::fake_sim(&run, &sim, 1.1);
     let tol = dir.path().join("tol.toml");
     std::fs::write(&tol, "[tolerances]\nmax_frf_error = 0.2\nmin_fit_percent = 80\n").unwrap();
     let out = dir.path().join("report");
