@@ -279,6 +279,160 @@ pub fn initial_tandem(model: &Tandem, initial: InitialCondition, phi0: f64) -> [
     x
 }
 
+/// Model A advanced one input sample at a time, for a source that produces its input as it
+/// goes (the rig emulator). Between two pushed samples the base angle is interpolated as
+/// [`ReplaySettings::interpolation`] says, exactly as [`replay_tandem`] does, so a stream fed
+/// the samples of a recording gives the same outputs bit for bit.
+#[derive(Debug, Clone)]
+pub struct TandemStream {
+    model: Tandem,
+    stepper: Stepper,
+    interpolation: Interpolation,
+    x: [f64; tandem::N],
+    last: (f64, f64),
+}
+
+impl TandemStream {
+    /// Starts at time `t0_s` with base angle `phi0_rad`, in the settings' initial condition.
+    pub fn new(params: &TandemParams, settings: &ReplaySettings, t0_s: f64, phi0_rad: f64) -> Result<Self> {
+        params.validate()?;
+        let model = Tandem::new(params.clone());
+        let stepper = Stepper::new(settings.integrator)?;
+        let x = initial_tandem(&model, settings.initial, phi0_rad);
+        Ok(Self {
+            model,
+            stepper,
+            interpolation: settings.interpolation,
+            x,
+            last: (t0_s, phi0_rad),
+        })
+    }
+
+    /// The outputs at the last pushed sample.
+    pub fn outputs(&self) -> tandem::TandemOutputs {
+        let u = TandemInput {
+            phi0_rad: self.last.1,
+            ..TandemInput::default()
+        };
+        self.model.outputs(&self.x, &u)
+    }
+
+    /// Integrates to the next sample (time `t_s` > the last, base angle `phi0_rad`) and returns
+    /// the outputs there.
+    pub fn push(&mut self, t_s: f64, phi0_rad: f64) -> Result<tandem::TandemOutputs> {
+        let (ta, va) = self.last;
+        if !(t_s > ta) || !phi0_rad.is_finite() {
+            return Err(ReplayError::NonMonotonic {
+                index: 0,
+                prev_s: ta,
+                t_s,
+            });
+        }
+        let slope = match self.interpolation {
+            Interpolation::Linear => (phi0_rad - va) / (t_s - ta),
+            Interpolation::ZeroOrderHold => 0.0,
+        };
+        let driven = DrivenTandem {
+            model: &self.model,
+            input: |t: f64| TandemInput {
+                phi0_rad: va + slope * (t - ta),
+                phi0_dot_rad_per_s: slope,
+                ..TandemInput::default()
+            },
+        };
+        self.stepper.advance(&driven, ta, t_s, &mut self.x, &mut |_| {})?;
+        let u = TandemInput {
+            phi0_rad: va + slope * (t_s - ta),
+            phi0_dot_rad_per_s: slope,
+            ..TandemInput::default()
+        };
+        self.last = (t_s, phi0_rad);
+        Ok(self.model.outputs(&self.x, &u))
+    }
+}
+
+/// What the force stabilizer's sensors see at one instant.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct ForceOutputs {
+    pub platform_angle_rad: f64,
+    pub precession_angle_rad: f64,
+    pub motor_torque_n_m: f64,
+    pub torquer_torque_n_m: f64,
+}
+
+/// Model B advanced one body-angle sample at a time, as [`TandemStream`] does for Model A;
+/// the same arithmetic as [`replay_force`] without a disturbance torque.
+#[derive(Debug, Clone)]
+pub struct ForceStream {
+    model: Force,
+    stepper: Stepper,
+    interpolation: Interpolation,
+    x: [f64; force::N],
+    last: (f64, f64),
+    prev_rate: Option<f64>,
+}
+
+impl ForceStream {
+    /// Starts at time `t0_s` with body angle `phi_b_rad`, the platform at rest in space.
+    pub fn new(params: &ForceParams, settings: &ReplaySettings, t0_s: f64, phi_b_rad: f64) -> Result<Self> {
+        params.validate()?;
+        Ok(Self {
+            model: Force::new(params.clone()),
+            stepper: Stepper::new(settings.integrator)?,
+            interpolation: settings.interpolation,
+            x: [0.0; force::N],
+            last: (t0_s, phi_b_rad),
+            prev_rate: None,
+        })
+    }
+
+    fn outputs_at(&self, u: &ForceInput) -> ForceOutputs {
+        let (m_u, m_tau) = self.model.control(&self.x, u);
+        ForceOutputs {
+            platform_angle_rad: u.phi_b_rad + self.x[0],
+            precession_angle_rad: self.x[2],
+            motor_torque_n_m: m_u,
+            torquer_torque_n_m: m_tau,
+        }
+    }
+
+    /// Integrates to the next sample and returns the outputs there.
+    pub fn push(&mut self, t_s: f64, phi_b_rad: f64) -> Result<ForceOutputs> {
+        let (ta, pa) = self.last;
+        if !(t_s > ta) || !phi_b_rad.is_finite() {
+            return Err(ReplayError::NonMonotonic {
+                index: 0,
+                prev_s: ta,
+                t_s,
+            });
+        }
+        let rate = match self.interpolation {
+            Interpolation::Linear => (phi_b_rad - pa) / (t_s - ta),
+            Interpolation::ZeroOrderHold => 0.0,
+        };
+        match self.prev_rate {
+            // The platform starts at rest in space: relative rate minus the body rate.
+            None => self.x[1] = -rate,
+            // A step in the body rate at a sample: the platform keeps its rate in space.
+            Some(prev) => self.x[1] -= rate - prev,
+        }
+        self.prev_rate = Some(rate);
+        let input = move |t: f64| ForceInput {
+            phi_b_rad: pa + rate * (t - ta),
+            omega_b_rad_per_s: rate,
+            omega_b_dot_rad_per_s2: 0.0,
+            m_d_n_m: 0.0,
+        };
+        let driven = DrivenForce {
+            model: &self.model,
+            input,
+        };
+        self.stepper.advance(&driven, ta, t_s, &mut self.x, &mut |_| {})?;
+        self.last = (t_s, phi_b_rad);
+        Ok(self.outputs_at(&input(t_s)))
+    }
+}
+
 /// The simulated force stabilizer at the input's sample times.
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct ForceReplay {
@@ -362,6 +516,47 @@ pub fn replay_force(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn noisy_base(n: usize) -> (Vec<f64>, Vec<f64>) {
+        let t: Vec<f64> = (0..n).map(|i| i as f64 * 1e-3).collect();
+        let v: Vec<f64> = t
+            .iter()
+            .map(|&t| 0.01 * (2.0 * std::f64::consts::PI * 6.0 * t).sin() + 0.002 * (37.0 * t).cos())
+            .collect();
+        (t, v)
+    }
+
+    #[test]
+    fn tandem_stream_equals_replay_bit_for_bit() {
+        let (t, v) = noisy_base(1500);
+        let settings = ReplaySettings::default();
+        let p = TandemParams::default();
+        let batch = replay_tandem(&p, &settings, &t, &v).unwrap();
+        let mut stream = TandemStream::new(&p, &settings, t[0], v[0]).unwrap();
+        assert_eq!(stream.outputs().frame_angle_rad.to_bits(), batch.frame_angle_rad[0].to_bits());
+        for i in 1..t.len() {
+            let o = stream.push(t[i], v[i]).unwrap();
+            assert_eq!(o.frame_angle_rad.to_bits(), batch.frame_angle_rad[i].to_bits(), "sample {i}");
+            assert_eq!(o.precession_angle_rad.to_bits(), batch.precession_angle_rad[i].to_bits());
+            assert_eq!(o.p1_pa.to_bits(), batch.p1_pa[i].to_bits());
+        }
+        assert!(stream.push(t[t.len() - 1], 0.0).is_err(), "time must advance");
+    }
+
+    #[test]
+    fn force_stream_equals_replay_bit_for_bit() {
+        let (t, v) = noisy_base(1500);
+        let settings = ReplaySettings::default();
+        let p = ForceParams::default();
+        let batch = replay_force(&p, &settings, &t, &v, None).unwrap();
+        let mut stream = ForceStream::new(&p, &settings, t[0], v[0]).unwrap();
+        for i in 1..t.len() {
+            let o = stream.push(t[i], v[i]).unwrap();
+            assert_eq!(o.platform_angle_rad.to_bits(), batch.platform_angle_rad[i].to_bits(), "sample {i}");
+            assert_eq!(o.precession_angle_rad.to_bits(), batch.precession_angle_rad[i].to_bits());
+            assert_eq!(o.motor_torque_n_m.to_bits(), batch.motor_torque_n_m[i].to_bits());
+        }
+    }
 
     #[test]
     fn bad_inputs_are_named() {
