@@ -89,13 +89,23 @@ pub struct Health {
     pub frames_missing: u64,
     /// Frames whose counter did not increase.
     pub seq_reversals: u64,
+    /// Well-framed frames whose CRC did not match (each one a lost frame).
     pub crc_failures: u64,
+    /// Byte segments that were no frame (garbage, a cut frame).
+    #[serde(default)]
+    pub framing_errors: u64,
+    /// Losses of synchronization: runs of consecutive framing errors.
     pub resyncs: u64,
+    /// Frames that reached the host and were not recorded (CRC, length, no descriptor, queue
+    /// full), by reason in `drop_reasons`.
     pub drops: u64,
     #[serde(default)]
     pub drop_reasons: BTreeMap<String, u64>,
     /// Bytes received on the link (0 where there is no link).
     pub bytes: u64,
+    /// Times the port was lost (and, if the run went on, found again).
+    #[serde(default)]
+    pub disconnects: u64,
     /// True when the record was rebuilt by `datasets recover` from the saved frames.
     #[serde(default)]
     pub recovered: bool,

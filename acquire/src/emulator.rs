@@ -1,0 +1,697 @@
+//! The rig emulator: a simulated rig that speaks the binary protocol over a real
+//! pseudo-terminal, in real time.
+//!
+//! [`Rig`] is the pure core: seeded band-limited Gaussian base excitation drives Model A (or
+//! B) from `replay` with the emulator's "truth" parameters; sensor noise and ADC quantization
+//! are added; the device clock runs `clock_ppm` fast. [`FaultInjector`] corrupts the byte
+//! stream at known rates and counts what it did, so tests can hold the decoder's counters to
+//! it exactly. [`serve`] is the shell: a pty pair, a symlink at the link path, pacing, host
+//! requests, disconnects.
+
+use std::io::{Read, Write};
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, StandardNormal};
+use replay::engine::{ForceStream, ReplaySettings, TandemStream};
+use replay::params::{ForceParams, SpringModel, TandemParams};
+use serialport::{SerialPort, TTYPort};
+
+use crate::error::{AcquireError, Result};
+use crate::protocol::{self, ChannelSpec, Descriptor, Encoder, Encoding};
+
+/// Which platform the emulator simulates.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Profile {
+    Tandem,
+    Force,
+}
+
+impl Profile {
+    pub fn parse(s: &str) -> Option<Self> {
+        match s {
+            "tandem" => Some(Profile::Tandem),
+            "force" => Some(Profile::Force),
+            _ => None,
+        }
+    }
+    pub fn name(self) -> &'static str {
+        match self {
+            Profile::Tandem => "tandem",
+            Profile::Force => "force",
+        }
+    }
+}
+
+/// Fault injection for tests, all deterministic from the seed.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Faults {
+    /// Probability per sample frame of one flipped bit in its contents (a CRC failure).
+    pub bit_error_rate: f64,
+    /// Probability per sample frame of one byte lost inside it (a framing or CRC error).
+    pub drop_byte_rate: f64,
+    /// Garbage bursts per second, each between two clean frames.
+    pub garbage_per_s: f64,
+    /// Pull the cable every this many seconds...
+    pub disconnect_every_s: Option<f64>,
+    /// ...for this long.
+    pub disconnect_for_s: f64,
+}
+
+/// Everything that defines an emulated rig.
+#[derive(Debug, Clone, PartialEq)]
+pub struct EmulatorConfig {
+    pub profile: Profile,
+    pub fs_hz: f64,
+    pub seed: u64,
+    /// Pass band of the base excitation [Hz] (4th-order Butterworth high- and low-pass).
+    pub band_hz: (f64, f64),
+    /// Standard deviation of the base angle [rad].
+    pub base_std_rad: f64,
+    /// Standard deviation of the angle sensors' noise [rad].
+    pub angle_noise_rad: f64,
+    /// Standard deviation of the pressure sensors' noise [Pa].
+    pub pressure_noise_pa: f64,
+    /// The device clock runs this many parts per million fast.
+    pub clock_ppm: f64,
+    /// Extra noise channels (`aux1`...), for load tests.
+    pub extra_channels: usize,
+    pub tandem: TandemParams,
+    pub force: ForceParams,
+    pub faults: Faults,
+}
+
+impl Default for EmulatorConfig {
+    fn default() -> Self {
+        Self {
+            profile: Profile::Tandem,
+            fs_hz: 1000.0,
+            seed: 1,
+            band_hz: (1.0, 15.0),
+            base_std_rad: 0.01,
+            angle_noise_rad: 2e-5,
+            pressure_noise_pa: 20.0,
+            clock_ppm: 30.0,
+            extra_channels: 0,
+            tandem: TandemParams::default(),
+            force: ForceParams::default(),
+            faults: Faults::default(),
+        }
+    }
+}
+
+/// Device clock ticks per second.
+pub const TICK_HZ: u32 = 1_000_000;
+
+impl EmulatorConfig {
+    pub fn validate(&self) -> Result<()> {
+        let bad = |name: &'static str, reason: String| Err(AcquireError::Setting { name, reason });
+        if !(self.fs_hz.is_finite() && self.fs_hz >= 1.0 && self.fs_hz <= 200_000.0) {
+            return bad("--fs", format!("{} Hz (1 Hz to 200 kHz)", self.fs_hz));
+        }
+        let (lo, hi) = self.band_hz;
+        if !(lo > 0.0 && hi > lo && hi < 0.45 * self.fs_hz) {
+            return bad(
+                "--band",
+                format!("{lo}-{hi} Hz (need 0 < low < high < 0.45 fs = {} Hz)", 0.45 * self.fs_hz),
+            );
+        }
+        for (name, v) in [
+            ("--base-std", self.base_std_rad),
+            ("--angle-noise", self.angle_noise_rad),
+            ("--pressure-noise", self.pressure_noise_pa),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return bad(name, format!("{v} (a finite value >= 0)"));
+            }
+        }
+        if !(self.clock_ppm.is_finite() && self.clock_ppm.abs() < 10_000.0) {
+            return bad("--clock-ppm", format!("{} (|ppm| < 10000)", self.clock_ppm));
+        }
+        let f = &self.faults;
+        for (name, p) in [("--bit-error-rate", f.bit_error_rate), ("--drop-byte-rate", f.drop_byte_rate)] {
+            if !(0.0..=0.5).contains(&p) {
+                return bad(name, format!("{p} (a probability per frame, 0 to 0.5)"));
+            }
+        }
+        if !(f.garbage_per_s >= 0.0 && f.garbage_per_s.is_finite()) {
+            return bad("--garbage-per-s", format!("{}", f.garbage_per_s));
+        }
+        if let Some(every) = f.disconnect_every_s
+            && !(every > f.disconnect_for_s && f.disconnect_for_s >= 0.0)
+        {
+            return bad(
+                "--disconnect-every",
+                format!("{every} s must exceed --disconnect-for {} s", f.disconnect_for_s),
+            );
+        }
+        if self.extra_channels > 32 {
+            return bad("--extra-channels", format!("{} (at most 32)", self.extra_channels));
+        }
+        match self.profile {
+            Profile::Tandem => self.tandem.validate()?,
+            Profile::Force => self.force.validate()?,
+        }
+        Ok(())
+    }
+}
+
+/// A biquad section in direct form I.
+#[derive(Debug, Clone, Copy)]
+struct Section {
+    b: [f64; 3],
+    a: [f64; 2],
+    x: [f64; 2],
+    y: [f64; 2],
+}
+
+impl Section {
+    /// Butterworth 2nd-order low- or high-pass (bilinear transform, prewarped), quality q.
+    fn butterworth(f_hz: f64, fs_hz: f64, q: f64, high: bool) -> Self {
+        let w0 = 2.0 * std::f64::consts::PI * f_hz / fs_hz;
+        let (cw, alpha) = (w0.cos(), w0.sin() / (2.0 * q));
+        let a0 = 1.0 + alpha;
+        let b = if high {
+            [(1.0 + cw) / 2.0, -(1.0 + cw), (1.0 + cw) / 2.0]
+        } else {
+            [(1.0 - cw) / 2.0, 1.0 - cw, (1.0 - cw) / 2.0]
+        };
+        Self {
+            b: [b[0] / a0, b[1] / a0, b[2] / a0],
+            a: [-2.0 * cw / a0, (1.0 - alpha) / a0],
+            x: [0.0; 2],
+            y: [0.0; 2],
+        }
+    }
+    fn step(&mut self, x: f64) -> f64 {
+        let y = self.b[0] * x + self.b[1] * self.x[0] + self.b[2] * self.x[1]
+            - self.a[0] * self.y[0]
+            - self.a[1] * self.y[1];
+        self.x = [x, self.x[0]];
+        self.y = [y, self.y[0]];
+        y
+    }
+}
+
+/// Seeded band-limited Gaussian noise of a given standard deviation.
+#[derive(Debug, Clone)]
+pub struct Excitation {
+    sections: Vec<Section>,
+    gain: f64,
+    rng: ChaCha8Rng,
+}
+
+impl Excitation {
+    pub fn new(band_hz: (f64, f64), fs_hz: f64, std: f64, seed: u64) -> Self {
+        // 4th-order Butterworth = two sections with q = 1/(2 cos(pi/8)) and 1/(2 cos(3 pi/8)).
+        let qs = [0.541_196_100_146_197, 1.306_562_964_876_376_8];
+        let mut sections = Vec::new();
+        for &q in &qs {
+            sections.push(Section::butterworth(band_hz.0, fs_hz, q, true));
+        }
+        for &q in &qs {
+            sections.push(Section::butterworth(band_hz.1, fs_hz, q, false));
+        }
+        // Unit white noise through the cascade has the variance sum(h^2): the impulse response
+        // energy, summed until it has settled.
+        let mut probe = sections.clone();
+        let (mut energy, mut tail) = (0.0, 0.0);
+        let n = (200.0 * fs_hz / band_hz.0).max(1e4) as usize;
+        for i in 0..n {
+            let mut v = if i == 0 { 1.0 } else { 0.0 };
+            for s in &mut probe {
+                v = s.step(v);
+            }
+            energy += v * v;
+            if i > n / 2 {
+                tail += v * v;
+            }
+        }
+        debug_assert!(tail <= 1e-12 * energy);
+        Self {
+            sections,
+            gain: std / energy.sqrt(),
+            rng: ChaCha8Rng::seed_from_u64(seed),
+        }
+    }
+
+    pub fn next(&mut self) -> f64 {
+        let mut v: f64 = StandardNormal.sample(&mut self.rng);
+        for s in &mut self.sections {
+            v = s.step(v);
+        }
+        v * self.gain
+    }
+}
+
+enum Plant {
+    Tandem(Box<TandemStream>),
+    Force(Box<ForceStream>),
+}
+
+/// One sample as the device produced it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DeviceSample {
+    pub seq: u32,
+    pub device_ticks: u64,
+    /// Raw counts, as sent.
+    pub raw: Vec<f64>,
+    /// The noiseless model values in SI units, in channel order (truth for tests).
+    pub truth: Vec<f64>,
+}
+
+/// The simulated rig: excitation, model, sensors, ADC and clock. Pure: no I/O, no clock.
+pub struct Rig {
+    cfg: EmulatorConfig,
+    descriptor: Descriptor,
+    excitation: Excitation,
+    plant: Plant,
+    noise: ChaCha8Rng,
+    k: u64,
+}
+
+impl Rig {
+    pub fn new(cfg: &EmulatorConfig) -> Result<Self> {
+        cfg.validate()?;
+        let mut excitation = Excitation::new(cfg.band_hz, cfg.fs_hz, cfg.base_std_rad, cfg.seed);
+        // The plant starts one sample before the first one sent, at rest.
+        let (t0, phi0) = (-1.0 / cfg.fs_hz, excitation.next());
+        let settings = ReplaySettings::default();
+        let plant = match cfg.profile {
+            Profile::Tandem => Plant::Tandem(Box::new(TandemStream::new(&cfg.tandem, &settings, t0, phi0)?)),
+            Profile::Force => Plant::Force(Box::new(ForceStream::new(&cfg.force, &settings, t0, phi0)?)),
+        };
+        let angle = |name: &str, encoding: Encoding, scale: f64| ChannelSpec {
+            name: name.into(),
+            unit: "rad".into(),
+            encoding,
+            scale,
+            offset: 0.0,
+        };
+        // The excitation channel is named as `replay` looks for it.
+        let base = match cfg.profile {
+            Profile::Tandem => "base_angle_rad",
+            Profile::Force => "body_angle_rad",
+        };
+        let mut channels = vec![angle(base, Encoding::I16, 2e-5)];
+        match cfg.profile {
+            Profile::Tandem => {
+                channels.push(angle("frame_angle_rad", Encoding::I16, 2e-5));
+                channels.push(angle("precession_angle_rad", Encoding::I32, 1e-6));
+                if cfg.tandem.spring == SpringModel::Pneumatic {
+                    for name in ["p1_pa", "p2_pa"] {
+                        channels.push(ChannelSpec {
+                            name: name.into(),
+                            unit: "Pa".into(),
+                            encoding: Encoding::I32,
+                            scale: 1.0,
+                            offset: 0.0,
+                        });
+                    }
+                }
+            }
+            Profile::Force => {
+                channels.push(angle("platform_angle_rad", Encoding::I16, 2e-5));
+                channels.push(angle("precession_angle_rad", Encoding::I32, 1e-6));
+                channels.push(ChannelSpec {
+                    name: "motor_torque_n_m".into(),
+                    unit: "N m".into(),
+                    encoding: Encoding::I32,
+                    scale: 1e-5,
+                    offset: 0.0,
+                });
+            }
+        }
+        for i in 1..=cfg.extra_channels {
+            channels.push(ChannelSpec {
+                name: format!("aux{i}"),
+                unit: "V".into(),
+                encoding: Encoding::F32,
+                scale: 1.0,
+                offset: 0.0,
+            });
+        }
+        let descriptor = Descriptor {
+            profile: cfg.profile.name().into(),
+            tick_hz: TICK_HZ,
+            sample_rate_hz: cfg.fs_hz,
+            channels,
+        };
+        descriptor.validate()?;
+        Ok(Self {
+            cfg: cfg.clone(),
+            descriptor,
+            excitation,
+            plant,
+            noise: ChaCha8Rng::seed_from_u64(cfg.seed ^ 0x5e45_0e15),
+            k: 0,
+        })
+    }
+
+    pub fn descriptor(&self) -> &Descriptor {
+        &self.descriptor
+    }
+
+    pub fn config(&self) -> &EmulatorConfig {
+        &self.cfg
+    }
+
+    /// Samples produced so far.
+    pub fn samples(&self) -> u64 {
+        self.k
+    }
+
+    /// Host seconds from the first sample to sample `k`: the device clock runs `clock_ppm`
+    /// fast, so its nominal rate is a little faster in host time.
+    pub fn host_time_of(&self, k: u64) -> f64 {
+        k as f64 / (self.cfg.fs_hz * (1.0 + self.cfg.clock_ppm * 1e-6))
+    }
+
+    /// The next sample: excitation, model step, sensor noise, quantization.
+    pub fn next_sample(&mut self) -> Result<DeviceSample> {
+        let k = self.k;
+        let t = k as f64 / self.cfg.fs_hz;
+        let phi = self.excitation.next();
+        let mut truth = Vec::with_capacity(self.descriptor.channels.len());
+        truth.push(phi);
+        match &mut self.plant {
+            Plant::Tandem(s) => {
+                let o = s.push(t, phi)?;
+                truth.extend([o.frame_angle_rad, o.precession_angle_rad]);
+                if self.cfg.tandem.spring == SpringModel::Pneumatic {
+                    truth.extend([o.p1_pa, o.p2_pa]);
+                }
+            }
+            Plant::Force(s) => {
+                let o = s.push(t, phi)?;
+                truth.extend([o.platform_angle_rad, o.precession_angle_rad, o.motor_torque_n_m]);
+            }
+        }
+        truth.resize(self.descriptor.channels.len(), 0.0);
+        let mut raw = Vec::with_capacity(truth.len());
+        for (c, &v) in self.descriptor.channels.iter().zip(&truth) {
+            let sd = match c.unit.as_str() {
+                "rad" => self.cfg.angle_noise_rad,
+                "Pa" => self.cfg.pressure_noise_pa,
+                "V" => 1.0,
+                _ => 0.0,
+            };
+            let n: f64 = StandardNormal.sample(&mut self.noise);
+            raw.push(c.quantize(v + sd * n));
+        }
+        self.k += 1;
+        Ok(DeviceSample {
+            seq: k as u32,
+            device_ticks: (k as u128 * TICK_HZ as u128 / self.cfg.fs_hz.round() as u128) as u64,
+            raw,
+            truth,
+        })
+    }
+}
+
+/// What the fault injector did, to hold the decoder's counters to.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub struct Injected {
+    /// Sample frames generated (sent or not).
+    pub frames: u64,
+    /// Frames with one flipped bit.
+    pub bit_errors: u64,
+    /// Frames with one byte taken out.
+    pub dropped_bytes: u64,
+    /// Garbage bursts inserted.
+    pub garbage_bursts: u64,
+    /// Cable pulls.
+    pub disconnects: u64,
+    /// Frames generated while the cable was out.
+    pub frames_unsent: u64,
+    /// Bytes the host did not take in time (its buffer full), dropped as a UART would.
+    pub bytes_unheard: u64,
+}
+
+/// Corrupts frames at the configured rates, deterministically from its seed.
+pub struct FaultInjector {
+    faults: Faults,
+    rng: ChaCha8Rng,
+    garbage_p: f64,
+    prev_clean: bool,
+    pub injected: Injected,
+}
+
+impl FaultInjector {
+    pub fn new(faults: Faults, fs_hz: f64, seed: u64) -> Self {
+        Self {
+            faults,
+            rng: ChaCha8Rng::seed_from_u64(seed ^ 0xfa17_5eed),
+            garbage_p: (faults.garbage_per_s / fs_hz).min(1.0),
+            prev_clean: true,
+            injected: Injected::default(),
+        }
+    }
+
+    /// Appends one sample frame (decoded bytes `raw`, CRC included) to `out`, with at most one
+    /// fault; a garbage burst goes only between two clean frames, so that each burst is one
+    /// resync of its own.
+    pub fn frame(&mut self, raw: &mut [u8], out: &mut Vec<u8>) {
+        self.injected.frames += 1;
+        let f = self.faults;
+        let u: f64 = self.rng.random();
+        let clean = u >= f.bit_error_rate + f.drop_byte_rate;
+        if clean && self.prev_clean && self.garbage_p > 0.0 && self.rng.random::<f64>() < self.garbage_p {
+            // 0xFF announces 254 data bytes; a burst shorter than that can never decode.
+            let n = self.rng.random_range(8..=200);
+            out.push(0xFF);
+            for _ in 0..n {
+                out.push(self.rng.random_range(1..=255u8));
+            }
+            out.push(0);
+            self.injected.garbage_bursts += 1;
+        }
+        self.prev_clean = clean;
+        if u < f.bit_error_rate {
+            let bit = self.rng.random_range(0..raw.len() * 8);
+            raw[bit / 8] ^= 1 << (bit % 8);
+            self.injected.bit_errors += 1;
+            protocol::cobs_frame(raw, out);
+        } else if u < f.bit_error_rate + f.drop_byte_rate {
+            let start = out.len();
+            protocol::cobs_frame(raw, out);
+            // Any byte but the delimiter, so the loss stays inside this one frame.
+            let at = start + self.rng.random_range(0..out.len() - start - 1);
+            out.remove(at);
+            self.injected.dropped_bytes += 1;
+        } else {
+            protocol::cobs_frame(raw, out);
+        }
+    }
+}
+
+/// A pseudo-terminal whose slave end a host opens as a serial port. The emulator keeps a
+/// handle on the slave so that the pty stays up while no host has it open; `link` (if given)
+/// is a symlink to the slave, re-pointed when the link is re-made after a disconnect, as
+/// `/dev/serial/by-id/...` links are.
+pub struct Pty {
+    master: TTYPort,
+    _keep: TTYPort,
+    slave_path: PathBuf,
+    link: Option<PathBuf>,
+}
+
+impl Pty {
+    pub fn open(link: Option<&Path>) -> Result<Self> {
+        let (mut master, keep) = TTYPort::pair().map_err(|e| AcquireError::Pty {
+            reason: format!("cannot open a pseudo-terminal pair: {e}"),
+        })?;
+        // No lock on either end: the host takes its exclusive lock on the slave when it opens it.
+        master
+            .set_timeout(Duration::from_millis(0))
+            .map_err(|e| AcquireError::Pty { reason: e.to_string() })?;
+        let slave_path = PathBuf::from(keep.name().ok_or_else(|| AcquireError::Pty {
+            reason: "the pseudo-terminal has no slave name".into(),
+        })?);
+        if let Some(link) = link {
+            let tmp = link.with_extension("link-tmp");
+            let _ = std::fs::remove_file(&tmp);
+            std::os::unix::fs::symlink(&slave_path, &tmp)
+                .and_then(|()| std::fs::rename(&tmp, link))
+                .map_err(|e| AcquireError::Io {
+                    what: format!("link {}", link.display()),
+                    source: e,
+                })?;
+        }
+        Ok(Self {
+            master,
+            _keep: keep,
+            slave_path,
+            link: link.map(Path::to_path_buf),
+        })
+    }
+
+    /// The path a host opens: the link if there is one, else the slave device.
+    pub fn path(&self) -> &Path {
+        self.link.as_deref().unwrap_or(&self.slave_path)
+    }
+
+    pub fn slave_path(&self) -> &Path {
+        &self.slave_path
+    }
+
+    /// Writes as much of `bytes` as the host takes within `patience`; returns bytes not taken.
+    fn send(&mut self, mut bytes: &[u8], patience: Duration) -> u64 {
+        let deadline = Instant::now() + patience;
+        while !bytes.is_empty() {
+            match self.master.write(bytes) {
+                Ok(n) => bytes = &bytes[n..],
+                Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
+                Err(_) => {
+                    if Instant::now() >= deadline {
+                        break;
+                    }
+                    std::thread::sleep(Duration::from_micros(200));
+                }
+            }
+        }
+        bytes.len() as u64
+    }
+
+    /// Whatever the host has sent, without waiting.
+    fn receive(&mut self, buf: &mut Vec<u8>) {
+        let mut chunk = [0u8; 256];
+        while let Ok(n) = self.master.read(&mut chunk) {
+            if n == 0 || buf.len() > 4096 {
+                break;
+            }
+            buf.extend_from_slice(&chunk[..n]);
+        }
+    }
+}
+
+impl Drop for Pty {
+    fn drop(&mut self) {
+        if let Some(link) = &self.link
+            && std::fs::read_link(link).is_ok_and(|t| t == self.slave_path)
+        {
+            let _ = std::fs::remove_file(link);
+        }
+    }
+}
+
+/// What a run of [`serve`] did.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct EmulatorReport {
+    pub injected: Injected,
+    pub bytes_sent: u64,
+    pub descriptors_sent: u64,
+    pub elapsed_s: f64,
+}
+
+/// Streams the rig over `pty` in real time until `stop` is set (or `duration_s` of device
+/// samples are out), answering descriptor requests and pulling the cable as configured.
+/// `dump` receives every byte put on the wire. The pty is handed back open (if the cable is
+/// in), so that a host can drain it before it goes away.
+pub fn serve(
+    cfg: &EmulatorConfig,
+    pty: Pty,
+    stop: &AtomicBool,
+    duration_s: Option<f64>,
+    mut dump: Option<&mut dyn Write>,
+    on_relink: &mut dyn FnMut(&Path),
+) -> Result<(EmulatorReport, Option<Pty>)> {
+    let mut rig = Rig::new(cfg)?;
+    let mut injector = FaultInjector::new(cfg.faults, cfg.fs_hz, cfg.seed);
+    let mut enc = Encoder::new();
+    let mut report = EmulatorReport::default();
+    let mut wire = Vec::with_capacity(1 << 16);
+    let mut from_host = Vec::new();
+    let descriptor = rig.descriptor().clone();
+    let link = pty.link.clone();
+    let mut pty = Some(pty);
+    let patience = Duration::from_millis(50);
+    let block = Duration::from_millis(5);
+    let start = Instant::now();
+    let total = duration_s.map(|d| (d * cfg.fs_hz).round() as u64);
+    let mut next_pull = cfg.faults.disconnect_every_s;
+    let mut back_at: Option<f64> = None;
+    protocol::cobs_frame(enc.descriptor_frame(&descriptor)?, &mut wire);
+    report.descriptors_sent += 1;
+    loop {
+        if stop.load(Ordering::Relaxed) || total.is_some_and(|n| rig.samples() >= n) {
+            break;
+        }
+        let now = start.elapsed().as_secs_f64();
+        // Cable pulls and returns.
+        if let Some(at) = next_pull
+            && now >= at
+            && pty.is_some()
+        {
+            pty = None;
+            injector.injected.disconnects += 1;
+            back_at = Some(at + cfg.faults.disconnect_for_s);
+            next_pull = cfg.faults.disconnect_every_s.map(|e| at + e);
+            wire.clear();
+        }
+        if let Some(at) = back_at
+            && now >= at
+        {
+            let p = Pty::open(link.as_deref())?;
+            on_relink(p.path());
+            pty = Some(p);
+            back_at = None;
+            protocol::cobs_frame(enc.descriptor_frame(&descriptor)?, &mut wire);
+            report.descriptors_sent += 1;
+        }
+        // Host requests.
+        if let Some(p) = pty.as_mut() {
+            from_host.clear();
+            p.receive(&mut from_host);
+            if from_host.split(|&b| b == 0).any(protocol::is_descriptor_request) {
+                protocol::cobs_frame(enc.descriptor_frame(&descriptor)?, &mut wire);
+                report.descriptors_sent += 1;
+            }
+        }
+        // Every sample whose time has come.
+        let mut due = rig.samples();
+        while rig.host_time_of(due) <= now {
+            due += 1;
+        }
+        if let Some(n) = total {
+            due = due.min(n);
+        }
+        while rig.samples() < due {
+            let s = rig.next_sample()?;
+            let raw = enc.sample_frame(&descriptor, s.seq, s.device_ticks, &s.raw)?;
+            if pty.is_some() {
+                injector.frame(raw, &mut wire);
+            } else {
+                injector.injected.frames += 1;
+                injector.injected.frames_unsent += 1;
+            }
+        }
+        if let Some(p) = pty.as_mut()
+            && !wire.is_empty()
+        {
+            let unheard = p.send(&wire, patience);
+            let sent = wire.len() as u64 - unheard;
+            if let Some(d) = dump.as_mut() {
+                d.write_all(&wire[..sent as usize]).map_err(|e| AcquireError::Io {
+                    what: "emulator byte dump".into(),
+                    source: e,
+                })?;
+            }
+            report.bytes_sent += sent;
+            injector.injected.bytes_unheard += unheard;
+            wire.clear();
+        }
+        let next = rig.host_time_of(rig.samples()).max(now + block.as_secs_f64() * 0.2);
+        let wait = (next - start.elapsed().as_secs_f64()).clamp(0.0, block.as_secs_f64());
+        std::thread::sleep(Duration::from_secs_f64(wait));
+    }
+    if let Some(d) = dump.as_mut() {
+        let _ = d.flush();
+    }
+    report.injected = injector.injected;
+    report.elapsed_s = start.elapsed().as_secs_f64();
+    Ok((report, pty))
+}

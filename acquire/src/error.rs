@@ -1,0 +1,103 @@
+//! What can go wrong in acquisition. Wire faults ([`Fault`]) are counted and the stream goes
+//! on; [`AcquireError`] ends a run (or keeps it from starting) with a one-line message.
+
+use std::path::PathBuf;
+
+/// Why a segment of bytes was no frame.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum FramingReason {
+    /// The COBS code bytes do not add up.
+    Cobs,
+    /// Shorter than a type byte and a CRC.
+    TooShort,
+    /// Longer than any frame may be.
+    Oversize,
+    /// A text line that is no sample (a non-number, a wrong field count).
+    BadLine,
+}
+
+impl FramingReason {
+    pub fn name(self) -> &'static str {
+        match self {
+            FramingReason::Cobs => "cobs",
+            FramingReason::TooShort => "too_short",
+            FramingReason::Oversize => "oversize",
+            FramingReason::BadLine => "bad_line",
+        }
+    }
+}
+
+/// A fault on the wire; each is counted once in the decoder's counters.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum Fault {
+    #[error("CRC mismatch: frame says {expected:#010x}, bytes give {got:#010x}")]
+    Crc { expected: u32, got: u32 },
+    #[error("{len} bytes that are no frame ({})", reason.name())]
+    Framing { reason: FramingReason, len: usize },
+    #[error("sample frame of {got} bytes, the descriptor says {expected}")]
+    Length { expected: usize, got: usize },
+    #[error("device counter jumps from {from} to {to}")]
+    Gap { from: u64, to: u64 },
+    #[error("device counter goes back from {from} to {to}")]
+    SeqReversal { from: u64, to: u64 },
+    #[error("bad descriptor: {reason}")]
+    Descriptor { reason: String },
+    #[error("sample dropped: no descriptor yet and the backlog is full")]
+    NoDescriptor,
+}
+
+/// Errors of the protocol's encoder side.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ProtocolError {
+    #[error("descriptor: {reason}")]
+    Descriptor { reason: String },
+    #[error("sample has {got} values, the descriptor names {expected} channels")]
+    ValueCount { expected: usize, got: usize },
+}
+
+/// What ends an acquisition run or keeps it from starting.
+#[derive(Debug, thiserror::Error)]
+pub enum AcquireError {
+    #[error("port {port}: not found (is the rig plugged in? `acquire ports` lists ports)")]
+    PortMissing { port: String },
+    #[error("port {port}: busy (another program has it open)")]
+    PortBusy { port: String },
+    #[error("port {port}: {reason}")]
+    Port { port: String, reason: String },
+    #[error(
+        "no descriptor from the rig on {port} within {waited_s:.1} s ({bytes} bytes, {framing} framing errors, {crc} CRC failures); wrong --baud, or a text rig (--format text)?"
+    )]
+    NoDescriptor {
+        port: String,
+        waited_s: f64,
+        bytes: u64,
+        framing: u64,
+        crc: u64,
+    },
+    #[error("no data from the rig on {port} within {waited_s:.1} s")]
+    Silent { port: String, waited_s: f64 },
+    #[error("recording {path}: {source}")]
+    Recording {
+        path: PathBuf,
+        #[source]
+        source: datasets::DatasetError,
+    },
+    #[error("emulator: {reason}")]
+    Emulator { reason: String },
+    #[error("pseudo-terminal: {reason}")]
+    Pty { reason: String },
+    #[error("{0}")]
+    Protocol(#[from] ProtocolError),
+    #[error("model: {0}")]
+    Model(#[from] replay::ReplayError),
+    #[error("invalid setting {name}: {reason}")]
+    Setting { name: &'static str, reason: String },
+    #[error("{what}: {source}")]
+    Io {
+        what: String,
+        #[source]
+        source: std::io::Error,
+    },
+}
+
+pub type Result<T, E = AcquireError> = std::result::Result<T, E>;

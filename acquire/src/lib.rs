@@ -1,0 +1,41 @@
+//! gyrorig acquisition: the wire protocol, serial logging and the rig emulator.
+//!
+//! - [`protocol`] and [`text`]: the two wire forms, each a decoder that does no I/O (bytes in,
+//!   [`wire::Event`]s out, exact [`wire::WireCounters`]); [`protocol::Encoder`] builds frames.
+//! - [`clock`]: maps the device clock onto the host clock (offset and drift).
+//! - [`emulator`]: a simulated rig (Model A or B from `replay`, stochastic base excitation,
+//!   sensor noise, ADC quantization, a drifting clock, injected faults) behind a real
+//!   pseudo-terminal.
+//! - [`logger`]: reads a port on a named thread, stamps frames at the driver boundary, and
+//!   records them through `datasets` with their `run`, `rig` and `health` metadata.
+//!
+//! Only this crate opens a serial port. It never depends on polars or a terminal UI.
+//!
+//! ```
+//! use acquire::protocol::{ChannelSpec, Decoder, Descriptor, Encoder, Encoding, cobs_frame};
+//! use acquire::wire::{Event, WireDecoder};
+//! let d = Descriptor {
+//!     profile: "demo".into(),
+//!     tick_hz: 1_000_000,
+//!     sample_rate_hz: 1000.0,
+//!     channels: vec![ChannelSpec { name: "frame_angle_rad".into(), unit: "rad".into(),
+//!         encoding: Encoding::I32, scale: 1e-6, offset: 0.0 }],
+//! };
+//! let (mut enc, mut wire) = (Encoder::new(), Vec::new());
+//! cobs_frame(enc.descriptor_frame(&d).unwrap(), &mut wire);
+//! cobs_frame(enc.sample_frame(&d, 7, 7000, &[1234.0]).unwrap(), &mut wire);
+//! let mut got = Vec::new();
+//! Decoder::new().push(&wire, &mut |e| if let Event::Sample(s) = e { got.push((s.seq, s.values[0])) });
+//! assert_eq!(got, vec![(7, 1234.0 * 1e-6)]);
+//! ```
+
+pub mod clock;
+pub mod emulator;
+pub mod error;
+pub mod logger;
+pub mod port;
+pub mod protocol;
+pub mod text;
+pub mod wire;
+
+pub use error::{AcquireError, Fault, Result};

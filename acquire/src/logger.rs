@@ -1,0 +1,788 @@
+//! The live logger: a named reader thread owns the port and the decoder and stamps every read
+//! at the driver boundary; the calling thread maps device time to host time, tracks health,
+//! and writes the frames through `datasets`. A bounded queue sits between them: the reader
+//! never waits for the disk, and a frame it could not hand over is counted as dropped
+//! (`queue_full`), never silently lost.
+//!
+//! Faults: a read error or hang-up (cable pulled) closes the port; the reader reopens the
+//! path every [`REOPEN_EVERY`] and logging resumes, the gap counted by the device counter.
+//! Stopping (Ctrl-C, SIGTERM, the duration, the source ending) drains what the port still
+//! holds, writes `health`, and finishes the file; a killed process loses at most the writer's
+//! flush interval.
+
+use std::collections::BTreeMap;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::mpsc::{Receiver, RecvTimeoutError, SyncSender, TrySendError, sync_channel};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
+
+use datasets::{
+    ChannelId, ChannelLayout, Field, Frame, Health, HealthTracker, RecordingWriter, RigInfo, RunInfo,
+    WriterOptions,
+};
+
+use crate::clock::ClockMap;
+use crate::error::{AcquireError, Result};
+use crate::protocol::{self, Descriptor};
+use crate::wire::{self, Event, Format, WireCounters};
+
+/// Topic of the recorded samples (as `replay` and `analyze` read them).
+pub const RIG_TOPIC: &str = "/rig/samples";
+/// Schema of the recorded samples.
+pub const RIG_SCHEMA: &str = "gyrorig/msg/RigSamples";
+/// How often a closed port is tried again.
+pub const REOPEN_EVERY: Duration = Duration::from_millis(200);
+/// Batches the queue holds (each one read of the port).
+pub const QUEUE_BATCHES: usize = 4096;
+/// A drain ends after the port was quiet this long.
+pub const DRAIN_QUIET: Duration = Duration::from_millis(250);
+/// How often a rig without a descriptor is asked for one.
+pub const REQUEST_EVERY: Duration = Duration::from_millis(500);
+
+/// Where the recording goes.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Output {
+    /// A directory: the next free `run-NNNN.mcap` in it.
+    Dir(PathBuf),
+    File(PathBuf),
+}
+
+/// Everything a logging run needs to know.
+#[derive(Debug, Clone)]
+pub struct LogOptions {
+    pub port: String,
+    pub baud: u32,
+    pub format: Format,
+    pub output: Output,
+    pub overwrite: bool,
+    /// Stop after this long (host time from the start).
+    pub duration: Option<Duration>,
+    pub note: String,
+    pub operator: String,
+    /// Rig profile recorded in `rig` (default: the descriptor's).
+    pub profile: Option<String>,
+    /// Start a new numbered file after this long...
+    pub split_every: Option<Duration>,
+    /// ...or after this many bytes of frames.
+    pub split_bytes: Option<u64>,
+    /// Give up when no descriptor (binary) or no sample (text) came within this long.
+    pub start_timeout: Duration,
+    /// Writer flush interval: what a killed process may lose.
+    pub flush_interval: Duration,
+}
+
+impl LogOptions {
+    pub fn new(port: &str, output: Output) -> Self {
+        Self {
+            port: port.to_string(),
+            baud: 921_600,
+            format: Format::Auto,
+            output,
+            overwrite: false,
+            duration: None,
+            note: String::new(),
+            operator: std::env::var("USER").unwrap_or_default(),
+            profile: None,
+            split_every: None,
+            split_bytes: None,
+            start_timeout: Duration::from_secs(5),
+            flush_interval: Duration::from_secs(1),
+        }
+    }
+}
+
+/// Frames dropped on the host side, by reason.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct HostDrops {
+    /// The writer fell behind and the queue was full.
+    pub queue_full: u64,
+}
+
+/// A snapshot for the live view.
+#[derive(Debug, Clone, Default)]
+pub struct Live {
+    pub elapsed_s: f64,
+    pub health: Health,
+    pub file: Option<PathBuf>,
+    pub file_bytes: u64,
+    pub connected: bool,
+    pub disconnects: u64,
+    pub drift_ppm: f64,
+    /// The last fault seen, with its host time [s since start].
+    pub last_fault: Option<(f64, String)>,
+    /// The last sample's values, with the channel names.
+    pub channels: Vec<String>,
+    pub last_values: Vec<f64>,
+}
+
+/// What a finished run did.
+#[derive(Debug, Clone, Default)]
+pub struct LogReport {
+    pub files: Vec<PathBuf>,
+    pub health: Health,
+    pub wire: WireCounters,
+    pub host_drops: HostDrops,
+    pub disconnects: u64,
+    pub drift_ppm: f64,
+    pub elapsed_s: f64,
+    /// CPU time of this process over the run [s] (Linux; 0 elsewhere).
+    pub cpu_s: f64,
+}
+
+impl LogReport {
+    /// Samples the device sent that are not in the recording: the device counter's gaps,
+    /// which include frames rejected on the wire, dropped on the host, or sent while the
+    /// cable was out.
+    pub fn samples_lost(&self) -> u64 {
+        self.health.frames_missing
+    }
+    /// True when anything was lost or rejected.
+    pub fn lossy(&self) -> bool {
+        self.samples_lost() > 0 || self.health.crc_failures > 0 || self.health.resyncs > 0 || self.disconnects > 0
+    }
+}
+
+/// Called before each file is finished, with the writer and whether it is the run's last file.
+pub type FinishHook<'a> = dyn FnMut(&mut RecordingWriter, bool) -> Result<()> + 'a;
+
+/// What the reader hands over.
+enum Msg {
+    Samples(Batch),
+    Descriptor(Descriptor),
+    Disconnected { host_ns: u64, reason: String },
+    Reconnected,
+    Counters(WireCounters),
+    Done(WireCounters),
+}
+
+/// The samples of one read, all stamped with that read's host time.
+struct Batch {
+    host_ns: u64,
+    seqs: Vec<u64>,
+    device_s: Vec<f64>,
+    values: Vec<f64>,
+    fault: Option<String>,
+    counters: WireCounters,
+}
+
+/// Host wall clock at a monotonic instant.
+#[derive(Debug, Clone, Copy)]
+struct HostClock {
+    epoch_ns: u64,
+    at: Instant,
+}
+
+impl HostClock {
+    fn new() -> Self {
+        let epoch_ns = SystemTime::now().duration_since(UNIX_EPOCH).map_or(0, |d| d.as_nanos() as u64);
+        Self {
+            epoch_ns,
+            at: Instant::now(),
+        }
+    }
+    fn now_ns(&self) -> u64 {
+        self.epoch_ns + self.at.elapsed().as_nanos() as u64
+    }
+}
+
+/// Reader states, set by the logger.
+#[derive(Debug, Default)]
+struct ReaderControl {
+    /// Read until the port is quiet, then end.
+    drain: AtomicBool,
+    /// End now.
+    abort: AtomicBool,
+}
+
+struct Reader {
+    opts: LogOptions,
+    clock: HostClock,
+    tx: SyncSender<Msg>,
+    control: Arc<ReaderControl>,
+    queue_full: Arc<Mutex<u64>>,
+}
+
+impl Reader {
+    fn run(self, mut port: serialport::TTYPort) {
+        let mut decoder = wire::decoder(self.opts.format);
+        let mut buf = vec![0u8; 1 << 16];
+        let mut pending: Vec<Msg> = Vec::new();
+        let mut last_request: Option<Instant> = None;
+        let mut quiet_since = Instant::now();
+        let wants_descriptor = self.opts.format != Format::Text;
+        loop {
+            if self.control.abort.load(Ordering::Relaxed) {
+                break;
+            }
+            if self.control.drain.load(Ordering::Relaxed) && quiet_since.elapsed() >= DRAIN_QUIET {
+                break;
+            }
+            if wants_descriptor
+                && decoder.descriptor().is_none()
+                && last_request.is_none_or(|t| t.elapsed() >= REQUEST_EVERY)
+            {
+                let _ = port.write_all(&protocol::request_descriptor());
+                last_request = Some(Instant::now());
+            }
+            let n = match std::io::Read::read(&mut port, &mut buf) {
+                Ok(0) => Err("end of file on the port".to_string()),
+                Ok(n) => Ok(n),
+                Err(e) if e.kind() == std::io::ErrorKind::TimedOut => {
+                    if !pending.is_empty() {
+                        self.flush(&mut pending);
+                    }
+                    let _ = self.tx.try_send(Msg::Counters(*decoder.counters()));
+                    continue;
+                }
+                Err(e) if e.kind() == std::io::ErrorKind::Interrupted => continue,
+                Err(e) => Err(e.to_string()),
+            };
+            let n = match n {
+                Ok(n) => n,
+                Err(_) if self.control.drain.load(Ordering::Relaxed) => break,
+                Err(reason) => {
+                    let host_ns = self.clock.now_ns();
+                    let _ = self.tx.send(Msg::Disconnected { host_ns, reason });
+                    drop(port);
+                    match self.reopen() {
+                        Some(p) => {
+                            port = p;
+                            decoder.reset_link();
+                            let _ = self.tx.send(Msg::Reconnected);
+                            last_request = None;
+                            continue;
+                        }
+                        None => {
+                            let _ = self.tx.send(Msg::Done(*decoder.counters()));
+                            return;
+                        }
+                    }
+                }
+            };
+            quiet_since = Instant::now();
+            let host_ns = self.clock.now_ns();
+            let mut batch = new_batch(host_ns);
+            decoder.push(&buf[..n], &mut |e| match e {
+                Event::Sample(s) => {
+                    batch.seqs.push(s.seq);
+                    batch.device_s.push(s.device_time_s.unwrap_or(f64::NAN));
+                    batch.values.extend_from_slice(s.values);
+                }
+                Event::Descriptor(d) => {
+                    let done = std::mem::replace(&mut batch, new_batch(host_ns));
+                    if !done.seqs.is_empty() {
+                        pending.push(Msg::Samples(done));
+                    }
+                    pending.push(Msg::Descriptor(d.clone()));
+                }
+                Event::Fault(f) => batch.fault = Some(f.to_string()),
+            });
+            batch.counters = *decoder.counters();
+            pending.push(Msg::Samples(batch));
+            self.flush(&mut pending);
+        }
+        let _ = self.tx.send(Msg::Done(*decoder.counters()));
+    }
+
+    /// Hands messages over; samples the queue has no room for are counted, not waited for.
+    fn flush(&self, pending: &mut Vec<Msg>) {
+        for msg in pending.drain(..) {
+            match msg {
+                Msg::Samples(b) => {
+                    let n = b.seqs.len() as u64;
+                    match self.tx.try_send(Msg::Samples(b)) {
+                        Ok(()) => {}
+                        Err(TrySendError::Full(_)) => {
+                            if let Ok(mut q) = self.queue_full.lock() {
+                                *q += n;
+                            }
+                        }
+                        Err(TrySendError::Disconnected(_)) => return,
+                    }
+                }
+                other => {
+                    let _ = self.tx.send(other);
+                }
+            }
+        }
+    }
+
+    fn reopen(&self) -> Option<serialport::TTYPort> {
+        loop {
+            if self.control.abort.load(Ordering::Relaxed) || self.control.drain.load(Ordering::Relaxed) {
+                return None;
+            }
+            std::thread::sleep(REOPEN_EVERY);
+            if let Ok(p) = crate::port::open(&self.opts.port, self.opts.baud) {
+                return Some(p);
+            }
+        }
+    }
+}
+
+fn new_batch(host_ns: u64) -> Batch {
+    Batch {
+        host_ns,
+        seqs: Vec::new(),
+        device_s: Vec::new(),
+        values: Vec::new(),
+        fault: None,
+        counters: WireCounters::default(),
+    }
+}
+
+/// The next free `run-NNNN` stem in a directory.
+pub fn next_run_stem(dir: &Path) -> String {
+    let mut max = 0u32;
+    if let Ok(entries) = std::fs::read_dir(dir) {
+        for e in entries.flatten() {
+            let name = e.file_name();
+            let name = name.to_string_lossy();
+            if let Some(n) = name.strip_prefix("run-").and_then(|r| r.get(..4)).and_then(|d| d.parse().ok()) {
+                max = max.max(n);
+            }
+        }
+    }
+    format!("run-{:04}", max + 1)
+}
+
+/// The file being written and what it needs at its end.
+struct OpenFile {
+    writer: RecordingWriter,
+    channel: ChannelId,
+    health: HealthTracker,
+    opened_at: Instant,
+    first_counters: WireCounters,
+    first_drops: HostDrops,
+    first_disconnects: u64,
+}
+
+/// The logging run: owns the writer side; see the module doc.
+pub struct Logger<'a> {
+    opts: LogOptions,
+    stop: &'a AtomicBool,
+    source_done: Option<&'a AtomicBool>,
+    clock: HostClock,
+    stem: PathBuf,
+    part: u32,
+    files: Vec<PathBuf>,
+    descriptor: Option<Descriptor>,
+    file: Option<OpenFile>,
+    map: ClockMap,
+    health_all: HealthTracker,
+    counters: WireCounters,
+    host_drops: HostDrops,
+    disconnects: u64,
+    connected: bool,
+    last_fault: Option<(f64, String)>,
+    last_values: Vec<f64>,
+    run: RunInfo,
+}
+
+impl<'a> Logger<'a> {
+    /// `stop` ends the run (Ctrl-C); `source_done`, when set, says the source has sent all it
+    /// will (the in-process emulator) and the run ends once the port is drained.
+    pub fn new(opts: LogOptions, stop: &'a AtomicBool, source_done: Option<&'a AtomicBool>) -> Result<Self> {
+        let stem = match &opts.output {
+            Output::Dir(dir) => {
+                std::fs::create_dir_all(dir).map_err(|e| AcquireError::Io {
+                    what: format!("output directory {}", dir.display()),
+                    source: e,
+                })?;
+                dir.join(next_run_stem(dir))
+            }
+            Output::File(f) => f.with_extension(""),
+        };
+        if let Output::File(f) = &opts.output
+            && f.exists()
+            && !opts.overwrite
+        {
+            return Err(AcquireError::Recording {
+                path: f.clone(),
+                source: datasets::DatasetError::OutputExists { path: f.clone() },
+            });
+        }
+        let clock = HostClock::new();
+        let run = RunInfo {
+            run_id: stem.file_name().map_or_else(String::new, |s| s.to_string_lossy().into_owned()),
+            start_time_ns: clock.epoch_ns,
+            start_time_utc: datasets::utc_rfc3339(clock.epoch_ns),
+            operator: opts.operator.clone(),
+            note: opts.note.clone(),
+            tool: "acquire".into(),
+            tool_version: env!("CARGO_PKG_VERSION").into(),
+        };
+        Ok(Self {
+            opts,
+            stop,
+            source_done,
+            clock,
+            stem,
+            part: 0,
+            files: Vec::new(),
+            descriptor: None,
+            file: None,
+            map: ClockMap::new(),
+            health_all: HealthTracker::new(),
+            counters: WireCounters::default(),
+            host_drops: HostDrops::default(),
+            disconnects: 0,
+            connected: true,
+            last_fault: None,
+            last_values: Vec::new(),
+            run,
+        })
+    }
+
+    fn path_of_part(&self) -> PathBuf {
+        let split = self.opts.split_every.is_some() || self.opts.split_bytes.is_some();
+        match (&self.opts.output, split) {
+            (Output::File(f), false) => f.clone(),
+            _ if split => {
+                let stem = self.stem.to_string_lossy();
+                PathBuf::from(format!("{stem}-{:03}.mcap", self.part))
+            }
+            _ => self.stem.with_extension("mcap"),
+        }
+    }
+
+    fn open_file(&mut self) -> Result<()> {
+        let Some(d) = &self.descriptor else { return Ok(()) };
+        let path = self.path_of_part();
+        let rec = |source| AcquireError::Recording {
+            path: path.clone(),
+            source,
+        };
+        let fields = d
+            .channels
+            .iter()
+            .map(|c| Field::new(&c.name, &c.unit, &format!("{} from the rig", c.name)))
+            .collect();
+        let layout = ChannelLayout::new(RIG_TOPIC, RIG_SCHEMA, fields).map_err(rec)?;
+        let mut writer = WriterOptions::new()
+            .overwrite(self.opts.overwrite)
+            .flush_interval(Some(self.opts.flush_interval))
+            .create(&path)
+            .map_err(rec)?;
+        let channel = writer.add_channel(&layout).map_err(rec)?;
+        let mut run = self.run.clone();
+        if self.part > 0 || self.opts.split_every.is_some() || self.opts.split_bytes.is_some() {
+            run.note = format!("{} (part {})", run.note, self.part).trim().to_string();
+        }
+        writer.write_metadata(&run).map_err(rec)?;
+        let rig = RigInfo {
+            profile: self.opts.profile.clone().unwrap_or_else(|| d.profile.clone()),
+            source: self.opts.port.clone(),
+            baud: Some(self.opts.baud),
+            sample_rate_hz: d.sample_rate_hz,
+            channel_map: d
+                .channels
+                .iter()
+                .enumerate()
+                .map(|(i, c)| (c.name.clone(), format!("channel {i} ({})", c.encoding.name())))
+                .collect(),
+            calibration: d
+                .channels
+                .iter()
+                .map(|c| {
+                    (
+                        c.name.clone(),
+                        datasets::Calibration {
+                            scale: c.scale,
+                            offset: c.offset,
+                            unit: c.unit.clone(),
+                        },
+                    )
+                })
+                .collect(),
+        };
+        writer.write_metadata(&rig).map_err(rec)?;
+        writer.flush().map_err(rec)?;
+        self.files.push(path);
+        self.file = Some(OpenFile {
+            writer,
+            channel,
+            health: HealthTracker::new(),
+            opened_at: Instant::now(),
+            first_counters: self.counters,
+            first_drops: self.host_drops,
+            first_disconnects: self.disconnects,
+        });
+        self.part += 1;
+        Ok(())
+    }
+
+    fn health_of(&self, tracker: &HealthTracker, since: (WireCounters, HostDrops, u64)) -> Health {
+        let (c0, d0, disc0) = since;
+        let c = &self.counters;
+        let mut h = tracker.health();
+        h.crc_failures = c.crc_failures - c0.crc_failures;
+        h.resyncs = c.resyncs - c0.resyncs;
+        h.bytes = c.bytes - c0.bytes;
+        let mut reasons = BTreeMap::new();
+        let mut add = |name: &str, n: u64| {
+            if n > 0 {
+                reasons.insert(name.to_string(), n);
+            }
+        };
+        add("crc", h.crc_failures);
+        add("length", c.length_mismatches - c0.length_mismatches);
+        add("no_descriptor", c.dropped_no_descriptor - c0.dropped_no_descriptor);
+        add("queue_full", self.host_drops.queue_full - d0.queue_full);
+        h.drops = reasons.values().sum();
+        h.framing_errors = c.framing_errors - c0.framing_errors;
+        h.disconnects = self.disconnects - disc0;
+        h.drop_reasons = reasons;
+        h
+    }
+
+    fn finish_file(&mut self, hook: &mut FinishHook<'_>, last: bool) -> Result<()> {
+        let Some(mut f) = self.file.take() else { return Ok(()) };
+        let path = f.writer.path().to_path_buf();
+        let health = self.health_of(&f.health, (f.first_counters, f.first_drops, f.first_disconnects));
+        let rec = |source| AcquireError::Recording {
+            path: path.clone(),
+            source,
+        };
+        let result = hook(&mut f.writer, last);
+        f.writer.write_metadata(&health).map_err(rec)?;
+        f.writer.finish().map_err(rec)?;
+        result
+    }
+
+    fn live(&self) -> Live {
+        let file_bytes = self
+            .files
+            .last()
+            .and_then(|p| std::fs::metadata(p).ok())
+            .map_or(0, |m| m.len());
+        let health = self.health_of(&self.health_all, (WireCounters::default(), HostDrops::default(), 0));
+        Live {
+            elapsed_s: self.clock.at.elapsed().as_secs_f64(),
+            health,
+            file: self.files.last().cloned(),
+            file_bytes,
+            connected: self.connected,
+            disconnects: self.disconnects,
+            drift_ppm: self.map.drift_ppm(),
+            last_fault: self.last_fault.clone(),
+            channels: self
+                .descriptor
+                .as_ref()
+                .map(|d| d.channels.iter().map(|c| c.name.clone()).collect())
+                .unwrap_or_default(),
+            last_values: self.last_values.clone(),
+        }
+    }
+
+    fn write_batch(&mut self, b: &Batch) -> Result<()> {
+        self.counters = b.counters;
+        if let Some(f) = &b.fault {
+            let t = b.host_ns.saturating_sub(self.clock.epoch_ns) as f64 * 1e-9;
+            self.last_fault = Some((t, f.clone()));
+        }
+        if b.seqs.is_empty() {
+            return Ok(());
+        }
+        if self.file.is_none() {
+            self.open_file()?;
+        }
+        let Some(f) = self.file.as_mut() else {
+            return Ok(());
+        };
+        let n_ch = b.values.len() / b.seqs.len();
+        let host_s = (b.host_ns - self.clock.epoch_ns) as f64 * 1e-9;
+        for (i, (&seq, &dev)) in b.seqs.iter().zip(&b.device_s).enumerate() {
+            // A rig without a clock (text lines without a time column): the host's.
+            let device_time_s = if dev.is_nan() { host_s } else { dev };
+            self.map.observe(device_time_s, host_s);
+            let publish_s = self.map.map(device_time_s).max(0.0);
+            let publish_time_ns = self.clock.epoch_ns + (publish_s * 1e9) as u64;
+            f.health.observe(seq, device_time_s, b.host_ns);
+            self.health_all.observe(seq, device_time_s, b.host_ns);
+            let values = &b.values[i * n_ch..(i + 1) * n_ch];
+            f.writer
+                .write_frame(
+                    f.channel,
+                    &Frame {
+                        seq,
+                        device_time_s,
+                        log_time_ns: b.host_ns,
+                        publish_time_ns,
+                        values,
+                    },
+                )
+                .map_err(|source| AcquireError::Recording {
+                    path: f.writer.path().to_path_buf(),
+                    source,
+                })?;
+        }
+        self.last_values.clear();
+        self.last_values.extend_from_slice(&b.values[b.values.len() - n_ch..]);
+        Ok(())
+    }
+
+    fn wants_split(&self) -> bool {
+        let Some(f) = &self.file else { return false };
+        self.opts.split_every.is_some_and(|d| f.opened_at.elapsed() >= d)
+            || self
+                .opts
+                .split_bytes
+                .is_some_and(|b| std::fs::metadata(f.writer.path()).is_ok_and(|m| m.len() >= b))
+    }
+
+    /// Runs until stopped; `on_live` gets a snapshot about four times a second; `hook` runs
+    /// before each file is finished. Returns what was recorded where.
+    pub fn run(mut self, on_live: &mut dyn FnMut(&Live), hook: &mut FinishHook<'_>) -> Result<LogReport> {
+        let port = crate::port::open(&self.opts.port, self.opts.baud)?;
+        let (tx, rx) = sync_channel(QUEUE_BATCHES);
+        let control = Arc::new(ReaderControl::default());
+        let queue_full = Arc::new(Mutex::new(0u64));
+        let reader = Reader {
+            opts: self.opts.clone(),
+            clock: self.clock,
+            tx,
+            control: Arc::clone(&control),
+            queue_full: Arc::clone(&queue_full),
+        };
+        let handle = std::thread::Builder::new()
+            .name("acquire-reader".into())
+            .spawn(move || reader.run(port))
+            .map_err(|e| AcquireError::Io {
+                what: "starting the reader thread".into(),
+                source: e,
+            })?;
+        let cpu0 = cpu_seconds();
+        let result = self.main_loop(&rx, &control, &queue_full, on_live);
+        control.abort.store(true, Ordering::Relaxed);
+        // Whatever the reader still has queued is recorded before the file is finished.
+        while let Ok(msg) = rx.try_recv() {
+            if let Msg::Samples(b) = msg {
+                let _ = self.write_batch(&b);
+            }
+        }
+        let _ = handle.join();
+        if let Ok(q) = queue_full.lock() {
+            self.host_drops.queue_full = *q;
+        }
+        let finished = self.finish_file(hook, true);
+        result?;
+        finished?;
+        let health = self.health_of(&self.health_all, (WireCounters::default(), HostDrops::default(), 0));
+        Ok(LogReport {
+            files: std::mem::take(&mut self.files),
+            health,
+            wire: self.counters,
+            host_drops: self.host_drops,
+            disconnects: self.disconnects,
+            drift_ppm: self.map.drift_ppm(),
+            elapsed_s: self.clock.at.elapsed().as_secs_f64(),
+            cpu_s: cpu_seconds() - cpu0,
+        })
+    }
+
+    fn main_loop(
+        &mut self,
+        rx: &Receiver<Msg>,
+        control: &ReaderControl,
+        queue_full: &Mutex<u64>,
+        on_live: &mut dyn FnMut(&Live),
+    ) -> Result<()> {
+        let started = Instant::now();
+        let mut last_live = Instant::now();
+        let mut draining = false;
+        loop {
+            let stop_now = self.stop.load(Ordering::Relaxed)
+                || self.source_done.is_some_and(|d| d.load(Ordering::Relaxed))
+                || self.opts.duration.is_some_and(|d| started.elapsed() >= d);
+            if stop_now && !draining {
+                draining = true;
+                control.drain.store(true, Ordering::Relaxed);
+            }
+            match rx.recv_timeout(Duration::from_millis(50)) {
+                Ok(Msg::Samples(b)) => self.write_batch(&b)?,
+                Ok(Msg::Counters(c)) => self.counters = c,
+                Ok(Msg::Descriptor(d)) => {
+                    if self.descriptor.as_ref().is_some_and(|cur| cur.channels != d.channels) {
+                        // Other channels: they go to a file of their own.
+                        let mut no_hook = |_: &mut RecordingWriter, _: bool| Ok(());
+                        self.finish_file(&mut no_hook, false)?;
+                        if self.opts.split_every.is_none() && self.opts.split_bytes.is_none() {
+                            self.opts.split_bytes = Some(u64::MAX);
+                        }
+                    }
+                    self.descriptor = Some(d);
+                }
+                Ok(Msg::Disconnected { host_ns, reason }) => {
+                    self.disconnects += 1;
+                    self.connected = false;
+                    let t = host_ns.saturating_sub(self.clock.epoch_ns) as f64 * 1e-9;
+                    self.last_fault = Some((t, format!("port lost: {reason}")));
+                    if let Some(f) = self.file.as_mut() {
+                        let _ = f.writer.flush();
+                    }
+                }
+                Ok(Msg::Reconnected) => self.connected = true,
+                Ok(Msg::Done(c)) => {
+                    self.counters = c;
+                    return Ok(());
+                }
+                Err(RecvTimeoutError::Timeout) => {}
+                Err(RecvTimeoutError::Disconnected) => return Ok(()),
+            }
+            if let Some(f) = self.file.as_mut() {
+                f.writer.tick().map_err(|source| AcquireError::Recording {
+                    path: f.writer.path().to_path_buf(),
+                    source,
+                })?;
+            }
+            if self.wants_split() {
+                let mut no_hook = |_: &mut RecordingWriter, _: bool| Ok(());
+                self.finish_file(&mut no_hook, false)?;
+                self.open_file()?;
+            }
+            let waited = started.elapsed();
+            if self.health_all.frames() == 0 && waited >= self.opts.start_timeout && !draining {
+                let c = self.counters;
+                return Err(if c.bytes == 0 {
+                    AcquireError::Silent {
+                        port: self.opts.port.clone(),
+                        waited_s: waited.as_secs_f64(),
+                    }
+                } else {
+                    AcquireError::NoDescriptor {
+                        port: self.opts.port.clone(),
+                        waited_s: waited.as_secs_f64(),
+                        bytes: c.bytes,
+                        framing: c.framing_errors,
+                        crc: c.crc_failures,
+                    }
+                });
+            }
+            if last_live.elapsed() >= Duration::from_millis(250) {
+                last_live = Instant::now();
+                if let Ok(q) = queue_full.lock() {
+                    self.host_drops.queue_full = *q;
+                }
+                on_live(&self.live());
+            }
+        }
+    }
+}
+
+/// CPU time (user + system) of this process [s], from /proc (Linux), else 0.
+pub fn cpu_seconds() -> f64 {
+    let Ok(stat) = std::fs::read_to_string("/proc/self/stat") else {
+        return 0.0;
+    };
+    // Fields after the parenthesized command name; utime and stime are the 12th and 13th.
+    let Some(rest) = stat.rfind(')').map(|i| &stat[i + 1..]) else {
+        return 0.0;
+    };
+    let f: Vec<&str> = rest.split_whitespace().collect();
+    let ticks = |i: usize| f.get(i).and_then(|v| v.parse::<f64>().ok()).unwrap_or(0.0);
+    // USER_HZ is 100 on every Linux.
+    (ticks(11) + ticks(12)) / 100.0
+}
