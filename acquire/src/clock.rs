@@ -120,8 +120,15 @@ mod tests {
                 worst = worst.max((map.map(d) - truth(d) - floor).abs());
             }
         }
-        assert!((map.drift_ppm() - ppm).abs() < 1.0, "drift {} ppm", map.drift_ppm());
-        assert!(worst < 0.2e-3, "mapped time off by {worst} s from the least-latency line");
+        assert!(
+            (map.drift_ppm() - ppm).abs() < 1.0,
+            "drift {} ppm",
+            map.drift_ppm()
+        );
+        assert!(
+            worst < 0.2e-3,
+            "mapped time off by {worst} s from the least-latency line"
+        );
     }
 
     #[test]
@@ -140,8 +147,16 @@ mod tests {
             let d = j as f64 * 1e-3;
             map.observe(d, truth(d) + 1e-4 + 2e-4 * ((j % 7) as f64 / 7.0));
         }
-        assert!((map.drift_ppm() - ppm).abs() < 0.5, "drift {} ppm", map.drift_ppm());
+        assert!(
+            (map.drift_ppm() - ppm).abs() < 0.5,
+            "drift {} ppm",
+            map.drift_ppm()
+        );
         let d = 59.0;
-        assert!((map.map(d) - truth(d) - 1e-4).abs() < 5e-5, "{}", map.map(d) - truth(d));
+        assert!(
+            (map.map(d) - truth(d) - 1e-4).abs() < 5e-5,
+            "{}",
+            map.map(d) - truth(d)
+        );
     }
 }

@@ -116,7 +116,10 @@ impl EmulatorConfig {
         if !(lo > 0.0 && hi > lo && hi < 0.45 * self.fs_hz) {
             return bad(
                 "--band",
-                format!("{lo}-{hi} Hz (need 0 < low < high < 0.45 fs = {} Hz)", 0.45 * self.fs_hz),
+                format!(
+                    "{lo}-{hi} Hz (need 0 < low < high < 0.45 fs = {} Hz)",
+                    0.45 * self.fs_hz
+                ),
             );
         }
         for (name, v) in [
@@ -132,7 +135,10 @@ impl EmulatorConfig {
             return bad("--clock-ppm", format!("{} (|ppm| < 10000)", self.clock_ppm));
         }
         let f = &self.faults;
-        for (name, p) in [("--bit-error-rate", f.bit_error_rate), ("--drop-byte-rate", f.drop_byte_rate)] {
+        for (name, p) in [
+            ("--bit-error-rate", f.bit_error_rate),
+            ("--drop-byte-rate", f.drop_byte_rate),
+        ] {
             if !(0.0..=0.5).contains(&p) {
                 return bad(name, format!("{p} (a probability per frame, 0 to 0.5)"));
             }
@@ -149,7 +155,10 @@ impl EmulatorConfig {
             );
         }
         if self.extra_channels > 32 {
-            return bad("--extra-channels", format!("{} (at most 32)", self.extra_channels));
+            return bad(
+                "--extra-channels",
+                format!("{} (at most 32)", self.extra_channels),
+            );
         }
         match self.profile {
             Profile::Tandem => self.tandem.validate()?,
@@ -238,7 +247,7 @@ impl Excitation {
         }
     }
 
-    pub fn next(&mut self) -> f64 {
+    pub fn sample(&mut self) -> f64 {
         let mut v: f64 = StandardNormal.sample(&mut self.rng);
         for s in &mut self.sections {
             v = s.step(v);
@@ -278,7 +287,7 @@ impl Rig {
         cfg.validate()?;
         let mut excitation = Excitation::new(cfg.band_hz, cfg.fs_hz, cfg.base_std_rad, cfg.seed);
         // The plant starts one sample before the first one sent, at rest.
-        let (t0, phi0) = (-1.0 / cfg.fs_hz, excitation.next());
+        let (t0, phi0) = (-1.0 / cfg.fs_hz, excitation.sample());
         let settings = ReplaySettings::default();
         let plant = match cfg.profile {
             Profile::Tandem => Plant::Tandem(Box::new(TandemStream::new(&cfg.tandem, &settings, t0, phi0)?)),
@@ -374,7 +383,7 @@ impl Rig {
     pub fn next_sample(&mut self) -> Result<DeviceSample> {
         let k = self.k;
         let t = k as f64 / self.cfg.fs_hz;
-        let phi = self.excitation.next();
+        let phi = self.excitation.sample();
         let mut truth = Vec::with_capacity(self.descriptor.channels.len());
         truth.push(phi);
         match &mut self.plant {
@@ -507,7 +516,9 @@ impl Pty {
         // No lock on either end: the host takes its exclusive lock on the slave when it opens it.
         master
             .set_timeout(Duration::from_millis(0))
-            .map_err(|e| AcquireError::Pty { reason: e.to_string() })?;
+            .map_err(|e| AcquireError::Pty {
+                reason: e.to_string(),
+            })?;
         let slave_path = PathBuf::from(keep.name().ok_or_else(|| AcquireError::Pty {
             reason: "the pseudo-terminal has no slave name".into(),
         })?);
@@ -578,6 +589,35 @@ impl Drop for Pty {
     }
 }
 
+/// The `emulator` record of a recording made with `--emulate`.
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
+pub struct EmulatorRecord {
+    pub profile: String,
+    pub fs_hz: f64,
+    pub seed: u64,
+    pub band_hz: String,
+    pub base_std_rad: f64,
+    pub angle_noise_rad: f64,
+    pub clock_ppm: f64,
+    pub truth: String,
+    pub bit_error_rate: f64,
+    pub drop_byte_rate: f64,
+    pub garbage_per_s: f64,
+    pub frames_generated: u64,
+    pub bit_errors: u64,
+    pub dropped_bytes: u64,
+    pub garbage_bursts: u64,
+    pub disconnects: u64,
+    pub frames_unsent: u64,
+    pub bytes_unheard: u64,
+    pub bytes_sent: u64,
+    pub descriptors_sent: u64,
+}
+
+impl datasets::MetadataRecord for EmulatorRecord {
+    const NAME: &'static str = "emulator";
+}
+
 /// What a run of [`serve`] did.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct EmulatorReport {
@@ -614,6 +654,8 @@ pub fn serve(
     let total = duration_s.map(|d| (d * cfg.fs_hz).round() as u64);
     let mut next_pull = cfg.faults.disconnect_every_s;
     let mut back_at: Option<f64> = None;
+    // A leading delimiter ends whatever the host had before, then the descriptor.
+    wire.push(0);
     protocol::cobs_frame(enc.descriptor_frame(&descriptor)?, &mut wire);
     report.descriptors_sent += 1;
     loop {
@@ -639,6 +681,7 @@ pub fn serve(
             on_relink(p.path());
             pty = Some(p);
             back_at = None;
+            wire.push(0);
             protocol::cobs_frame(enc.descriptor_frame(&descriptor)?, &mut wire);
             report.descriptors_sent += 1;
         }
@@ -675,16 +718,19 @@ pub fn serve(
             let unheard = p.send(&wire, patience);
             let sent = wire.len() as u64 - unheard;
             if let Some(d) = dump.as_mut() {
-                d.write_all(&wire[..sent as usize]).map_err(|e| AcquireError::Io {
-                    what: "emulator byte dump".into(),
-                    source: e,
-                })?;
+                d.write_all(&wire[..sent as usize])
+                    .map_err(|e| AcquireError::Io {
+                        what: "emulator byte dump".into(),
+                        source: e,
+                    })?;
             }
             report.bytes_sent += sent;
             injector.injected.bytes_unheard += unheard;
             wire.clear();
         }
-        let next = rig.host_time_of(rig.samples()).max(now + block.as_secs_f64() * 0.2);
+        let next = rig
+            .host_time_of(rig.samples())
+            .max(now + block.as_secs_f64() * 0.2);
         let wait = (next - start.elapsed().as_secs_f64()).clamp(0.0, block.as_secs_f64());
         std::thread::sleep(Duration::from_secs_f64(wait));
     }

@@ -21,7 +21,8 @@
 //!     channels: vec![ChannelSpec { name: "frame_angle_rad".into(), unit: "rad".into(),
 //!         encoding: Encoding::I32, scale: 1e-6, offset: 0.0 }],
 //! };
-//! let (mut enc, mut wire) = (Encoder::new(), Vec::new());
+//! // A leading delimiter: the decoder takes what comes before its first one as a cut frame.
+//! let (mut enc, mut wire) = (Encoder::new(), vec![0u8]);
 //! cobs_frame(enc.descriptor_frame(&d).unwrap(), &mut wire);
 //! cobs_frame(enc.sample_frame(&d, 7, 7000, &[1234.0]).unwrap(), &mut wire);
 //! let mut got = Vec::new();

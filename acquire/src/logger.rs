@@ -69,7 +69,8 @@ pub struct LogOptions {
     pub split_bytes: Option<u64>,
     /// Give up when no descriptor (binary) or no sample (text) came within this long.
     pub start_timeout: Duration,
-    /// Writer flush interval: what a killed process may lose.
+    /// Writer flush interval: what a killed process may lose (0.9 s, so that with the
+    /// 50 ms loop a kill -9 loses less than 1 s).
     pub flush_interval: Duration,
 }
 
@@ -88,7 +89,7 @@ impl LogOptions {
             split_every: None,
             split_bytes: None,
             start_timeout: Duration::from_secs(5),
-            flush_interval: Duration::from_secs(1),
+            flush_interval: Duration::from_millis(900),
         }
     }
 }
@@ -140,7 +141,10 @@ impl LogReport {
     }
     /// True when anything was lost or rejected.
     pub fn lossy(&self) -> bool {
-        self.samples_lost() > 0 || self.health.crc_failures > 0 || self.health.resyncs > 0 || self.disconnects > 0
+        self.samples_lost() > 0
+            || self.health.crc_failures > 0
+            || self.health.resyncs > 0
+            || self.disconnects > 0
     }
 }
 
@@ -176,7 +180,9 @@ struct HostClock {
 
 impl HostClock {
     fn new() -> Self {
-        let epoch_ns = SystemTime::now().duration_since(UNIX_EPOCH).map_or(0, |d| d.as_nanos() as u64);
+        let epoch_ns = SystemTime::now()
+            .duration_since(UNIX_EPOCH)
+            .map_or(0, |d| d.as_nanos() as u64);
         Self {
             epoch_ns,
             at: Instant::now(),
@@ -340,7 +346,11 @@ pub fn next_run_stem(dir: &Path) -> String {
         for e in entries.flatten() {
             let name = e.file_name();
             let name = name.to_string_lossy();
-            if let Some(n) = name.strip_prefix("run-").and_then(|r| r.get(..4)).and_then(|d| d.parse().ok()) {
+            if let Some(n) = name
+                .strip_prefix("run-")
+                .and_then(|r| r.get(..4))
+                .and_then(|d| d.parse().ok())
+            {
                 max = max.max(n);
             }
         }
@@ -406,7 +416,9 @@ impl<'a> Logger<'a> {
         }
         let clock = HostClock::new();
         let run = RunInfo {
-            run_id: stem.file_name().map_or_else(String::new, |s| s.to_string_lossy().into_owned()),
+            run_id: stem
+                .file_name()
+                .map_or_else(String::new, |s| s.to_string_lossy().into_owned()),
             start_time_ns: clock.epoch_ns,
             start_time_utc: datasets::utc_rfc3339(clock.epoch_ns),
             operator: opts.operator.clone(),
@@ -529,7 +541,10 @@ impl<'a> Logger<'a> {
         };
         add("crc", h.crc_failures);
         add("length", c.length_mismatches - c0.length_mismatches);
-        add("no_descriptor", c.dropped_no_descriptor - c0.dropped_no_descriptor);
+        add(
+            "no_descriptor",
+            c.dropped_no_descriptor - c0.dropped_no_descriptor,
+        );
         add("queue_full", self.host_drops.queue_full - d0.queue_full);
         h.drops = reasons.values().sum();
         h.framing_errors = c.framing_errors - c0.framing_errors;
@@ -539,7 +554,9 @@ impl<'a> Logger<'a> {
     }
 
     fn finish_file(&mut self, hook: &mut FinishHook<'_>, last: bool) -> Result<()> {
-        let Some(mut f) = self.file.take() else { return Ok(()) };
+        let Some(mut f) = self.file.take() else {
+            return Ok(());
+        };
         let path = f.writer.path().to_path_buf();
         let health = self.health_of(&f.health, (f.first_counters, f.first_drops, f.first_disconnects));
         let rec = |source| AcquireError::Recording {
@@ -558,7 +575,10 @@ impl<'a> Logger<'a> {
             .last()
             .and_then(|p| std::fs::metadata(p).ok())
             .map_or(0, |m| m.len());
-        let health = self.health_of(&self.health_all, (WireCounters::default(), HostDrops::default(), 0));
+        let health = self.health_of(
+            &self.health_all,
+            (WireCounters::default(), HostDrops::default(), 0),
+        );
         Live {
             elapsed_s: self.clock.at.elapsed().as_secs_f64(),
             health,
@@ -620,7 +640,8 @@ impl<'a> Logger<'a> {
                 })?;
         }
         self.last_values.clear();
-        self.last_values.extend_from_slice(&b.values[b.values.len() - n_ch..]);
+        self.last_values
+            .extend_from_slice(&b.values[b.values.len() - n_ch..]);
         Ok(())
     }
 
@@ -670,7 +691,10 @@ impl<'a> Logger<'a> {
         let finished = self.finish_file(hook, true);
         result?;
         finished?;
-        let health = self.health_of(&self.health_all, (WireCounters::default(), HostDrops::default(), 0));
+        let health = self.health_of(
+            &self.health_all,
+            (WireCounters::default(), HostDrops::default(), 0),
+        );
         Ok(LogReport {
             files: std::mem::take(&mut self.files),
             health,
@@ -705,7 +729,11 @@ impl<'a> Logger<'a> {
                 Ok(Msg::Samples(b)) => self.write_batch(&b)?,
                 Ok(Msg::Counters(c)) => self.counters = c,
                 Ok(Msg::Descriptor(d)) => {
-                    if self.descriptor.as_ref().is_some_and(|cur| cur.channels != d.channels) {
+                    if self
+                        .descriptor
+                        .as_ref()
+                        .is_some_and(|cur| cur.channels != d.channels)
+                    {
                         // Other channels: they go to a file of their own.
                         let mut no_hook = |_: &mut RecordingWriter, _: bool| Ok(());
                         self.finish_file(&mut no_hook, false)?;

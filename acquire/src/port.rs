@@ -21,7 +21,14 @@ pub fn open(path: &str, baud: u32) -> Result<TTYPort> {
         .open_native()
         .map_err(|e| {
             let text = e.to_string();
-            let busy = ["busy", "EBUSY", "EAGAIN", "EWOULDBLOCK", "temporarily unavailable"];
+            let busy = [
+                "busy",
+                "EBUSY",
+                "EAGAIN",
+                "EWOULDBLOCK",
+                "temporarily unavailable",
+                "exclusive lock",
+            ];
             match e.kind() {
                 _ if busy.iter().any(|b| text.contains(b)) => AcquireError::PortBusy { port },
                 serialport::ErrorKind::Io(std::io::ErrorKind::NotFound) => AcquireError::PortMissing { port },

@@ -120,7 +120,10 @@ impl Descriptor {
     pub fn validate(&self) -> Result<(), ProtocolError> {
         let bad = |reason: String| Err(ProtocolError::Descriptor { reason });
         if self.channels.is_empty() || self.channels.len() > MAX_CHANNELS {
-            return bad(format!("{} channels (1 to {MAX_CHANNELS} allowed)", self.channels.len()));
+            return bad(format!(
+                "{} channels (1 to {MAX_CHANNELS} allowed)",
+                self.channels.len()
+            ));
         }
         if self.tick_hz == 0 {
             return bad("tick rate 0 Hz".into());
@@ -134,13 +137,19 @@ impl Descriptor {
         let mut seen = std::collections::BTreeSet::new();
         for c in &self.channels {
             if c.name.is_empty() || c.name.len() > MAX_TEXT_BYTES || c.unit.len() > MAX_TEXT_BYTES {
-                return bad(format!("channel name {:?} or unit {:?} empty or too long", c.name, c.unit));
+                return bad(format!(
+                    "channel name {:?} or unit {:?} empty or too long",
+                    c.name, c.unit
+                ));
             }
             if !seen.insert(c.name.as_str()) {
                 return bad(format!("channel {:?} named twice", c.name));
             }
             if !(c.scale.is_finite() && c.scale != 0.0 && c.offset.is_finite()) {
-                return bad(format!("channel {:?} has scale {} and offset {}", c.name, c.scale, c.offset));
+                return bad(format!(
+                    "channel {:?} has scale {} and offset {}",
+                    c.name, c.scale, c.offset
+                ));
             }
         }
         if self.sample_frame_bytes() > MAX_FRAME_BYTES || self.frame_payload_bytes() > MAX_FRAME_BYTES {
@@ -169,7 +178,9 @@ impl Descriptor {
         let mut r = Cursor { b: body, at: 1 };
         let version = r.u8()?;
         if version != PROTOCOL_VERSION {
-            return Err(format!("protocol version {version} (this host speaks {PROTOCOL_VERSION})"));
+            return Err(format!(
+                "protocol version {version} (this host speaks {PROTOCOL_VERSION})"
+            ));
         }
         let tick_hz = r.u32()?;
         let sample_rate_hz = r.f64()?;
@@ -215,7 +226,11 @@ struct Cursor<'a> {
 
 impl Cursor<'_> {
     fn take(&mut self, n: usize) -> Result<&[u8], String> {
-        let end = self.at.checked_add(n).filter(|&e| e <= self.b.len()).ok_or("frame too short")?;
+        let end = self
+            .at
+            .checked_add(n)
+            .filter(|&e| e <= self.b.len())
+            .ok_or("frame too short")?;
         let s = &self.b[self.at..end];
         self.at = end;
         Ok(s)
@@ -630,7 +645,9 @@ mod tests {
         wire
     }
 
-    fn decode(wire: &[u8], chunk: usize) -> (Vec<(u64, f64, Vec<f64>)>, WireCounters, Vec<Fault>) {
+    type Decoded = (Vec<(u64, f64, Vec<f64>)>, WireCounters, Vec<Fault>);
+
+    fn decode(wire: &[u8], chunk: usize) -> Decoded {
         let mut dec = Decoder::new();
         let mut out = Vec::new();
         let mut faults = Vec::new();
@@ -652,7 +669,10 @@ mod tests {
             let (out, c, faults) = decode(&wire, chunk);
             assert_eq!(out.len(), 500, "chunk {chunk}");
             assert!(faults.is_empty(), "{faults:?}");
-            assert_eq!((c.frames, c.descriptors, c.gaps, c.crc_failures, c.framing_errors), (500, 1, 0, 0, 0));
+            assert_eq!(
+                (c.frames, c.descriptors, c.gaps, c.crc_failures, c.framing_errors),
+                (500, 1, 0, 0, 0)
+            );
             assert_eq!(c.bytes, wire.len() as u64);
             let (seq, t, v) = &out[321];
             assert_eq!((*seq, *t), (321, 0.321));
@@ -723,7 +743,19 @@ mod tests {
         let (out, c, _) = decode(&stream(&d, seqs), 9);
         let got: Vec<u64> = out.iter().map(|o| o.0).collect();
         let base = (u32::MAX - 2) as u64;
-        assert_eq!(got, vec![base, base + 1, base + 2, base + 3, base + 4, base + 8, base + 9, base + 10]);
+        assert_eq!(
+            got,
+            vec![
+                base,
+                base + 1,
+                base + 2,
+                base + 3,
+                base + 4,
+                base + 8,
+                base + 9,
+                base + 10
+            ]
+        );
         assert_eq!((c.gaps, c.frames_missing, c.seq_reversals), (1, 3, 1));
     }
 
@@ -750,7 +782,11 @@ mod tests {
         dec.push(&[0], &mut |_| {});
         let junk = vec![0x55u8; 1 << 20];
         for _ in 0..8 {
-            dec.push(&junk, &mut |e| if let Event::Fault(f) = e { faults.push(f) });
+            dec.push(&junk, &mut |e| {
+                if let Event::Fault(f) = e {
+                    faults.push(f)
+                }
+            });
         }
         assert!(dec.segment.capacity() <= 2 * MAX_ENCODED_BYTES);
         let wire = stream(&d, 0..3);

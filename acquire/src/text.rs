@@ -35,12 +35,17 @@ pub struct TextDecoder {
 }
 
 fn split_fields(line: &str) -> impl Iterator<Item = &str> {
-    line.split([',', ';', '\t', ' ']).map(str::trim).filter(|f| !f.is_empty())
+    line.split([',', ';', '\t', ' '])
+        .map(str::trim)
+        .filter(|f| !f.is_empty())
 }
 
 fn unit_of(name: &str) -> (String, String) {
     if let (Some(open), true) = (name.find('['), name.ends_with(']')) {
-        return (name[..open].trim().to_string(), name[open + 1..name.len() - 1].trim().to_string());
+        return (
+            name[..open].trim().to_string(),
+            name[open + 1..name.len() - 1].trim().to_string(),
+        );
     }
     const SUFFIXES: [(&str, &str); 7] = [
         ("_rad_per_s", "rad/s"),
@@ -311,13 +316,20 @@ impl WireDecoder for TextDecoder {
 mod tests {
     use super::*;
 
-    fn run(input: &str) -> (Vec<(u64, Option<f64>, Vec<f64>)>, Vec<Vec<String>>, WireCounters) {
+    type Run = (Vec<(u64, Option<f64>, Vec<f64>)>, Vec<Vec<String>>, WireCounters);
+
+    fn run(input: &str) -> Run {
         let mut d = TextDecoder::new();
         let (mut samples, mut headers) = (Vec::new(), Vec::new());
         for chunk in input.as_bytes().chunks(3) {
             d.push(chunk, &mut |e| match e {
                 Event::Sample(s) => samples.push((s.seq, s.device_time_s, s.values.to_vec())),
-                Event::Descriptor(d) => headers.push(d.channels.iter().map(|c| format!("{}[{}]", c.name, c.unit)).collect()),
+                Event::Descriptor(d) => headers.push(
+                    d.channels
+                        .iter()
+                        .map(|c| format!("{}[{}]", c.name, c.unit))
+                        .collect(),
+                ),
                 Event::Fault(_) => {}
             });
         }
@@ -326,10 +338,17 @@ mod tests {
 
     #[test]
     fn csv_with_header_counter_and_clock() {
-        let (s, h, c) = run("seq,t_us,base_angle_rad,force[N]\r\n7,1000,0.5,2\n8,2000,0.25,-1\n10,4000,0,0\n");
-        assert_eq!(h, vec![vec!["base_angle_rad[rad]".to_string(), "force[N]".to_string()]]);
+        let (s, h, c) =
+            run("seq,t_us,base_angle_rad,force[N]\r\n7,1000,0.5,2\n8,2000,0.25,-1\n10,4000,0,0\n");
+        assert_eq!(
+            h,
+            vec![vec!["base_angle_rad[rad]".to_string(), "force[N]".to_string()]]
+        );
         assert_eq!(s[1], (8, Some(0.002), vec![0.25, -1.0]));
-        assert_eq!((c.frames, c.gaps, c.frames_missing, c.framing_errors), (3, 1, 1, 0));
+        assert_eq!(
+            (c.frames, c.gaps, c.frames_missing, c.framing_errors),
+            (3, 1, 1, 0)
+        );
     }
 
     #[test]

@@ -114,7 +114,10 @@ impl SeqTracker {
                     // A device restart or a stale frame: the unwrapped counter goes on by one
                     // so that the recording stays ordered; the reversal is counted.
                     counters.seq_reversals += 1;
-                    sink(Event::Fault(Fault::SeqReversal { from: prev_raw, to: seq }));
+                    sink(Event::Fault(Fault::SeqReversal {
+                        from: prev_raw,
+                        to: seq,
+                    }));
                     prev + 1
                 }
             }
@@ -173,20 +176,29 @@ pub fn decoder(format: Format) -> Box<dyn WireDecoder> {
 struct AutoDecoder {
     held: Vec<u8>,
     inner: Option<Box<dyn WireDecoder>>,
+    /// The counters while undecided: only the bytes held.
     empty: WireCounters,
 }
 
 impl AutoDecoder {
+    /// Decided by the first decisive byte of the first [`AUTO_DETECT_BYTES`], in order, so
+    /// that the choice never depends on how the bytes were chunked: a zero byte means binary;
+    /// a second newline with only printable text before it means text.
     fn decide(held: &[u8]) -> Option<Format> {
-        if held.contains(&0) {
-            return Some(Format::Binary);
-        }
-        let lines = held.iter().filter(|&&b| b == b'\n').count();
-        let printable = held
-            .iter()
-            .all(|&b| b == b'\n' || b == b'\r' || b == b'\t' || (0x20..0x7f).contains(&b));
-        if lines >= 2 && printable {
-            return Some(Format::Text);
+        let mut newlines = 0;
+        let mut printable = true;
+        for &b in held.iter().take(AUTO_DETECT_BYTES) {
+            match b {
+                0 => return Some(Format::Binary),
+                b'\n' => {
+                    newlines += 1;
+                    if newlines == 2 && printable {
+                        return Some(Format::Text);
+                    }
+                }
+                b'\r' | b'\t' | 0x20..0x7f => {}
+                _ => printable = false,
+            }
         }
         (held.len() >= AUTO_DETECT_BYTES).then_some(Format::Binary)
     }
@@ -199,6 +211,7 @@ impl WireDecoder for AutoDecoder {
             return;
         }
         self.held.extend_from_slice(bytes);
+        self.empty.bytes = self.held.len() as u64;
         if let Some(format) = Self::decide(&self.held) {
             let mut inner = decoder(format);
             inner.push(&std::mem::take(&mut self.held), sink);
@@ -211,7 +224,10 @@ impl WireDecoder for AutoDecoder {
     fn reset_link(&mut self) {
         match &mut self.inner {
             Some(d) => d.reset_link(),
-            None => self.held.clear(),
+            None => {
+                self.held.clear();
+                self.empty = WireCounters::default();
+            }
         }
     }
     fn descriptor(&self) -> Option<&Descriptor> {

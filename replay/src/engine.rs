@@ -321,11 +321,18 @@ impl TandemStream {
     /// the outputs there.
     pub fn push(&mut self, t_s: f64, phi0_rad: f64) -> Result<tandem::TandemOutputs> {
         let (ta, va) = self.last;
-        if !(t_s > ta) || !phi0_rad.is_finite() {
+        if t_s.partial_cmp(&ta) != Some(std::cmp::Ordering::Greater) {
             return Err(ReplayError::NonMonotonic {
                 index: 0,
                 prev_s: ta,
                 t_s,
+            });
+        }
+        if !phi0_rad.is_finite() {
+            return Err(ReplayError::NonFinite {
+                index: 0,
+                channel: "base angle",
+                value: phi0_rad,
             });
         }
         let slope = match self.interpolation {
@@ -399,11 +406,18 @@ impl ForceStream {
     /// Integrates to the next sample and returns the outputs there.
     pub fn push(&mut self, t_s: f64, phi_b_rad: f64) -> Result<ForceOutputs> {
         let (ta, pa) = self.last;
-        if !(t_s > ta) || !phi_b_rad.is_finite() {
+        if t_s.partial_cmp(&ta) != Some(std::cmp::Ordering::Greater) {
             return Err(ReplayError::NonMonotonic {
                 index: 0,
                 prev_s: ta,
                 t_s,
+            });
+        }
+        if !phi_b_rad.is_finite() {
+            return Err(ReplayError::NonFinite {
+                index: 0,
+                channel: "body angle",
+                value: phi_b_rad,
             });
         }
         let rate = match self.interpolation {
@@ -533,11 +547,21 @@ mod tests {
         let p = TandemParams::default();
         let batch = replay_tandem(&p, &settings, &t, &v).unwrap();
         let mut stream = TandemStream::new(&p, &settings, t[0], v[0]).unwrap();
-        assert_eq!(stream.outputs().frame_angle_rad.to_bits(), batch.frame_angle_rad[0].to_bits());
+        assert_eq!(
+            stream.outputs().frame_angle_rad.to_bits(),
+            batch.frame_angle_rad[0].to_bits()
+        );
         for i in 1..t.len() {
             let o = stream.push(t[i], v[i]).unwrap();
-            assert_eq!(o.frame_angle_rad.to_bits(), batch.frame_angle_rad[i].to_bits(), "sample {i}");
-            assert_eq!(o.precession_angle_rad.to_bits(), batch.precession_angle_rad[i].to_bits());
+            assert_eq!(
+                o.frame_angle_rad.to_bits(),
+                batch.frame_angle_rad[i].to_bits(),
+                "sample {i}"
+            );
+            assert_eq!(
+                o.precession_angle_rad.to_bits(),
+                batch.precession_angle_rad[i].to_bits()
+            );
             assert_eq!(o.p1_pa.to_bits(), batch.p1_pa[i].to_bits());
         }
         assert!(stream.push(t[t.len() - 1], 0.0).is_err(), "time must advance");
@@ -552,8 +576,15 @@ mod tests {
         let mut stream = ForceStream::new(&p, &settings, t[0], v[0]).unwrap();
         for i in 1..t.len() {
             let o = stream.push(t[i], v[i]).unwrap();
-            assert_eq!(o.platform_angle_rad.to_bits(), batch.platform_angle_rad[i].to_bits(), "sample {i}");
-            assert_eq!(o.precession_angle_rad.to_bits(), batch.precession_angle_rad[i].to_bits());
+            assert_eq!(
+                o.platform_angle_rad.to_bits(),
+                batch.platform_angle_rad[i].to_bits(),
+                "sample {i}"
+            );
+            assert_eq!(
+                o.precession_angle_rad.to_bits(),
+                batch.precession_angle_rad[i].to_bits()
+            );
             assert_eq!(o.motor_torque_n_m.to_bits(), batch.motor_torque_n_m[i].to_bits());
         }
     }

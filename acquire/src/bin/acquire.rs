@@ -10,12 +10,12 @@ use std::process::ExitCode;
 use std::sync::atomic::{AtomicBool, AtomicU32, Ordering};
 use std::time::Duration;
 
-use acquire::emulator::{self, EmulatorConfig, EmulatorReport, Faults, Profile, Pty};
+use acquire::emulator::{self, EmulatorConfig, EmulatorRecord, EmulatorReport, Faults, Profile, Pty};
 use acquire::logger::{Live, LogOptions, LogReport, Logger, Output};
 use acquire::wire::Format;
 use anyhow::{Context, Result, bail};
 use clap::{Args, Parser, Subcommand};
-use datasets::{MetadataRecord, RecordingWriter};
+use datasets::RecordingWriter;
 
 static STOP: AtomicBool = AtomicBool::new(false);
 static SIGNALS: AtomicU32 = AtomicU32::new(0);
@@ -39,7 +39,7 @@ enum Command {
     /// List the serial ports of this machine.
     Ports,
     /// Run the emulated rig on a pseudo-terminal until Ctrl-C (or --duration).
-    Emulate(EmulateArgs),
+    Emulate(Box<EmulateArgs>),
 }
 
 #[derive(Args)]
@@ -152,35 +152,6 @@ struct RigArgs {
     dump: Option<PathBuf>,
 }
 
-/// The `emulator` record of a recording made with `--emulate`.
-#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
-struct EmulatorRecord {
-    profile: String,
-    fs_hz: f64,
-    seed: u64,
-    band_hz: String,
-    base_std_rad: f64,
-    angle_noise_rad: f64,
-    clock_ppm: f64,
-    truth: String,
-    bit_error_rate: f64,
-    drop_byte_rate: f64,
-    garbage_per_s: f64,
-    frames_generated: u64,
-    bit_errors: u64,
-    dropped_bytes: u64,
-    garbage_bursts: u64,
-    disconnects: u64,
-    frames_unsent: u64,
-    bytes_unheard: u64,
-    bytes_sent: u64,
-    descriptors_sent: u64,
-}
-
-impl MetadataRecord for EmulatorRecord {
-    const NAME: &'static str = "emulator";
-}
-
 fn parse_duration(name: &str, text: &str) -> Result<Duration> {
     let t = text.trim();
     let split = t.find(|c: char| c.is_ascii_alphabetic()).unwrap_or(t.len());
@@ -258,7 +229,8 @@ fn emulator_config(a: &RigArgs) -> Result<(EmulatorConfig, String)> {
     let mut truth_text = String::new();
     if let Some(path) = &a.truth {
         truth_text = std::fs::read_to_string(path).with_context(|| format!("--truth {}", path.display()))?;
-        let file = replay::params::ParamFile::parse(&truth_text).with_context(|| format!("{}", path.display()))?;
+        let file =
+            replay::params::ParamFile::parse(&truth_text).with_context(|| format!("{}", path.display()))?;
         match profile {
             Profile::Tandem => {
                 cfg.tandem = file
@@ -350,7 +322,11 @@ fn summary(r: &LogReport) -> String {
         if h.drop_reasons.is_empty() {
             "none".to_string()
         } else {
-            h.drop_reasons.iter().map(|(k, v)| format!("{k} {v}")).collect::<Vec<_>>().join(", ")
+            h.drop_reasons
+                .iter()
+                .map(|(k, v)| format!("{k} {v}"))
+                .collect::<Vec<_>>()
+                .join(", ")
         },
         r.disconnects
     ));
@@ -386,12 +362,19 @@ fn report_json(r: &LogReport, emu: Option<&EmulatorReport>) -> serde_json::Value
 fn record(args: RecordArgs) -> Result<ExitCode> {
     let format = Format::parse(&args.format)
         .with_context(|| format!("--format {:?}: expected binary, text or auto", args.format))?;
-    let output = if args.out.extension().is_some_and(|e| e == "mcap") {
-        Output::File(args.out.clone())
-    } else {
+    // A directory, or a new path without .mcap: a directory of runs. Anything else: the file.
+    let is_dir =
+        args.out.is_dir() || (!args.out.exists() && args.out.extension().is_none_or(|e| e != "mcap"));
+    let output = if is_dir {
         Output::Dir(args.out.clone())
+    } else {
+        Output::File(args.out.clone())
     };
-    let duration = args.duration.as_deref().map(|d| parse_duration("--duration", d)).transpose()?;
+    let duration = args
+        .duration
+        .as_deref()
+        .map(|d| parse_duration("--duration", d))
+        .transpose()?;
     let mut opts = LogOptions::new(args.port.as_deref().unwrap_or(""), output);
     opts.baud = args.baud;
     opts.format = format;
@@ -401,8 +384,16 @@ fn record(args: RecordArgs) -> Result<ExitCode> {
     if let Some(op) = &args.operator {
         opts.operator = op.clone();
     }
-    opts.split_every = args.split_every.as_deref().map(|d| parse_duration("--split-every", d)).transpose()?;
-    opts.split_bytes = args.split_size.as_deref().map(|s| parse_size("--split-size", s)).transpose()?;
+    opts.split_every = args
+        .split_every
+        .as_deref()
+        .map(|d| parse_duration("--split-every", d))
+        .transpose()?;
+    opts.split_bytes = args
+        .split_size
+        .as_deref()
+        .map(|s| parse_size("--split-size", s))
+        .transpose()?;
     opts.start_timeout = parse_duration("--start-timeout", &args.start_timeout)?;
     install_signals()?;
 
@@ -475,7 +466,11 @@ fn record(args: RecordArgs) -> Result<ExitCode> {
                     base_std_rad: cfg.base_std_rad,
                     angle_noise_rad: cfg.angle_noise_rad,
                     clock_ppm: cfg.clock_ppm,
-                    truth: if truth_text.is_empty() { "nominal".into() } else { "truth.toml".into() },
+                    truth: if truth_text.is_empty() {
+                        "nominal".into()
+                    } else {
+                        "truth.toml".into()
+                    },
                     bit_error_rate: cfg.faults.bit_error_rate,
                     drop_byte_rate: cfg.faults.drop_byte_rate,
                     garbage_per_s: cfg.faults.garbage_per_s,
@@ -517,12 +512,20 @@ fn record(args: RecordArgs) -> Result<ExitCode> {
     } else {
         print!("{}", summary(&report));
     }
-    Ok(if report.lossy() { ExitCode::from(3) } else { ExitCode::SUCCESS })
+    Ok(if report.lossy() {
+        ExitCode::from(3)
+    } else {
+        ExitCode::SUCCESS
+    })
 }
 
 fn emulate(args: EmulateArgs) -> Result<ExitCode> {
     let (cfg, _) = emulator_config(&args.rig)?;
-    let duration = args.duration.as_deref().map(|d| parse_duration("--duration", d)).transpose()?;
+    let duration = args
+        .duration
+        .as_deref()
+        .map(|d| parse_duration("--duration", d))
+        .transpose()?;
     install_signals()?;
     let pty = Pty::open(args.link.as_deref())?;
     eprintln!(
@@ -530,7 +533,10 @@ fn emulate(args: EmulateArgs) -> Result<ExitCode> {
         cfg.profile.name(),
         cfg.fs_hz,
         pty.slave_path().display(),
-        args.link.as_ref().map(|l| format!(" (link {})", l.display())).unwrap_or_default()
+        args.link
+            .as_ref()
+            .map(|l| format!(" (link {})", l.display()))
+            .unwrap_or_default()
     );
     let mut dump = open_dump(&args.rig.dump)?;
     let (report, _pty) = emulator::serve(
@@ -582,12 +588,16 @@ fn main() -> ExitCode {
         Ok(c) => c,
         Err(e) => {
             let _ = e.print();
-            return if e.use_stderr() { ExitCode::from(2) } else { ExitCode::SUCCESS };
+            return if e.use_stderr() {
+                ExitCode::from(2)
+            } else {
+                ExitCode::SUCCESS
+            };
         }
     };
     let result = match cli.command {
         Some(Command::Ports) => ports(),
-        Some(Command::Emulate(a)) => emulate(a),
+        Some(Command::Emulate(a)) => emulate(*a),
         None => record(cli.record),
     };
     match result {
@@ -606,7 +616,10 @@ mod tests {
     #[test]
     fn durations_and_sizes_parse_with_units() {
         assert_eq!(parse_duration("d", "90").unwrap(), Duration::from_secs(90));
-        assert_eq!(parse_duration("d", "1500ms").unwrap(), Duration::from_millis(1500));
+        assert_eq!(
+            parse_duration("d", "1500ms").unwrap(),
+            Duration::from_millis(1500)
+        );
         assert_eq!(parse_duration("d", "2min").unwrap(), Duration::from_secs(120));
         assert!(parse_duration("d", "2 weeks").is_err());
         assert!(parse_duration("d", "-1s").is_err());

@@ -1,0 +1,396 @@
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+//! Acquisition over real pseudo-terminals, through the real binary: the emulator's bytes go
+//! through the kernel's pty, the logger's reader thread and the MCAP writer, and the file is
+//! read back by `datasets` (and by the python `mcap` reader where it is installed).
+
+use std::io::Write;
+
+use serialport::SerialPort;
+use std::path::Path;
+use std::process::{Command, Output, Stdio};
+use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
+
+use acquire::emulator::EmulatorRecord;
+use acquire::protocol::Decoder;
+use acquire::wire::{Event, WireDecoder};
+use datasets::{Health, Recording, TimeRange};
+
+fn acquire() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_acquire"))
+}
+
+fn run(cmd: &mut Command) -> Output {
+    cmd.stdin(Stdio::null()).output().unwrap()
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+/// A child process killed when the test ends, passed or not.
+struct Guard(std::process::Child);
+
+impl Drop for Guard {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+fn p(path: &Path) -> &str {
+    path.to_str().unwrap()
+}
+
+fn emulator_record(rec: &Recording) -> EmulatorRecord {
+    rec.metadata().unwrap().expect("emulator record")
+}
+
+#[test]
+fn emulator_to_mcap_accounts_for_every_frame_and_records_what_was_sent() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("run.mcap");
+    let dump = dir.path().join("wire.bin");
+    let o = run(acquire().args([
+        "--emulate",
+        "--duration",
+        "3s",
+        "--out",
+        p(&out),
+        "--dump",
+        p(&dump),
+    ]));
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        stdout.contains("recorded") && stdout.contains("run.mcap"),
+        "{stdout}"
+    );
+
+    let rec = Recording::open(&out).unwrap();
+    let cols = rec.read_columns("/rig/samples", TimeRange::ALL).unwrap();
+    assert_eq!(cols.seq, (0..3000).collect::<Vec<u64>>(), "every frame, in order");
+    let emu = emulator_record(&rec);
+    assert_eq!(emu.frames_generated, 3000);
+    assert_eq!(
+        emu.descriptors_sent, 1,
+        "the descriptor sent at start was heard; none was asked for"
+    );
+    let health: Health = rec.metadata().unwrap().unwrap();
+    assert_eq!(
+        (health.frames, health.gaps, health.crc_failures, health.resyncs),
+        (3000, 0, 0, 0)
+    );
+    assert!(
+        (health.fs_device_hz - 1000.0).abs() < 1e-9,
+        "{}",
+        health.fs_device_hz
+    );
+
+    // What the emulator put on the wire, decoded on its own, equals what was recorded.
+    let bytes = std::fs::read(&dump).unwrap();
+    let mut sent: Vec<(u64, Vec<f64>)> = Vec::new();
+    Decoder::new().push(&bytes, &mut |e| {
+        if let Event::Sample(s) = e {
+            sent.push((s.seq, s.values.to_vec()));
+        }
+    });
+    assert_eq!(sent.len(), 3000);
+    let names: Vec<&str> = cols.fields.iter().map(|f| f.0.as_str()).collect();
+    assert_eq!(
+        names,
+        ["base_angle_rad", "frame_angle_rad", "precession_angle_rad"]
+    );
+    for (i, (seq, values)) in sent.iter().enumerate() {
+        assert_eq!(*seq, cols.seq[i]);
+        for (j, v) in values.iter().enumerate() {
+            assert_eq!(
+                v.to_bits(),
+                cols.fields[j].2[i].to_bits(),
+                "frame {i} channel {j}"
+            );
+        }
+    }
+    // Device time is the device's clock; publish time follows the host clock within the
+    // least-latency line (a pty has sub-millisecond latency).
+    assert_eq!(cols.device_time_s[1234], 1.234);
+    for i in (0..3000).step_by(500) {
+        let lag = cols.log_time_ns[i] as i64 - cols.publish_time_ns[i] as i64;
+        assert!(
+            (-2_000_000..50_000_000).contains(&lag),
+            "frame {i}: log - publish = {lag} ns"
+        );
+    }
+
+    // The independent reader, where the python packages are installed (CI installs them).
+    let script = concat!(env!("CARGO_MANIFEST_DIR"), "/../tools/pycheck/mcap_dump.py");
+    if let Ok(py) = Command::new("python3").args([script, p(&out)]).output()
+        && py.status.success()
+    {
+        let v: serde_json::Value = serde_json::from_slice(&py.stdout).unwrap();
+        let msgs = v["messages"].as_array().unwrap();
+        assert_eq!(msgs.len(), 3000);
+        assert!(v["metadata"]["rig"].is_object() && v["metadata"]["health"].is_object());
+    } else if std::env::var_os("CI").is_some() {
+        panic!("python mcap reader missing in CI");
+    }
+}
+
+#[test]
+fn injected_faults_equal_the_health_counters_exactly() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("faults.mcap");
+    let o = run(acquire().args([
+        "--emulate",
+        "--duration",
+        "4s",
+        "--seed",
+        "11",
+        "--bit-error-rate",
+        "0.01",
+        "--garbage-per-s",
+        "5",
+        "--out",
+        p(&out),
+    ]));
+    assert_eq!(o.status.code(), Some(3), "faults are data loss: {}", stderr(&o));
+    let rec = Recording::open(&out).unwrap();
+    let emu = emulator_record(&rec);
+    let h: Health = rec.metadata().unwrap().unwrap();
+    let (bit_errors, garbage) = (emu.bit_errors, emu.garbage_bursts);
+    assert!(bit_errors > 10 && garbage > 5, "{emu:?}");
+    assert_eq!(h.crc_failures, bit_errors);
+    assert_eq!(
+        h.frames_missing, bit_errors,
+        "each corrupted frame is one missing sample"
+    );
+    assert_eq!((h.framing_errors, h.resyncs), (garbage, garbage));
+    assert_eq!(h.frames + h.frames_missing, 4000);
+    assert_eq!(h.drop_reasons.get("crc"), Some(&bit_errors));
+
+    // Lost bytes: each one costs its frame, as a framing error or a CRC failure.
+    let out = dir.path().join("drops.mcap");
+    let o = run(acquire().args([
+        "--emulate",
+        "--duration",
+        "3s",
+        "--seed",
+        "12",
+        "--drop-byte-rate",
+        "0.01",
+        "--out",
+        p(&out),
+    ]));
+    assert_eq!(o.status.code(), Some(3), "{}", stderr(&o));
+    let rec = Recording::open(&out).unwrap();
+    let dropped = emulator_record(&rec).dropped_bytes;
+    let h: Health = rec.metadata().unwrap().unwrap();
+    assert!(dropped > 10);
+    assert_eq!(h.framing_errors + h.crc_failures, dropped);
+    assert_eq!(h.frames_missing, dropped);
+}
+
+#[test]
+fn a_pulled_cable_leaves_one_gap_and_logging_goes_on() {
+    let dir = tempfile::tempdir().unwrap();
+    let link = dir.path().join("rig");
+    let report = dir.path().join("emu.json");
+    let out = dir.path().join("cable.mcap");
+    let mut emu = Guard(
+        acquire()
+            .args([
+                "emulate",
+                "--link",
+                p(&link),
+                "--duration",
+                "7s",
+                "--disconnect-every",
+                "2.5s",
+                "--disconnect-for",
+                "0.6s",
+                "--report",
+                p(&report),
+            ])
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap(),
+    );
+    let t0 = Instant::now();
+    while !link.exists() {
+        assert!(t0.elapsed() < Duration::from_secs(10), "no link");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    // Record 4 s: one cable pull (at 2.5 s of the emulator's time) falls inside.
+    let o = run(acquire().args(["--port", p(&link), "--duration", "4s", "--out", p(&out)]));
+    assert_eq!(o.status.code(), Some(3), "{}", stderr(&o));
+    assert!(emu.0.wait().unwrap().success());
+    let emu_report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap();
+    let rec = Recording::open(&out).unwrap();
+    let h: Health = rec.metadata().unwrap().unwrap();
+    assert_eq!(h.disconnects, 1, "{h:?}");
+    assert_eq!(h.gaps, 1, "one recorded gap");
+    // The gap is the frames sent while the cable was out (the second pull comes after the end).
+    let unsent_first_pull = (0.6f64 * 1000.0) as u64;
+    assert!(
+        h.frames_missing.abs_diff(unsent_first_pull) <= 2,
+        "missing {} vs about {unsent_first_pull}; emulator: {emu_report}",
+        h.frames_missing
+    );
+    let cols = rec.read_columns("/rig/samples", TimeRange::ALL).unwrap();
+    let after = cols.seq.iter().filter(|&&s| s > 3200).count();
+    assert!(after > 500, "logging went on after the reconnect: {after} frames");
+}
+
+#[test]
+fn kill_9_of_a_running_acquire_loses_at_most_one_second() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("killed.mcap");
+    let mut child = acquire()
+        .args(["--emulate", "--quiet", "--out", p(&out)])
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(Duration::from_millis(3500));
+    child.kill().unwrap(); // SIGKILL
+    let killed_at_ns = SystemTime::now().duration_since(UNIX_EPOCH).unwrap().as_nanos() as u64;
+    child.wait().unwrap();
+    let fixed = dir.path().join("fixed.mcap");
+    let report = datasets::recover(&out, &fixed, false).unwrap();
+    let rec = Recording::open(&fixed).unwrap();
+    let cols = rec.read_columns("/rig/samples", TimeRange::ALL).unwrap();
+    let last = *cols.log_time_ns.last().expect("frames saved");
+    let lost_s = (killed_at_ns - last) as f64 * 1e-9;
+    assert!(
+        lost_s <= 1.0,
+        "lost the last {lost_s:.3} s ({} frames saved)",
+        report.frames_saved
+    );
+    assert_eq!(
+        cols.seq,
+        (0..cols.len() as u64).collect::<Vec<_>>(),
+        "no gap inside what was saved"
+    );
+    let h: Health = rec.metadata().unwrap().unwrap();
+    assert!(h.recovered);
+}
+
+#[test]
+fn bad_inputs_give_one_line_and_a_nonzero_exit() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("x.mcap");
+    let one_line = |o: &Output, want: &str, code: i32| {
+        let e = stderr(o);
+        assert_eq!(o.status.code(), Some(code), "{e}");
+        assert_eq!(e.trim_end().lines().count(), 1, "one line: {e}");
+        assert!(e.contains(want), "{e:?} should say {want:?}");
+        assert!(!e.contains("panicked"), "{e}");
+    };
+    one_line(
+        &run(acquire().args(["--port", "/dev/ttyNOPE9", "--out", p(&out)])),
+        "not found",
+        1,
+    );
+    one_line(
+        &run(acquire().args(["--emulate", "--duration", "soon"])),
+        "not a duration",
+        1,
+    );
+    one_line(&run(acquire().args(["--emulate", "--band", "9-5"])), "--band", 1);
+    one_line(
+        &run(acquire().args(["--emulate", "--format", "morse"])),
+        "--format",
+        1,
+    );
+    assert_eq!(run(acquire().args(["--bogus"])).status.code(), Some(2));
+
+    // An existing output file is left as it was.
+    std::fs::write(&out, b"precious").unwrap();
+    one_line(
+        &run(acquire().args(["--emulate", "--duration", "1s", "--out", p(&out)])),
+        "exists",
+        1,
+    );
+    assert_eq!(std::fs::read(&out).unwrap(), b"precious");
+
+    // A rig that sends only garbage, and one that sends nothing.
+    let (mut master, slave) = serialport::TTYPort::pair().unwrap();
+    let slave_path = slave.name().unwrap();
+    let writer = std::thread::Builder::new()
+        .name("garbage-rig".into())
+        .spawn(move || {
+            let junk: Vec<u8> = (0..20_000u32)
+                .map(|i| (i.wrapping_mul(2_654_435_761) >> 13) as u8 | 1)
+                .collect();
+            for c in junk.chunks(500) {
+                let _ = master.write_all(c);
+                let _ = master.write_all(&[0]);
+                std::thread::sleep(Duration::from_millis(30));
+            }
+            master
+        })
+        .unwrap();
+    let o = run(acquire().args([
+        "--port",
+        &slave_path,
+        "--start-timeout",
+        "1s",
+        "--out",
+        p(&dir.path().join("g.mcap")),
+    ]));
+    one_line(&o, "no descriptor", 1);
+    assert!(stderr(&o).contains("framing errors"), "{}", stderr(&o));
+    let _master = writer.join().unwrap();
+    let (_m2, quiet) = serialport::TTYPort::pair().unwrap();
+    let o = run(acquire().args([
+        "--port",
+        &quiet.name().unwrap(),
+        "--start-timeout",
+        "1s",
+        "--out",
+        p(&dir.path().join("q.mcap")),
+    ]));
+    one_line(&o, "no data from the rig", 1);
+
+    // A port another acquire holds is busy.
+    let link = dir.path().join("rig");
+    let _emu = Guard(
+        acquire()
+            .args(["emulate", "--link", p(&link)])
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap(),
+    );
+    while !link.exists() {
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let _first = Guard(
+        acquire()
+            .args([
+                "--port",
+                p(&link),
+                "--quiet",
+                "--out",
+                p(&dir.path().join("a.mcap")),
+            ])
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap(),
+    );
+    std::thread::sleep(Duration::from_millis(700));
+    let o = run(acquire().args(["--port", p(&link), "--out", p(&dir.path().join("b.mcap"))]));
+    one_line(&o, "busy", 1);
+
+    // A full disk: the run ends with the error named, not a panic.
+    let o = run(acquire().args([
+        "--emulate",
+        "--duration",
+        "3s",
+        "--overwrite",
+        "--out",
+        "/dev/full",
+    ]));
+    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    assert!(stderr(&o).contains("No space left"), "{}", stderr(&o));
+}
