@@ -215,7 +215,8 @@ impl Reader {
         let mut decoder = wire::decoder(self.opts.format);
         let mut buf = vec![0u8; 1 << 16];
         let mut pending: Vec<Msg> = Vec::new();
-        let mut last_request: Option<Instant> = None;
+        // A rig sends its descriptor at start: ask only if none came within REQUEST_EVERY.
+        let mut last_request = Instant::now();
         let mut quiet_since = Instant::now();
         let wants_descriptor = self.opts.format != Format::Text;
         loop {
@@ -227,10 +228,10 @@ impl Reader {
             }
             if wants_descriptor
                 && decoder.descriptor().is_none()
-                && last_request.is_none_or(|t| t.elapsed() >= REQUEST_EVERY)
+                && last_request.elapsed() >= REQUEST_EVERY
             {
                 let _ = port.write_all(&protocol::request_descriptor());
-                last_request = Some(Instant::now());
+                last_request = Instant::now();
             }
             let n = match std::io::Read::read(&mut port, &mut buf) {
                 Ok(0) => Err("end of file on the port".to_string()),
@@ -257,7 +258,7 @@ impl Reader {
                             port = p;
                             decoder.reset_link();
                             let _ = self.tx.send(Msg::Reconnected);
-                            last_request = None;
+                            last_request = Instant::now();
                             continue;
                         }
                         None => {
