@@ -549,8 +549,9 @@ impl Pty {
         &self.slave_path
     }
 
-    /// Writes as much of `bytes` as the host takes within `patience`; returns bytes not taken.
-    fn send(&mut self, mut bytes: &[u8], patience: Duration) -> u64 {
+    /// Writes as much of `bytes` as the host takes within `patience`; returns bytes not taken
+    /// (a UART drops what its receiver has no room for; so does this).
+    pub fn send(&mut self, mut bytes: &[u8], patience: Duration) -> u64 {
         let deadline = Instant::now() + patience;
         while !bytes.is_empty() {
             match self.master.write(bytes) {

@@ -226,10 +226,7 @@ impl Reader {
             if self.control.drain.load(Ordering::Relaxed) && quiet_since.elapsed() >= DRAIN_QUIET {
                 break;
             }
-            if wants_descriptor
-                && decoder.descriptor().is_none()
-                && last_request.elapsed() >= REQUEST_EVERY
-            {
+            if wants_descriptor && decoder.descriptor().is_none() && last_request.elapsed() >= REQUEST_EVERY {
                 let _ = port.write_all(&protocol::request_descriptor());
                 last_request = Instant::now();
             }

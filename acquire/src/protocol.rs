@@ -819,6 +819,32 @@ mod tests {
     }
 
     #[test]
+    fn crc_and_frame_sizes_are_as_docs_protocol_md_says() {
+        assert_eq!(
+            crc32fast::hash(b"123456789"),
+            0xCBF4_3926,
+            "CRC-32/ISO-HDLC check value"
+        );
+        let mut d = descriptor();
+        d.channels = (0..10)
+            .map(|i| ChannelSpec {
+                name: format!("c{i}"),
+                unit: "rad".into(),
+                encoding: Encoding::I32,
+                scale: 1.0,
+                offset: 0.0,
+            })
+            .collect();
+        assert_eq!(d.sample_frame_bytes(), 57);
+        let mut wire = Vec::new();
+        cobs_frame(
+            Encoder::new().sample_frame(&d, 1, 2, &[3.0; 10]).unwrap(),
+            &mut wire,
+        );
+        assert_eq!(wire.len(), 59);
+    }
+
+    #[test]
     fn the_descriptor_request_is_recognized() {
         let req = request_descriptor();
         assert_eq!(req.last(), Some(&0));

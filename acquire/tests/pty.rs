@@ -383,14 +383,56 @@ fn bad_inputs_give_one_line_and_a_nonzero_exit() {
     one_line(&o, "busy", 1);
 
     // A full disk: the run ends with the error named, not a panic.
-    let o = run(acquire().args([
-        "--emulate",
-        "--duration",
-        "3s",
-        "--overwrite",
-        "--out",
-        "/dev/full",
-    ]));
+    let o = run(acquire().args(["--emulate", "--duration", "3s", "--force", "--out", "/dev/full"]));
     assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
     assert!(stderr(&o).contains("No space left"), "{}", stderr(&o));
+}
+
+#[test]
+fn a_text_rig_is_recorded_with_its_header_counter_and_clock() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("text.mcap");
+    let (mut master, slave) = serialport::TTYPort::pair().unwrap();
+    let path = slave.name().unwrap();
+    let rig = std::thread::Builder::new()
+        .name("text-rig".into())
+        .spawn(move || {
+            std::thread::sleep(Duration::from_millis(400)); // the host opens the port
+            let mut text = String::from("seq,t_ms,base_angle_rad,frame_angle_rad\n");
+            for k in 0..500u32 {
+                if k == 200 {
+                    text.push_str("oops\n"); // a debug print: one bad line
+                }
+                if k != 300 {
+                    text.push_str(&format!(
+                        "{k},{},{},{}\n",
+                        k * 2,
+                        k as f64 * 1e-3,
+                        -(k as f64) * 1e-4
+                    ));
+                }
+            }
+            for chunk in text.as_bytes().chunks(700) {
+                master.write_all(chunk).unwrap();
+                std::thread::sleep(Duration::from_millis(10));
+            }
+            std::thread::sleep(Duration::from_millis(1500));
+            master
+        })
+        .unwrap();
+    let o = run(acquire().args(["--port", &path, "--duration", "1.5s", "--out", p(&out)]));
+    assert_eq!(o.status.code(), Some(3), "one line lost: {}", stderr(&o));
+    let _master = rig.join().unwrap();
+    let rec = Recording::open(&out).unwrap();
+    let cols = rec.read_columns("/rig/samples", TimeRange::ALL).unwrap();
+    let names: Vec<&str> = cols.fields.iter().map(|f| f.0.as_str()).collect();
+    assert_eq!(names, ["base_angle_rad", "frame_angle_rad"]);
+    assert_eq!(cols.len(), 499);
+    assert_eq!(cols.device_time_s[10], 0.02);
+    let h: Health = rec.metadata().unwrap().unwrap();
+    assert_eq!(
+        (h.gaps, h.frames_missing, h.framing_errors, h.resyncs),
+        (1, 1, 1, 1)
+    );
+    assert!((h.fs_device_hz - 500.0).abs() < 1e-6, "{}", h.fs_device_hz);
 }

@@ -6,19 +6,23 @@
 use acquire::wire::{self, Event, Format};
 use libfuzzer_sys::fuzz_target;
 
-fn run(format: Format, data: &[u8], chunk: usize) -> (Vec<String>, acquire::wire::WireCounters) {
+use std::hash::{Hash, Hasher};
+
+/// A digest of every event in order, and the counters.
+fn run(format: Format, data: &[u8], chunk: usize) -> (u64, acquire::wire::WireCounters) {
     let mut dec = wire::decoder(format);
-    let mut events = Vec::new();
+    let mut h = std::collections::hash_map::DefaultHasher::new();
     for c in data.chunks(chunk) {
-        dec.push(c, &mut |e| {
-            events.push(match e {
-                Event::Sample(s) => format!("{} {:?} {:?}", s.seq, s.device_time_s.map(f64::to_bits), s.values.iter().map(|v| v.to_bits()).collect::<Vec<_>>()),
-                Event::Descriptor(d) => format!("d{}", d.channels.len()),
-                Event::Fault(f) => f.to_string(),
-            })
+        dec.push(c, &mut |e| match e {
+            Event::Sample(s) => {
+                (0u8, s.seq, s.device_time_s.map(f64::to_bits)).hash(&mut h);
+                s.values.iter().for_each(|v| v.to_bits().hash(&mut h));
+            }
+            Event::Descriptor(d) => (1u8, d.channels.len()).hash(&mut h),
+            Event::Fault(f) => (2u8, format!("{f:?}")).hash(&mut h),
         });
     }
-    (events, *dec.counters())
+    (h.finish(), *dec.counters())
 }
 
 fuzz_target!(|data: &[u8]| {

@@ -60,7 +60,7 @@ struct RecordArgs {
     out: PathBuf,
     /// Replace an existing output file.
     #[arg(long)]
-    overwrite: bool,
+    force: bool,
     /// Stop after this long: 90, 90s, 1500ms, 2min, 1h.
     #[arg(long)]
     duration: Option<String>,
@@ -378,7 +378,7 @@ fn record(args: RecordArgs) -> Result<ExitCode> {
     let mut opts = LogOptions::new(args.port.as_deref().unwrap_or(""), output);
     opts.baud = args.baud;
     opts.format = format;
-    opts.overwrite = args.overwrite;
+    opts.overwrite = args.force;
     opts.duration = duration;
     opts.note = args.note.clone();
     if let Some(op) = &args.operator {
