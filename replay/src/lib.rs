@@ -27,5 +27,6 @@ pub mod linear;
 pub mod params;
 pub mod scenario;
 pub mod tandem;
+pub mod tune;
 
 pub use error::{ReplayError, Result};

@@ -380,6 +380,30 @@ pub fn tandem_passive_transmissibility(p: &TandemParams, f_hz: f64) -> C64 {
     (s * p.b_n_m_s_per_rad + p.k_n_m_per_rad) / (s * s * p.j_x() + s * p.b_n_m_s_per_rad + p.k_prime())
 }
 
+/// The Hurwitz determinants H1..Hn of a polynomial (its leading coefficient made positive):
+/// all positive if and only if every root lies in the open left half-plane.
+pub fn hurwitz_determinants(p: &Poly) -> Vec<f64> {
+    let mut a = p.high_first();
+    while a.len() > 1 && a[0] == 0.0 {
+        a.remove(0);
+    }
+    if a[0] < 0.0 {
+        a.iter_mut().for_each(|c| *c = -*c);
+    }
+    let n = a.len() - 1;
+    let coef = |k: isize| {
+        if k < 0 || k as usize > n {
+            0.0
+        } else {
+            a[k as usize]
+        }
+    };
+    let full = DMatrix::<f64>::from_fn(n, n, |i, j| coef(2 * j as isize - i as isize + 1));
+    (1..=n)
+        .map(|k| full.view((0, 0), (k, k)).clone_owned().determinant())
+        .collect()
+}
+
 /// The ideal-vertical quartic coefficients [a4, a3, a2, a1, a0] (MODEL.md 2.7).
 pub fn tandem_quartic(p: &TandemParams) -> [f64; 5] {
     let (jx, jd, kp, h) = (p.j_x(), p.j_delta(), p.k_prime(), p.h_n_m_s);

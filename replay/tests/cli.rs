@@ -313,3 +313,92 @@ fn two_axis_replays_each_axis_as_its_own_tandem() {
         a.field("frame_angle_inner_rad").unwrap()
     );
 }
+
+#[test]
+fn tune_writes_a_parameter_file_that_replay_uses_and_a_map() {
+    let dir = tempfile::tempdir().unwrap();
+    let tuned = dir.path().join("tuned.toml");
+    let o = replay(&[
+        "tune",
+        "--model",
+        "tandem",
+        "--free",
+        "kc,kk",
+        "--objective",
+        "band-mean:5-9",
+        "--sigma-min",
+        "1",
+        "--json",
+        "--out",
+        p(&tuned),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert!(v["after"]["objective"].as_f64().unwrap() < v["before"]["objective"].as_f64().unwrap());
+    assert_eq!(v["hurwitz_determinants"].as_array().unwrap().len(), 6);
+    assert!(
+        v["hurwitz_determinants"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .all(|d| d.as_f64().unwrap() > 0.0)
+    );
+    let file = replay::params::ParamFile::parse(&std::fs::read_to_string(&tuned).unwrap()).unwrap();
+    let kc = file.tandem.unwrap().k_c_n_m_per_rad;
+    assert_eq!(kc, v["gains"][0]["after"].as_f64().unwrap());
+    // replay takes it.
+    let modes = replay(&["modes", "--params", p(&tuned)]);
+    assert!(String::from_utf8_lossy(&modes.stdout).contains("STABLE"));
+
+    let map = dir.path().join("map");
+    let o = replay(&[
+        "tune",
+        "--map",
+        "kp,kd",
+        "--model",
+        "force",
+        "--steps",
+        "40",
+        "--json",
+        "--out",
+        p(&map),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(v["cells"], 1600);
+    assert_eq!(v["routh_agrees"], 1600);
+    let svg = std::fs::read_to_string(map.join("map.svg")).unwrap();
+    assert!(svg.starts_with("<svg") && svg.contains("analytic boundary"));
+    let csv = std::fs::read_to_string(map.join("map.csv")).unwrap();
+    assert!(
+        csv.starts_with("kp,kd,max_re_per_s,stable,routh_sign_changes,objective"),
+        "{}",
+        &csv[..80]
+    );
+    assert_eq!(csv.lines().count(), 1601);
+    assert!(map.join("map.parquet").exists());
+    // Not again without --force.
+    let o = replay(&[
+        "tune",
+        "--map",
+        "kp,kd",
+        "--model",
+        "force",
+        "--steps",
+        "40",
+        "--out",
+        p(&map),
+    ]);
+    assert_fails(&o, "exists");
+
+    assert_fails(
+        &replay(&["tune", "--free", "kp"]),
+        "kp is a gain of the force model",
+    );
+    assert_fails(&replay(&["tune", "--objective", "band-mean:9-5"]), "--objective");
+    assert_fails(
+        &replay(&["tune", "--free", "kc", "--bounds", "kc=0:10"]),
+        "LOW must be > 0",
+    );
+    assert_fails(&replay(&["tune", "--map", "kc"]), "two gains");
+}

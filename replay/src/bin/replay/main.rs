@@ -22,6 +22,8 @@ use replay::params::{ForceParams, ParamFile, TandemParams, TwoAxisParams};
 use replay::{ReplayError, scenario};
 use sha2::Digest;
 
+mod tune;
+
 #[derive(Parser)]
 #[command(
     name = "replay",
@@ -128,6 +130,9 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Feedback gains that minimize an objective under stability with a margin, or (--map) the
+    /// stability map over two gains.
+    Tune(Box<tune::TuneArgs>),
     /// The papers' scenarios, without a recording.
     Scenario {
         /// force-lock, force-sine, force-rate, tandem-sweep, tandem-tilt, tandem-stiction, or all.
@@ -170,6 +175,7 @@ fn out(text: &str) -> anyhow::Result<()> {
 fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Some(Command::Modes { model, params, json }) => modes(model, params.as_deref(), json),
+        Some(Command::Tune(args)) => tune::run(&args),
         Some(Command::Scenario {
             name,
             params,

@@ -1,0 +1,501 @@
+//! Feedback tuning on the linearized models: the gains that minimize an objective subject to
+//! stability with a margin, as the Liberec group did with the Hurwitz criterion, and the
+//! stability map over two gains. Pure: parameters in, numbers out.
+//!
+//! The optimizer is argmin's Nelder–Mead on the logarithms of the free gains (they are
+//! positive and span decades), with infeasible points (a pole right of -sigma_min, a static
+//! precession over its limit) priced above every feasible one, by how far they miss.
+
+use argmin::core::{CostFunction, Executor, State};
+use argmin::solver::neldermead::NelderMead;
+use nalgebra::DVector;
+use serde::Serialize;
+
+use crate::error::{ReplayError, Result};
+use crate::linear::{self, C64, StateSpace};
+use crate::params::{ForceParams, SpringModel, TandemParams};
+
+/// A gain the tuner may change.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+pub enum Gain {
+    /// Compensation feedback k_c [N m/rad] (tandem).
+    Kc,
+    /// Correction feedback k_k [N m/rad] (tandem).
+    Kk,
+    /// Compensation derivative gain k_cd [N m s/rad] (tandem).
+    Kcd,
+    /// Correction derivative gain k_kd [N m s/rad] (tandem).
+    Kkd,
+    /// Precession damping b_delta [N m s/rad] (tandem).
+    BDelta,
+    /// Proportional gain k_p [N m/rad] (force).
+    Kp,
+    /// Derivative gain k_d [N m s/rad] (force).
+    Kd,
+}
+
+impl Gain {
+    pub fn parse(s: &str) -> Option<Self> {
+        Some(match s {
+            "kc" => Gain::Kc,
+            "kk" => Gain::Kk,
+            "kcd" => Gain::Kcd,
+            "kkd" => Gain::Kkd,
+            "b_delta" => Gain::BDelta,
+            "kp" => Gain::Kp,
+            "kd" => Gain::Kd,
+            _ => return None,
+        })
+    }
+    pub fn name(self) -> &'static str {
+        match self {
+            Gain::Kc => "kc",
+            Gain::Kk => "kk",
+            Gain::Kcd => "kcd",
+            Gain::Kkd => "kkd",
+            Gain::BDelta => "b_delta",
+            Gain::Kp => "kp",
+            Gain::Kd => "kd",
+        }
+    }
+    /// The parameter file key.
+    pub fn key(self) -> &'static str {
+        match self {
+            Gain::Kc => "k_c_n_m_per_rad",
+            Gain::Kk => "k_k_n_m_per_rad",
+            Gain::Kcd => "k_cd_n_m_s_per_rad",
+            Gain::Kkd => "k_kd_n_m_s_per_rad",
+            Gain::BDelta => "b_delta_n_m_s_per_rad",
+            Gain::Kp => "k_p_n_m_per_rad",
+            Gain::Kd => "k_d_n_m_s_per_rad",
+        }
+    }
+    fn tandem(self) -> bool {
+        !matches!(self, Gain::Kp | Gain::Kd)
+    }
+}
+
+/// The platform being tuned, with all its parameters.
+// Plants are cloned whole per evaluation and never stored in bulk: boxing the larger variant
+// would only add an allocation to every clone.
+#[allow(clippy::large_enum_variant)]
+#[derive(Debug, Clone, PartialEq)]
+pub enum Plant {
+    Tandem(TandemParams),
+    Force(ForceParams),
+}
+
+impl Plant {
+    pub fn get(&self, g: Gain) -> f64 {
+        match (self, g) {
+            (Plant::Tandem(p), Gain::Kc) => p.k_c_n_m_per_rad,
+            (Plant::Tandem(p), Gain::Kk) => p.k_k_n_m_per_rad,
+            (Plant::Tandem(p), Gain::Kcd) => p.k_cd_n_m_s_per_rad,
+            (Plant::Tandem(p), Gain::Kkd) => p.k_kd_n_m_s_per_rad,
+            (Plant::Tandem(p), Gain::BDelta) => p.b_delta_n_m_s_per_rad,
+            (Plant::Force(p), Gain::Kp) => p.k_p_n_m_per_rad,
+            (Plant::Force(p), Gain::Kd) => p.k_d_n_m_s_per_rad,
+            _ => f64::NAN,
+        }
+    }
+
+    pub fn set(&mut self, g: Gain, v: f64) {
+        match (self, g) {
+            (Plant::Tandem(p), Gain::Kc) => p.k_c_n_m_per_rad = v,
+            (Plant::Tandem(p), Gain::Kk) => p.k_k_n_m_per_rad = v,
+            (Plant::Tandem(p), Gain::Kcd) => p.k_cd_n_m_s_per_rad = v,
+            (Plant::Tandem(p), Gain::Kkd) => p.k_kd_n_m_s_per_rad = v,
+            (Plant::Tandem(p), Gain::BDelta) => p.b_delta_n_m_s_per_rad = v,
+            (Plant::Force(p), Gain::Kp) => p.k_p_n_m_per_rad = v,
+            (Plant::Force(p), Gain::Kd) => p.k_d_n_m_s_per_rad = v,
+            _ => {}
+        }
+    }
+
+    /// Refuses gains of the other model.
+    pub fn check_gains(&self, gains: &[Gain]) -> Result<()> {
+        for &g in gains {
+            let ok = matches!(self, Plant::Tandem(_)) == g.tandem();
+            if !ok {
+                let model = if g.tandem() { "tandem" } else { "force" };
+                return Err(ReplayError::Setting {
+                    name: "--free",
+                    reason: format!("{} is a gain of the {model} model", g.name()),
+                });
+            }
+        }
+        Ok(())
+    }
+
+    /// The linearized state space (for the force stabilizer, K-A).
+    pub fn state_space(&self) -> StateSpace {
+        match self {
+            Plant::Tandem(p) if p.spring == SpringModel::Servo => linear::tandem_servo_state_space(p),
+            Plant::Tandem(p) => linear::tandem_state_space(p),
+            Plant::Force(p) => linear::force_state_space(p),
+        }
+    }
+
+    /// The poles of the linearized model.
+    pub fn poles(&self) -> Vec<C64> {
+        match self {
+            Plant::Tandem(_) => linear::eigenvalues(&self.state_space().a),
+            Plant::Force(p) => linear::force_p3(p).roots(),
+        }
+    }
+
+    /// The characteristic polynomial, for the Routh table.
+    pub fn characteristic(&self) -> linear::Poly {
+        match self {
+            Plant::Tandem(p) => linear::tandem_polys(p).delta,
+            Plant::Force(p) => linear::force_p3(p),
+        }
+    }
+
+    /// The transmissibility at f: frame/base (tandem), platform in space / body angle (force).
+    pub fn transmissibility(&self, f_hz: f64) -> Option<C64> {
+        match self {
+            Plant::Tandem(_) => linear::ss_transmissibility(&self.state_space(), f_hz),
+            Plant::Force(_) => {
+                let ss = self.state_space();
+                let s = C64::new(0.0, 2.0 * std::f64::consts::PI * f_hz);
+                let n = ss.a.nrows();
+                // u = omega_b = s phi_b; y0 = alpha (relative); platform = phi_b + alpha.
+                let v = DVector::<C64>::from_fn(n, |i, _| s * ss.b[(i, 0)]);
+                ss.response(s, &v).map(|y| y[0] + 1.0)
+            }
+        }
+    }
+
+    /// Static precession [rad] under a constant base tilt [rad] (tandem, linear model).
+    pub fn static_precession(&self, tilt_rad: f64) -> Option<f64> {
+        let Plant::Tandem(_) = self else { return None };
+        let ss = self.state_space();
+        let rhs = -(ss.b.column(0) * tilt_rad);
+        ss.a.clone().lu().solve(&rhs).map(|x| x[2])
+    }
+
+    pub fn validate(&self) -> Result<()> {
+        match self {
+            Plant::Tandem(p) => p.validate(),
+            Plant::Force(p) => p.validate(),
+        }
+    }
+}
+
+/// What to minimize.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Objective {
+    /// Mean |T| over a band, on a grid of 200 frequencies.
+    BandMean { lo_hz: f64, hi_hz: f64 },
+    /// Max |T| over a band, on a grid of 200 frequencies.
+    BandMax { lo_hz: f64, hi_hz: f64 },
+    /// RMS response to an excitation spectrum: sqrt(sum |T(f)|^2 S(f) df), with S the
+    /// excitation's one-sided PSD at `f_hz` (uniform spacing), e.g. from a recording.
+    Rms { f_hz: Vec<f64>, psd: Vec<f64> },
+    /// The 2 % settling time of the slowest mode, 4 / |Re| of the rightmost pole [s].
+    Settling,
+}
+
+impl Objective {
+    pub fn describe(&self) -> String {
+        match self {
+            Objective::BandMean { lo_hz, hi_hz } => format!("mean |T| over {lo_hz}-{hi_hz} Hz"),
+            Objective::BandMax { lo_hz, hi_hz } => format!("max |T| over {lo_hz}-{hi_hz} Hz"),
+            Objective::Rms { f_hz, .. } => format!(
+                "RMS frame response to the excitation spectrum ({} lines, {:.2}-{:.2} Hz)",
+                f_hz.len(),
+                f_hz.first().copied().unwrap_or(0.0),
+                f_hz.last().copied().unwrap_or(0.0)
+            ),
+            Objective::Settling => "2 % settling time of the slowest mode".into(),
+        }
+    }
+
+    fn value(&self, plant: &Plant, max_re: f64) -> f64 {
+        let band = |lo: f64, hi: f64| {
+            (0..200)
+                .map(move |i| lo * (hi / lo).powf(i as f64 / 199.0))
+                .collect::<Vec<_>>()
+        };
+        let mag = |f: f64| plant.transmissibility(f).map_or(f64::INFINITY, |t| t.norm());
+        match self {
+            Objective::BandMean { lo_hz, hi_hz } => {
+                let f = band(*lo_hz, *hi_hz);
+                f.iter().map(|&f| mag(f)).sum::<f64>() / f.len() as f64
+            }
+            Objective::BandMax { lo_hz, hi_hz } => {
+                band(*lo_hz, *hi_hz).into_iter().map(mag).fold(0.0, f64::max)
+            }
+            Objective::Rms { f_hz, psd } => {
+                let df = if f_hz.len() > 1 { f_hz[1] - f_hz[0] } else { 1.0 };
+                f_hz.iter()
+                    .zip(psd)
+                    .map(|(&f, &s)| mag(f).powi(2) * s * df)
+                    .sum::<f64>()
+                    .sqrt()
+            }
+            Objective::Settling => 4.0 / (-max_re).max(1e-300),
+        }
+    }
+}
+
+/// What the tuned gains must satisfy.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Constraints {
+    /// Every pole's real part below -sigma_min [1/s].
+    pub sigma_min: f64,
+    /// The static precession under a base tilt of `tilt_rad` stays below this [rad]
+    /// (gyro-lock margin; tandem only).
+    pub max_static_precession_rad: Option<f64>,
+    pub tilt_rad: f64,
+    /// Bounds per free gain, in the order given.
+    pub bounds: Vec<(f64, f64)>,
+}
+
+/// One point of the search.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Evaluation {
+    pub objective: f64,
+    /// Largest real part of a pole [1/s].
+    pub max_re: f64,
+    pub static_precession_rad: Option<f64>,
+    /// How far the point misses the constraints (0: feasible).
+    pub violation: f64,
+}
+
+impl Evaluation {
+    pub fn feasible(&self) -> bool {
+        self.violation == 0.0
+    }
+}
+
+/// Evaluates a plant against the objective and constraints (bounds not included).
+pub fn evaluate(plant: &Plant, objective: &Objective, c: &Constraints) -> Evaluation {
+    let (max_re, stable) = stability(&plant.poles());
+    let sp = c
+        .max_static_precession_rad
+        .and(plant.static_precession(c.tilt_rad));
+    let mut violation = (max_re + c.sigma_min).max(0.0);
+    if let (Some(limit), Some(q)) = (c.max_static_precession_rad, sp) {
+        violation += (q.abs() - limit).max(0.0) / limit.max(1e-12);
+    }
+    let objective = if stable {
+        objective.value(plant, max_re)
+    } else {
+        f64::INFINITY
+    };
+    Evaluation {
+        objective,
+        max_re,
+        static_precession_rad: sp,
+        violation,
+    }
+}
+
+struct Problem<'a> {
+    base: &'a Plant,
+    gains: &'a [Gain],
+    objective: &'a Objective,
+    constraints: &'a Constraints,
+    evaluations: &'a std::sync::atomic::AtomicU64,
+}
+
+impl Problem<'_> {
+    fn plant_at(&self, x: &[f64]) -> (Plant, f64) {
+        let mut plant = self.base.clone();
+        let mut out_of_bounds = 0.0;
+        for (i, (&g, &lx)) in self.gains.iter().zip(x).enumerate() {
+            let (lo, hi) = self.constraints.bounds[i];
+            let v = lx.exp();
+            let clamped = v.clamp(lo, hi);
+            out_of_bounds += (v.ln() - clamped.max(1e-300).ln()).abs();
+            plant.set(g, clamped);
+        }
+        (plant, out_of_bounds)
+    }
+}
+
+/// Price of an infeasible point: above every feasible objective, growing with the miss.
+const INFEASIBLE: f64 = 1e12;
+
+impl CostFunction for Problem<'_> {
+    type Param = Vec<f64>;
+    type Output = f64;
+    fn cost(&self, x: &Self::Param) -> std::result::Result<f64, argmin::core::Error> {
+        self.evaluations
+            .fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        let (plant, oob) = self.plant_at(x);
+        let e = evaluate(&plant, self.objective, self.constraints);
+        Ok(if e.feasible() && oob == 0.0 && e.objective.is_finite() {
+            e.objective
+        } else {
+            INFEASIBLE * (1.0 + e.violation + oob)
+        })
+    }
+}
+
+/// The tuning's outcome.
+#[derive(Debug, Clone)]
+pub struct Tuned {
+    pub plant: Plant,
+    pub gains: Vec<(Gain, f64, f64)>,
+    pub before: Evaluation,
+    pub after: Evaluation,
+    pub iterations: u64,
+    pub evaluations: u64,
+}
+
+/// Minimizes the objective over the free gains from the plant's values.
+pub fn tune(
+    plant: &Plant,
+    gains: &[Gain],
+    objective: &Objective,
+    constraints: &Constraints,
+) -> Result<Tuned> {
+    plant.validate()?;
+    plant.check_gains(gains)?;
+    if gains.is_empty() || constraints.bounds.len() != gains.len() {
+        return Err(ReplayError::Setting {
+            name: "--free",
+            reason: format!("{} gains but {} bounds", gains.len(), constraints.bounds.len()),
+        });
+    }
+    let x0: Vec<f64> = gains
+        .iter()
+        .zip(&constraints.bounds)
+        .map(|(&g, &(lo, hi))| plant.get(g).clamp(lo.max(1e-9), hi).ln())
+        .collect();
+    // The simplex: the start and one vertex per gain, 30 % up in that gain.
+    let mut simplex = vec![x0.clone()];
+    for i in 0..x0.len() {
+        let mut v = x0.clone();
+        v[i] += 0.3f64.ln_1p();
+        simplex.push(v);
+    }
+    let evaluations = std::sync::atomic::AtomicU64::new(0);
+    let problem = Problem {
+        base: plant,
+        gains,
+        objective,
+        constraints,
+        evaluations: &evaluations,
+    };
+    let solver = NelderMead::new(simplex)
+        .with_sd_tolerance(1e-12)
+        .map_err(|e| ReplayError::Setting {
+            name: "optimizer",
+            reason: e.to_string(),
+        })?;
+    let result = Executor::new(problem, solver)
+        .configure(|s| s.max_iters(2000))
+        .run()
+        .map_err(|e| ReplayError::Setting {
+            name: "optimizer",
+            reason: e.to_string(),
+        })?;
+    let state = result.state();
+    let best = state.get_best_param().cloned().unwrap_or(x0);
+    let problem = Problem {
+        base: plant,
+        gains,
+        objective,
+        constraints,
+        evaluations: &evaluations,
+    };
+    let (tuned, _) = problem.plant_at(&best);
+    let before = evaluate(plant, objective, constraints);
+    let after = evaluate(&tuned, objective, constraints);
+    Ok(Tuned {
+        gains: gains.iter().map(|&g| (g, plant.get(g), tuned.get(g))).collect(),
+        plant: tuned,
+        before,
+        after,
+        iterations: state.get_iter(),
+        evaluations: evaluations.load(std::sync::atomic::Ordering::Relaxed),
+    })
+}
+
+/// The largest real part of the poles, and whether the plant is asymptotically stable: that
+/// real part below zero by more than rounding (1e-9 of the largest pole's magnitude), so that
+/// a pole at the origin computed as -1e-14 counts as the marginal pole it is.
+pub fn stability(poles: &[C64]) -> (f64, bool) {
+    let max_re = poles.iter().map(|l| l.re).fold(f64::NEG_INFINITY, f64::max);
+    let scale = poles.iter().map(|l| l.norm()).fold(0.0, f64::max);
+    (max_re, max_re < -1e-9 * scale)
+}
+
+/// One cell of a stability map.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Cell {
+    pub x: f64,
+    pub y: f64,
+    pub max_re: f64,
+    pub stable: bool,
+    /// Sign changes in the first column of the Routh array of the characteristic polynomial.
+    pub routh_sign_changes: usize,
+    /// The objective where stable (NaN where not).
+    pub objective: f64,
+}
+
+/// Stability and the objective at one point of a map.
+pub fn map_cell(plant: &Plant, gx: Gain, x: f64, gy: Gain, y: f64, objective: &Objective) -> Cell {
+    let mut p = plant.clone();
+    p.set(gx, x);
+    p.set(gy, y);
+    let (max_re, stable) = stability(&p.poles());
+    Cell {
+        x,
+        y,
+        max_re,
+        stable,
+        routh_sign_changes: linear::routh(&p.characteristic()).sign_changes,
+        objective: if stable {
+            objective.value(&p, max_re)
+        } else {
+            f64::NAN
+        },
+    }
+}
+
+/// Stability and the objective on a grid of two gains, row by row (rows over `ys`); one
+/// thread, so that a caller may spread rows over cores.
+pub fn map(
+    plant: &Plant,
+    gx: Gain,
+    xs: &[f64],
+    gy: Gain,
+    ys: &[f64],
+    objective: &Objective,
+) -> Result<Vec<Cell>> {
+    plant.validate()?;
+    plant.check_gains(&[gx, gy])?;
+    Ok(ys
+        .iter()
+        .flat_map(|&y| xs.iter().map(move |&x| map_cell(plant, gx, x, gy, y, objective)))
+        .collect())
+}
+
+/// The stability boundary along one gain: the value in [lo, hi] where the plant turns from
+/// stable to unstable (or back), by bisection to `tol`; None if both ends agree.
+pub fn boundary(plant: &Plant, g: Gain, lo: f64, hi: f64, tol: f64) -> Option<f64> {
+    let stable_at = |v: f64| {
+        let mut p = plant.clone();
+        p.set(g, v);
+        stability(&p.poles()).1
+    };
+    let (mut a, mut b) = (lo, hi);
+    let sa = stable_at(a);
+    if sa == stable_at(b) {
+        return None;
+    }
+    while b - a > tol {
+        let m = 0.5 * (a + b);
+        if stable_at(m) == sa {
+            a = m;
+        } else {
+            b = m;
+        }
+    }
+    Some(0.5 * (a + b))
+}
