@@ -436,3 +436,63 @@ fn a_text_rig_is_recorded_with_its_header_counter_and_clock() {
     );
     assert!((h.fs_device_hz - 500.0).abs() < 1e-6, "{}", h.fs_device_hz);
 }
+
+#[test]
+fn sigterm_finishes_the_file_and_split_files_hold_every_frame_between_them() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("term.mcap");
+    let child = acquire()
+        .args(["--emulate", "--quiet", "--out", p(&out)])
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(Duration::from_millis(2500));
+    let kill = Command::new("kill")
+        .args(["-TERM", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(kill.success());
+    let o = child.wait_with_output().unwrap();
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let rec = Recording::open(&out).unwrap();
+    assert_eq!(rec.completeness(), &datasets::Completeness::Complete);
+    let h: Health = rec.metadata().unwrap().unwrap();
+    assert!(h.frames > 1500 && h.frames_missing == 0 && !h.recovered, "{h:?}");
+
+    // Split every second: numbered files, and the device counter runs on across them.
+    let runs = dir.path().join("runs");
+    let o = run(acquire().args([
+        "--emulate",
+        "--duration",
+        "3.5s",
+        "--split-every",
+        "1s",
+        "--out",
+        p(&runs),
+    ]));
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let mut files: Vec<_> = std::fs::read_dir(&runs)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .collect();
+    files.sort();
+    let names: Vec<String> = files
+        .iter()
+        .map(|f| f.file_name().unwrap().to_string_lossy().into_owned())
+        .collect();
+    assert!(
+        names.len() >= 3 && names[0] == "run-0001-000.mcap" && names[1] == "run-0001-001.mcap",
+        "{names:?}"
+    );
+    let mut seqs = Vec::new();
+    for f in &files {
+        let rec = Recording::open(f).unwrap();
+        assert!(
+            rec.metadata::<Health>().unwrap().is_some(),
+            "{f:?} has its health"
+        );
+        seqs.extend(rec.read_columns("/rig/samples", TimeRange::ALL).unwrap().seq);
+    }
+    assert_eq!(seqs, (0..3500).collect::<Vec<u64>>());
+}
