@@ -2,9 +2,10 @@
 //! Acquisition throughput through a real pty (`cargo bench -p acquire --bench throughput`):
 //!
 //! 1. the raw pty: bytes/s of a plain copy from master to slave, the ceiling;
-//! 2. the logger: 10-channel binary frames sent at a fixed rate (a sender that drops what the
-//!    pty will not take, as a UART does), read, decoded and written to MCAP by the real
-//!    [`Logger`]; the highest rate with zero loss;
+//! 2. the logger: 10-channel binary frames sent on a fixed schedule, read, decoded and written
+//!    to MCAP by the real [`Logger`]. A pty has flow control: a sender is held back, never
+//!    loses bytes, so a rate counts as sustained when every frame is recorded and the sender
+//!    was never held back by more than 10 ms (what a small device FIFO absorbs);
 //! 3. CPU of the real `acquire` binary recording a 1 kHz 16-channel emulated rig (the
 //!    emulator in its own process), from the kernel's accounting of the acquire process.
 //!
@@ -64,8 +65,8 @@ fn descriptor(channels: usize) -> Descriptor {
 }
 
 /// Sends `rate` frames/s for `seconds` through a pty into the logger; returns (sent, recorded,
-/// bytes/frame, bytes sent but not taken).
-fn logger_at(rate: f64, seconds: f64) -> (u64, u64, f64, u64) {
+/// bytes/frame, bytes not taken within 1 s, the sender's largest lag behind its schedule [s]).
+fn logger_at(rate: f64, seconds: f64) -> (u64, u64, f64, u64, f64) {
     let d = descriptor(10);
     let n = (rate * seconds) as u64;
     let mut enc = Encoder::new();
@@ -89,7 +90,7 @@ fn logger_at(rate: f64, seconds: f64) -> (u64, u64, f64, u64) {
     opts.format = Format::Binary;
     let stop = AtomicBool::new(false);
     let done = AtomicBool::new(false);
-    let (recorded, unheard) = std::thread::scope(|s| {
+    let (recorded, unheard, lag) = std::thread::scope(|s| {
         let logger = Logger::new(opts, &stop, Some(&done)).unwrap();
         let h = std::thread::Builder::new()
             .name("bench-logger".into())
@@ -99,10 +100,13 @@ fn logger_at(rate: f64, seconds: f64) -> (u64, u64, f64, u64) {
         let mut unheard = pty.send(&wire[..header], Duration::from_secs(1));
         let t0 = Instant::now();
         let mut k = 0usize;
+        let mut lag: f64 = 0.0;
         while k < n as usize {
             let due = ((t0.elapsed().as_secs_f64() * rate) as usize).min(n as usize);
             if due > k {
-                unheard += pty.send(&wire[offsets[k]..offsets[due]], Duration::ZERO);
+                unheard += pty.send(&wire[offsets[k]..offsets[due]], Duration::from_secs(1));
+                // How late the last of these frames went out against its schedule.
+                lag = lag.max(t0.elapsed().as_secs_f64() - due as f64 / rate);
                 k = due;
             }
             std::thread::sleep(Duration::from_micros(500));
@@ -110,9 +114,9 @@ fn logger_at(rate: f64, seconds: f64) -> (u64, u64, f64, u64) {
         std::thread::sleep(Duration::from_millis(100));
         done.store(true, Ordering::SeqCst);
         let report = h.join().unwrap();
-        (report.health.frames, unheard)
+        (report.health.frames, unheard, lag)
     });
-    (n, recorded, per_frame, unheard)
+    (n, recorded, per_frame, unheard, lag)
 }
 
 fn cpu_of_acquire_at_1khz_16ch(seconds: u64) -> (f64, f64, u64) {
@@ -166,16 +170,17 @@ fn main() {
     let seconds = if quick { 1.0 } else { 3.0 };
     let mut best = 0.0;
     let mut per_frame = 0.0;
-    for rate in [50e3, 100e3, 150e3, 200e3, 300e3, 400e3, 500e3, 700e3] {
-        let (sent, got, bpf, unheard) = logger_at(rate, seconds);
+    for rate in [50e3, 100e3, 150e3, 200e3, 300e3, 400e3, 500e3, 700e3, 1000e3] {
+        let (sent, got, bpf, unheard, lag) = logger_at(rate, seconds);
         per_frame = bpf;
         let lost = sent - got.min(sent);
         println!(
-            "logger at {:>4.0} k frames/s ({:.1} MB/s on the wire): sent {sent}, recorded {got}, lost {lost} (bytes not taken {unheard})",
+            "logger at {:>4.0} k frames/s ({:.1} MB/s on the wire): sent {sent}, recorded {got}, lost {lost}, sender held back at most {:.1} ms",
             rate / 1e3,
-            rate * bpf / 1e6
+            rate * bpf / 1e6,
+            lag * 1e3
         );
-        if lost == 0 && unheard == 0 {
+        if lost == 0 && unheard == 0 && lag <= 0.010 {
             best = rate;
         } else {
             break;

@@ -620,12 +620,14 @@ impl datasets::MetadataRecord for EmulatorRecord {
 }
 
 /// What a run of [`serve`] did.
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
+#[derive(Debug, Clone, Default, PartialEq)]
 pub struct EmulatorReport {
     pub injected: Injected,
     pub bytes_sent: u64,
     pub descriptors_sent: u64,
     pub elapsed_s: f64,
+    /// Per cable pull: (first sample counter not sent, samples not sent).
+    pub outages: Vec<(u64, u64)>,
 }
 
 /// Streams the rig over `pty` in real time until `stop` is set (or `duration_s` of device
@@ -649,7 +651,9 @@ pub fn serve(
     let descriptor = rig.descriptor().clone();
     let link = pty.link.clone();
     let mut pty = Some(pty);
-    let patience = Duration::from_millis(50);
+    // A device's transmit buffer: longer than the host's 100 ms between tries to reopen a
+    // lost port (three of them), so that a host that is there loses nothing but the cable's outage.
+    let patience = Duration::from_millis(300);
     let block = Duration::from_millis(5);
     let start = Instant::now();
     let total = duration_s.map(|d| (d * cfg.fs_hz).round() as u64);
@@ -711,6 +715,10 @@ pub fn serve(
             } else {
                 injector.injected.frames += 1;
                 injector.injected.frames_unsent += 1;
+                match report.outages.last_mut() {
+                    Some((first, n)) if *first + *n == s.seq as u64 => *n += 1,
+                    _ => report.outages.push((s.seq as u64, 1)),
+                }
             }
         }
         if let Some(p) = pty.as_mut()
@@ -729,10 +737,10 @@ pub fn serve(
             injector.injected.bytes_unheard += unheard;
             wire.clear();
         }
-        let next = rig
-            .host_time_of(rig.samples())
-            .max(now + block.as_secs_f64() * 0.2);
-        let wait = (next - start.elapsed().as_secs_f64()).clamp(0.0, block.as_secs_f64());
+        // Samples go out in blocks of 5 ms, as a USB serial adapter delivers them.
+        let b = block.as_secs_f64();
+        let next = ((now / b).floor() + 1.0) * b;
+        let wait = (next - start.elapsed().as_secs_f64()).clamp(0.0, b);
         std::thread::sleep(Duration::from_secs_f64(wait));
     }
     if let Some(d) = dump.as_mut() {

@@ -33,11 +33,21 @@ pub const RIG_TOPIC: &str = "/rig/samples";
 /// Schema of the recorded samples.
 pub const RIG_SCHEMA: &str = "gyrorig/msg/RigSamples";
 /// How often a closed port is tried again.
-pub const REOPEN_EVERY: Duration = Duration::from_millis(200);
+pub const REOPEN_EVERY: Duration = Duration::from_millis(100);
 /// Batches the queue holds (each one read of the port).
 pub const QUEUE_BATCHES: usize = 4096;
-/// A drain ends after the port was quiet this long.
+/// A drain ends after the port was quiet this long...
 pub const DRAIN_QUIET: Duration = Duration::from_millis(250);
+/// ...or, for a rig that streams on, this long after a stop (Ctrl-C, SIGTERM, the duration):
+/// what the port held when the stop came is recorded, what the rig sends after is not.
+pub const DRAIN_AFTER_STOP: Duration = Duration::from_millis(100);
+/// The longest drain after the source said it is done (the in-process emulator).
+pub const DRAIN_AFTER_SOURCE: Duration = Duration::from_secs(2);
+/// After a read shorter than this, the reader pauses until about this many bytes could have
+/// come (at the recent byte rate) before it reads again.
+pub const COALESCE_BYTES: usize = 2048;
+/// The longest such pause: at most this much is added to a frame's receive time stamp.
+pub const COALESCE: Duration = Duration::from_millis(10);
 /// How often a rig without a descriptor is asked for one.
 pub const REQUEST_EVERY: Duration = Duration::from_millis(500);
 
@@ -196,8 +206,10 @@ impl HostClock {
 /// Reader states, set by the logger.
 #[derive(Debug, Default)]
 struct ReaderControl {
-    /// Read until the port is quiet, then end.
+    /// Read until the port is quiet (or the drain's time is up), then end.
     drain: AtomicBool,
+    /// How long a drain may last, from when it was asked for [ms].
+    drain_ms: std::sync::atomic::AtomicU64,
     /// End now.
     abort: AtomicBool,
 }
@@ -218,13 +230,20 @@ impl Reader {
         // A rig sends its descriptor at start: ask only if none came within REQUEST_EVERY.
         let mut last_request = Instant::now();
         let mut quiet_since = Instant::now();
+        let mut drain_started: Option<Instant> = None;
+        let mut last_read = Instant::now();
+        let mut byte_rate = 0.0f64;
         let wants_descriptor = self.opts.format != Format::Text;
         loop {
             if self.control.abort.load(Ordering::Relaxed) {
                 break;
             }
-            if self.control.drain.load(Ordering::Relaxed) && quiet_since.elapsed() >= DRAIN_QUIET {
-                break;
+            if self.control.drain.load(Ordering::SeqCst) {
+                let since = *drain_started.get_or_insert_with(Instant::now);
+                let limit = Duration::from_millis(self.control.drain_ms.load(Ordering::SeqCst));
+                if quiet_since.elapsed() >= DRAIN_QUIET || since.elapsed() >= limit {
+                    break;
+                }
             }
             if wants_descriptor && decoder.descriptor().is_none() && last_request.elapsed() >= REQUEST_EVERY {
                 let _ = port.write_all(&protocol::request_descriptor());
@@ -286,6 +305,16 @@ impl Reader {
             batch.counters = *decoder.counters();
             pending.push(Msg::Samples(batch));
             self.flush(&mut pending);
+            // A trickle: let about COALESCE_BYTES gather before the next read (never longer
+            // than COALESCE), so that a 1 kHz rig sending frame by frame costs a hundred
+            // wake-ups a second, not thousands. A busy port is read again at once.
+            let dt = last_read.elapsed().as_secs_f64().max(1e-6);
+            last_read = Instant::now();
+            byte_rate = 0.8 * byte_rate + 0.2 * (n as f64 / dt);
+            if n < COALESCE_BYTES {
+                let pause = (COALESCE_BYTES as f64 / byte_rate.max(1.0)).min(COALESCE.as_secs_f64());
+                std::thread::sleep(Duration::from_secs_f64(pause));
+            }
         }
         let _ = self.tx.send(Msg::Done(*decoder.counters()));
     }
@@ -716,12 +745,19 @@ impl<'a> Logger<'a> {
         let mut last_live = Instant::now();
         let mut draining = false;
         loop {
+            let source_done = self.source_done.is_some_and(|d| d.load(Ordering::Relaxed));
             let stop_now = self.stop.load(Ordering::Relaxed)
-                || self.source_done.is_some_and(|d| d.load(Ordering::Relaxed))
+                || source_done
                 || self.opts.duration.is_some_and(|d| started.elapsed() >= d);
             if stop_now && !draining {
                 draining = true;
-                control.drain.store(true, Ordering::Relaxed);
+                let limit = if source_done {
+                    DRAIN_AFTER_SOURCE
+                } else {
+                    DRAIN_AFTER_STOP
+                };
+                control.drain_ms.store(limit.as_millis() as u64, Ordering::SeqCst);
+                control.drain.store(true, Ordering::SeqCst);
             }
             match rx.recv_timeout(Duration::from_millis(50)) {
                 Ok(Msg::Samples(b)) => self.write_batch(&b)?,

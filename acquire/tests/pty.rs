@@ -229,11 +229,18 @@ fn a_pulled_cable_leaves_one_gap_and_logging_goes_on() {
     let h: Health = rec.metadata().unwrap().unwrap();
     assert_eq!(h.disconnects, 1, "{h:?}");
     assert_eq!(h.gaps, 1, "one recorded gap");
-    // The gap is the frames sent while the cable was out (the second pull comes after the end).
-    let unsent_first_pull = (0.6f64 * 1000.0) as u64;
+    // The gap is the samples generated while the cable was out (the second pull comes after
+    // the recording ended), plus those still in the pty's buffer when it went: the reader
+    // reads at least every 10 ms and the emulator sends in 5 ms blocks, so at most 15 at 1 kHz.
+    let outage = emu_report["outages"][0][1].as_u64().unwrap();
     assert!(
-        h.frames_missing.abs_diff(unsent_first_pull) <= 2,
-        "missing {} vs about {unsent_first_pull}; emulator: {emu_report}",
+        (outage..=outage + 15).contains(&h.frames_missing),
+        "missing {} for an outage of {outage}: {emu_report}",
+        h.frames_missing
+    );
+    assert!(
+        (550..=650).contains(&h.frames_missing),
+        "about 0.6 s at 1 kHz: {}",
         h.frames_missing
     );
     let cols = rec.read_columns("/rig/samples", TimeRange::ALL).unwrap();
@@ -459,6 +466,56 @@ fn sigterm_finishes_the_file_and_split_files_hold_every_frame_between_them() {
     assert_eq!(rec.completeness(), &datasets::Completeness::Complete);
     let h: Health = rec.metadata().unwrap().unwrap();
     assert!(h.frames > 1500 && h.frames_missing == 0 && !h.recovered, "{h:?}");
+
+    // --duration ends the run on time even when the rig streams on (nothing to drain to).
+    let link = dir.path().join("rig");
+    let _emu = Guard(
+        acquire()
+            .args(["emulate", "--link", p(&link)])
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap(),
+    );
+    while !link.exists() {
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let mut rec = Guard(
+        acquire()
+            .args([
+                "--port",
+                p(&link),
+                "--duration",
+                "2s",
+                "--quiet",
+                "--out",
+                p(&dir.path().join("d.mcap")),
+            ])
+            .stdout(Stdio::null())
+            .spawn()
+            .unwrap(),
+    );
+    let t0 = Instant::now();
+    let status = loop {
+        if let Some(s) = rec.0.try_wait().unwrap() {
+            break s;
+        }
+        assert!(
+            t0.elapsed() < Duration::from_secs(20),
+            "--duration 2s did not stop a streaming rig"
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    };
+    assert!(status.code().is_some_and(|c| c == 0 || c == 3), "{status:?}");
+    let h: Health = Recording::open(dir.path().join("d.mcap"))
+        .unwrap()
+        .metadata()
+        .unwrap()
+        .unwrap();
+    assert!(
+        (1900..=2300).contains(&h.frames),
+        "about 2 s of frames: {}",
+        h.frames
+    );
 
     // Split every second: numbered files, and the device counter runs on across them.
     let runs = dir.path().join("runs");

@@ -566,6 +566,7 @@ fn emulate(args: EmulateArgs) -> Result<ExitCode> {
             "bytes_sent": report.bytes_sent,
             "descriptors_sent": report.descriptors_sent,
             "elapsed_s": report.elapsed_s,
+            "outages": report.outages,
         });
         std::fs::write(path, v.to_string()).with_context(|| format!("--report {}", path.display()))?;
     }
