@@ -218,7 +218,19 @@ impl Objective {
                 .map(move |i| lo * (hi / lo).powf(i as f64 / 199.0))
                 .collect::<Vec<_>>()
         };
-        let mag = |f: f64| plant.transmissibility(f).map_or(f64::INFINITY, |t| t.norm());
+        // The linear tandem has T(s) in closed form: two polynomials, made once, then each
+        // frequency costs two Horner evaluations instead of a complex LU solve.
+        let polys = match plant {
+            Plant::Tandem(p) if p.spring == SpringModel::Linear => Some(linear::tandem_polys(p)),
+            _ => None,
+        };
+        let mag = |f: f64| match &polys {
+            Some(tp) => {
+                let s = C64::new(0.0, 2.0 * std::f64::consts::PI * f);
+                (tp.t_num.eval(s) / tp.delta.eval(s)).norm()
+            }
+            None => plant.transmissibility(f).map_or(f64::INFINITY, |t| t.norm()),
+        };
         match self {
             Objective::BandMean { lo_hz, hi_hz } => {
                 let f = band(*lo_hz, *hi_hz);

@@ -144,6 +144,18 @@ fn the_force_boundary_is_at_kp_max() {
 }
 
 #[test]
+fn the_objective_uses_the_same_transmissibility_as_the_state_space() {
+    // The closed form the objective evaluates equals the state-space response it stands for.
+    let plant = Plant::Tandem(TandemParams::default());
+    let Plant::Tandem(p) = &plant else { panic!() };
+    for f in [0.5, 2.0, 5.0, 9.0, 18.0, 40.0] {
+        let ss = plant.transmissibility(f).unwrap();
+        let cf = linear::tandem_transmissibility(p, f);
+        assert!((ss - cf).norm() < 1e-9 * cf.norm(), "{f} Hz: {ss} vs {cf}");
+    }
+}
+
+#[test]
 fn gains_of_the_other_model_are_refused_by_name() {
     let plant = Plant::Tandem(TandemParams::default());
     let err = tune::tune(&plant, &[Gain::Kp], &Objective::Settling, &constraints(0.5, 1)).unwrap_err();
