@@ -604,13 +604,9 @@ pub struct EmulatorRecord {
     pub bit_error_rate: f64,
     pub drop_byte_rate: f64,
     pub garbage_per_s: f64,
-    pub frames_generated: u64,
-    pub bit_errors: u64,
-    pub dropped_bytes: u64,
-    pub garbage_bursts: u64,
-    pub disconnects: u64,
-    pub frames_unsent: u64,
-    pub bytes_unheard: u64,
+    /// What was generated and injected (its keys stand in the record as they are).
+    #[serde(flatten)]
+    pub injected: Injected,
     pub bytes_sent: u64,
     pub descriptors_sent: u64,
 }

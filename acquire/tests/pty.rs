@@ -37,6 +37,24 @@ impl Drop for Guard {
     }
 }
 
+/// `acquire emulate --link LINK ARGS...`, once its link is there.
+fn emulator(link: &Path, args: &[&str]) -> Guard {
+    let guard = Guard(
+        acquire()
+            .args(["emulate", "--link", p(link)])
+            .args(args)
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap(),
+    );
+    let t0 = Instant::now();
+    while !link.exists() {
+        assert!(t0.elapsed() < Duration::from_secs(10), "no link");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    guard
+}
+
 fn p(path: &Path) -> &str {
     path.to_str().unwrap()
 }
@@ -70,7 +88,7 @@ fn emulator_to_mcap_accounts_for_every_frame_and_records_what_was_sent() {
     let cols = rec.read_columns("/rig/samples", TimeRange::ALL).unwrap();
     assert_eq!(cols.seq, (0..3000).collect::<Vec<u64>>(), "every frame, in order");
     let emu = emulator_record(&rec);
-    assert_eq!(emu.frames_generated, 3000);
+    assert_eq!(emu.injected.frames, 3000);
     assert_eq!(
         emu.descriptors_sent, 1,
         "the descriptor sent at start was heard; none was asked for"
@@ -156,7 +174,7 @@ fn injected_faults_equal_the_health_counters_exactly() {
     let rec = Recording::open(&out).unwrap();
     let emu = emulator_record(&rec);
     let h: Health = rec.metadata().unwrap().unwrap();
-    let (bit_errors, garbage) = (emu.bit_errors, emu.garbage_bursts);
+    let (bit_errors, garbage) = (emu.injected.bit_errors, emu.injected.garbage_bursts);
     assert!(bit_errors > 10 && garbage > 5, "{emu:?}");
     assert_eq!(h.crc_failures, bit_errors);
     assert_eq!(
@@ -182,7 +200,7 @@ fn injected_faults_equal_the_health_counters_exactly() {
     ]));
     assert_eq!(o.status.code(), Some(3), "{}", stderr(&o));
     let rec = Recording::open(&out).unwrap();
-    let dropped = emulator_record(&rec).dropped_bytes;
+    let dropped = emulator_record(&rec).injected.dropped_bytes;
     let h: Health = rec.metadata().unwrap().unwrap();
     assert!(dropped > 10);
     assert_eq!(h.framing_errors + h.crc_failures, dropped);
@@ -195,30 +213,19 @@ fn a_pulled_cable_leaves_one_gap_and_logging_goes_on() {
     let link = dir.path().join("rig");
     let report = dir.path().join("emu.json");
     let out = dir.path().join("cable.mcap");
-    let mut emu = Guard(
-        acquire()
-            .args([
-                "emulate",
-                "--link",
-                p(&link),
-                "--duration",
-                "7s",
-                "--disconnect-every",
-                "2.5s",
-                "--disconnect-for",
-                "0.6s",
-                "--report",
-                p(&report),
-            ])
-            .stderr(Stdio::null())
-            .spawn()
-            .unwrap(),
+    let mut emu = emulator(
+        &link,
+        &[
+            "--duration",
+            "7s",
+            "--disconnect-every",
+            "2.5s",
+            "--disconnect-for",
+            "0.6s",
+            "--report",
+            p(&report),
+        ],
     );
-    let t0 = Instant::now();
-    while !link.exists() {
-        assert!(t0.elapsed() < Duration::from_secs(10), "no link");
-        std::thread::sleep(Duration::from_millis(20));
-    }
     // Record 4 s: one cable pull (at 2.5 s of the emulator's time) falls inside.
     let o = run(acquire().args(["--port", p(&link), "--duration", "4s", "--out", p(&out)]));
     assert_eq!(o.status.code(), Some(3), "{}", stderr(&o));
@@ -361,16 +368,7 @@ fn bad_inputs_give_one_line_and_a_nonzero_exit() {
 
     // A port another acquire holds is busy.
     let link = dir.path().join("rig");
-    let _emu = Guard(
-        acquire()
-            .args(["emulate", "--link", p(&link)])
-            .stderr(Stdio::null())
-            .spawn()
-            .unwrap(),
-    );
-    while !link.exists() {
-        std::thread::sleep(Duration::from_millis(20));
-    }
+    let _emu = emulator(&link, &[]);
     let _first = Guard(
         acquire()
             .args([
@@ -469,16 +467,7 @@ fn sigterm_finishes_the_file_and_split_files_hold_every_frame_between_them() {
 
     // --duration ends the run on time even when the rig streams on (nothing to drain to).
     let link = dir.path().join("rig");
-    let _emu = Guard(
-        acquire()
-            .args(["emulate", "--link", p(&link)])
-            .stderr(Stdio::null())
-            .spawn()
-            .unwrap(),
-    );
-    while !link.exists() {
-        std::thread::sleep(Duration::from_millis(20));
-    }
+    let _emu = emulator(&link, &[]);
     let mut rec = Guard(
         acquire()
             .args([

@@ -313,19 +313,17 @@ struct Problem<'a> {
     evaluations: &'a std::sync::atomic::AtomicU64,
 }
 
-impl Problem<'_> {
-    fn plant_at(&self, x: &[f64]) -> (Plant, f64) {
-        let mut plant = self.base.clone();
-        let mut out_of_bounds = 0.0;
-        for (i, (&g, &lx)) in self.gains.iter().zip(x).enumerate() {
-            let (lo, hi) = self.constraints.bounds[i];
-            let v = lx.exp();
-            let clamped = v.clamp(lo, hi);
-            out_of_bounds += (v.ln() - clamped.max(1e-300).ln()).abs();
-            plant.set(g, clamped);
-        }
-        (plant, out_of_bounds)
+/// The plant at log-gains `x`, clamped to the bounds, and how far (in log units) x lay out.
+fn plant_at(base: &Plant, gains: &[Gain], bounds: &[(f64, f64)], x: &[f64]) -> (Plant, f64) {
+    let mut plant = base.clone();
+    let mut out_of_bounds = 0.0;
+    for ((&g, &lx), &(lo, hi)) in gains.iter().zip(x).zip(bounds) {
+        let v = lx.exp();
+        let clamped = v.clamp(lo, hi);
+        out_of_bounds += (v.ln() - clamped.max(1e-300).ln()).abs();
+        plant.set(g, clamped);
     }
+    (plant, out_of_bounds)
 }
 
 /// Price of an infeasible point: above every feasible objective, growing with the miss.
@@ -337,7 +335,7 @@ impl CostFunction for Problem<'_> {
     fn cost(&self, x: &Self::Param) -> std::result::Result<f64, argmin::core::Error> {
         self.evaluations
             .fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-        let (plant, oob) = self.plant_at(x);
+        let (plant, oob) = plant_at(self.base, self.gains, &self.constraints.bounds, x);
         let e = evaluate(&plant, self.objective, self.constraints);
         Ok(if e.feasible() && oob == 0.0 && e.objective.is_finite() {
             e.objective
@@ -408,14 +406,7 @@ pub fn tune(
         })?;
     let state = result.state();
     let best = state.get_best_param().cloned().unwrap_or(x0);
-    let problem = Problem {
-        base: plant,
-        gains,
-        objective,
-        constraints,
-        evaluations: &evaluations,
-    };
-    let (tuned, _) = problem.plant_at(&best);
+    let (tuned, _) = plant_at(plant, gains, &constraints.bounds, &best);
     let before = evaluate(plant, objective, constraints);
     let after = evaluate(&tuned, objective, constraints);
     Ok(Tuned {

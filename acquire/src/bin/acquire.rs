@@ -152,7 +152,8 @@ struct RigArgs {
     dump: Option<PathBuf>,
 }
 
-fn parse_duration(name: &str, text: &str) -> Result<Duration> {
+/// A number and the unit after it: "1500ms" is (1500, "ms").
+fn number_and_unit<'a>(name: &str, text: &'a str, what: &str) -> Result<(f64, &'a str)> {
     let t = text.trim();
     let split = t.find(|c: char| c.is_ascii_alphabetic()).unwrap_or(t.len());
     let (num, unit) = t.split_at(split);
@@ -161,8 +162,13 @@ fn parse_duration(name: &str, text: &str) -> Result<Duration> {
         .parse()
         .ok()
         .filter(|v: &f64| v.is_finite() && *v >= 0.0)
-        .with_context(|| format!("{name} {text:?}: not a duration (e.g. 90s, 1500ms, 2min, 1h)"))?;
-    let secs = match unit.trim() {
+        .with_context(|| format!("{name} {text:?}: not {what}"))?;
+    Ok((v, unit.trim()))
+}
+
+fn parse_duration(name: &str, text: &str) -> Result<Duration> {
+    let (v, unit) = number_and_unit(name, text, "a duration (e.g. 90s, 1500ms, 2min, 1h)")?;
+    let secs = match unit {
         "" | "s" => v,
         "ms" => v * 1e-3,
         "min" | "m" => v * 60.0,
@@ -173,16 +179,8 @@ fn parse_duration(name: &str, text: &str) -> Result<Duration> {
 }
 
 fn parse_size(name: &str, text: &str) -> Result<u64> {
-    let t = text.trim();
-    let split = t.find(|c: char| c.is_ascii_alphabetic()).unwrap_or(t.len());
-    let (num, unit) = t.split_at(split);
-    let v: f64 = num
-        .trim()
-        .parse()
-        .ok()
-        .filter(|v: &f64| v.is_finite() && *v > 0.0)
-        .with_context(|| format!("{name} {text:?}: not a size (e.g. 100MB, 1GiB)"))?;
-    let factor = match unit.trim() {
+    let (v, unit) = number_and_unit(name, text, "a size (e.g. 100MB, 1GiB)")?;
+    let factor = match unit {
         "" | "B" => 1.0,
         "kB" | "KB" => 1e3,
         "MB" => 1e6,
@@ -192,6 +190,9 @@ fn parse_size(name: &str, text: &str) -> Result<u64> {
         "GiB" => 1024.0 * 1024.0 * 1024.0,
         other => bail!("{name} {text:?}: unknown unit {other:?} (B, kB, MB, GB, KiB, MiB, GiB)"),
     };
+    if v == 0.0 {
+        bail!("{name} {text:?}: a size must be more than 0");
+    }
     Ok((v * factor) as u64)
 }
 
@@ -457,7 +458,6 @@ fn record(args: RecordArgs) -> Result<ExitCode> {
                     path: path.clone(),
                     source,
                 };
-                let i = r.injected;
                 w.write_metadata(&EmulatorRecord {
                     profile: cfg.profile.name().into(),
                     fs_hz: cfg.fs_hz,
@@ -474,13 +474,7 @@ fn record(args: RecordArgs) -> Result<ExitCode> {
                     bit_error_rate: cfg.faults.bit_error_rate,
                     drop_byte_rate: cfg.faults.drop_byte_rate,
                     garbage_per_s: cfg.faults.garbage_per_s,
-                    frames_generated: i.frames,
-                    bit_errors: i.bit_errors,
-                    dropped_bytes: i.dropped_bytes,
-                    garbage_bursts: i.garbage_bursts,
-                    disconnects: i.disconnects,
-                    frames_unsent: i.frames_unsent,
-                    bytes_unheard: i.bytes_unheard,
+                    injected: r.injected,
                     bytes_sent: r.bytes_sent,
                     descriptors_sent: r.descriptors_sent,
                 })
