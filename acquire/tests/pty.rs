@@ -425,7 +425,16 @@ fn a_text_rig_is_recorded_with_its_header_counter_and_clock() {
             master
         })
         .unwrap();
-    let o = run(acquire().args(["--port", &path, "--duration", "1.5s", "--out", p(&out)]));
+    let o = run(acquire().args([
+        "--port",
+        &path,
+        "--duration",
+        "1.5s",
+        "--profile",
+        "tandem",
+        "--out",
+        p(&out),
+    ]));
     assert_eq!(o.status.code(), Some(3), "one line lost: {}", stderr(&o));
     let _master = rig.join().unwrap();
     let rec = Recording::open(&out).unwrap();
@@ -440,6 +449,12 @@ fn a_text_rig_is_recorded_with_its_header_counter_and_clock() {
         (1, 1, 1, 1)
     );
     assert!((h.fs_device_hz - 500.0).abs() < 1e-6, "{}", h.fs_device_hz);
+    let rig: datasets::RigInfo = rec.metadata().unwrap().unwrap();
+    assert_eq!(
+        (rig.profile.as_str(), rig.source.as_str()),
+        ("tandem", path.as_str())
+    );
+    assert_eq!(rig.calibration["frame_angle_rad"].unit, "rad");
 }
 
 #[test]

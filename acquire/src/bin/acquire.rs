@@ -106,9 +106,10 @@ struct EmulateArgs {
 /// The emulated rig (used by `emulate` and `--emulate`).
 #[derive(Args)]
 struct RigArgs {
-    /// Rig profile: tandem (Model A) or force (Model B).
-    #[arg(long, default_value = "tandem")]
-    profile: String,
+    /// Rig profile: tandem (Model A) or force (Model B). Emulated rigs default to tandem;
+    /// a real rig's is taken from its descriptor unless given here.
+    #[arg(long)]
+    profile: Option<String>,
     /// Sample rate of the emulated rig [Hz].
     #[arg(long, default_value_t = 1000.0)]
     fs: f64,
@@ -197,8 +198,9 @@ fn parse_size(name: &str, text: &str) -> Result<u64> {
 }
 
 fn emulator_config(a: &RigArgs) -> Result<(EmulatorConfig, String)> {
-    let profile = Profile::parse(&a.profile)
-        .with_context(|| format!("--profile {:?}: expected tandem or force", a.profile))?;
+    let name = a.profile.as_deref().unwrap_or("tandem");
+    let profile =
+        Profile::parse(name).with_context(|| format!("--profile {name:?}: expected tandem or force"))?;
     let (lo, hi) = a
         .band
         .trim_end_matches("Hz")
@@ -495,6 +497,10 @@ fn record(args: RecordArgs) -> Result<ExitCode> {
             Ok(report?)
         })?
     } else {
+        if let Some(p) = &args.rig.profile {
+            Profile::parse(p).with_context(|| format!("--profile {p:?}: expected tandem or force"))?;
+            opts.profile = Some(p.clone());
+        }
         let logger = Logger::new(opts, &STOP, None)?;
         logger.run(&mut on_live, &mut |_, _| Ok(()))?
     };
