@@ -94,6 +94,25 @@ pub fn read_parquet(path: &Path) -> Result<DataFrame> {
     ParquetReader::new(file).finish().map_err(table_err(path))
 }
 
+/// The f64 columns of a Parquet table, by name (other columns left out; nulls as NaN): for
+/// tools that read results back without knowing polars.
+pub fn read_f64_columns(path: &Path) -> Result<Vec<(String, Vec<f64>)>> {
+    let df = read_parquet(path)?;
+    Ok(df
+        .columns()
+        .iter()
+        .filter_map(|c| {
+            let values = c.f64().ok()?;
+            Some((
+                c.name().to_string(),
+                (0..values.len())
+                    .map(|i| values.get(i).unwrap_or(f64::NAN))
+                    .collect(),
+            ))
+        })
+        .collect())
+}
+
 /// Writes named f64 columns (equal lengths) as a table: for tools that compute results and want
 /// them as Parquet/CSV without knowing polars.
 pub fn write_columns(

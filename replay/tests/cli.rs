@@ -402,3 +402,51 @@ fn tune_writes_a_parameter_file_that_replay_uses_and_a_map() {
     );
     assert_fails(&replay(&["tune", "--map", "kc"]), "two gains");
 }
+
+#[test]
+fn tune_takes_an_excitation_spectrum_from_a_table() {
+    let dir = tempfile::tempdir().unwrap();
+    let psd = dir.path().join("psd.parquet");
+    // A spectrum concentrated in 5-9 Hz, as `analyze spectra --parquet` writes it.
+    let f: Vec<f64> = (0..=400).map(|i| i as f64 * 0.05).collect();
+    let s: Vec<f64> = f
+        .iter()
+        .map(|&f| if (5.0..=9.0).contains(&f) { 1e-6 } else { 1e-9 })
+        .collect();
+    datasets::table::write_columns(
+        &[("f_hz", &f), ("psd_base_angle_rad", &s)],
+        &psd,
+        datasets::table::TableFormat::Parquet,
+        false,
+    )
+    .unwrap();
+    let spec = format!("rms:{}", p(&psd));
+    let o = replay(&[
+        "tune",
+        "--free",
+        "kc,kk",
+        "--objective",
+        &spec,
+        "--sigma-min",
+        "1",
+        "--json",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    // The objective before tuning, by hand from the closed-form T of the defaults.
+    let t = replay::params::TandemParams::default();
+    let want = f
+        .iter()
+        .zip(&s)
+        .filter(|(f, _)| **f > 0.0)
+        .map(|(&f, &s)| replay::linear::tandem_transmissibility(&t, f).norm_sqr() * s * 0.05)
+        .sum::<f64>()
+        .sqrt();
+    let got = v["before"]["objective"].as_f64().unwrap();
+    assert!((got / want - 1.0).abs() < 1e-9, "{got} vs {want}");
+    assert!(v["after"]["objective"].as_f64().unwrap() < got);
+    assert_fails(
+        &replay(&["tune", "--objective", &format!("{spec}#psd_nope")]),
+        "no column \"psd_nope\"",
+    );
+}

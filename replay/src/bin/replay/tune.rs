@@ -22,8 +22,8 @@ pub struct TuneArgs {
     /// The gains to tune: kc,kk[,kcd,kkd,b_delta] (tandem) or kp,kd (force).
     #[arg(long, default_value = "kc,kk")]
     free: String,
-    /// band-mean:LO-HI, band-max:LO-HI, rms:PSD.csv (columns f_hz and a PSD, e.g. from
-    /// `analyze spectra --csv`), or settling.
+    /// band-mean:LO-HI, band-max:LO-HI, rms:PSD.parquet[#column] (the excitation's PSD from
+    /// `analyze spectra RUN.mcap --parquet F`, or a CSV with f_hz and a PSD column), or settling.
     #[arg(long, default_value = "band-mean:5-9")]
     objective: String,
     /// Every pole's real part must be below -SIGMA [1/s].
@@ -89,40 +89,76 @@ fn range(name: &str, text: &str) -> anyhow::Result<(f64, f64)> {
     Ok((a, b))
 }
 
-fn read_psd(path: &Path) -> anyhow::Result<(Vec<f64>, Vec<f64>)> {
-    let text = std::fs::read_to_string(path).with_context(|| format!("{}", path.display()))?;
-    let mut lines = text.lines();
-    let header: Vec<&str> = lines.next().unwrap_or("").split(',').map(str::trim).collect();
-    let fi = header
-        .iter()
-        .position(|h| *h == "f_hz")
-        .with_context(|| format!("{}: no f_hz column", path.display()))?;
-    let pi = header
-        .iter()
-        .position(|h| h.starts_with("psd") || h.contains("_psd") || h.starts_with("pxx"))
-        .or_else(|| (0..header.len()).find(|&i| i != fi))
-        .with_context(|| format!("{}: no PSD column", path.display()))?;
-    let (mut f, mut s) = (Vec::new(), Vec::new());
-    for (n, line) in lines.enumerate() {
-        let cols: Vec<&str> = line.split(',').collect();
-        let num = |i: usize| cols.get(i).and_then(|v| v.trim().parse::<f64>().ok());
-        match (num(fi), num(pi)) {
-            (Some(a), Some(b)) if a.is_finite() && b.is_finite() && b >= 0.0 => {
-                f.push(a);
-                s.push(b);
-            }
-            _ => bail!("{} line {}: not two numbers", path.display(), n + 2),
+/// An excitation PSD from a table: Parquet (as `analyze spectra --parquet` and `analyze
+/// report` write them) or CSV, column `f_hz` and the PSD column named after `#` (default: the
+/// base angle's, `psd_base_angle_rad`, else `psd_input`, else the first `psd_` column).
+fn read_psd(spec: &str) -> anyhow::Result<(Vec<f64>, Vec<f64>)> {
+    let (file, want) = match spec.split_once('#') {
+        Some((f, c)) => (f, Some(c)),
+        None => (spec, None),
+    };
+    let path = Path::new(file);
+    let columns: Vec<(String, Vec<f64>)> = if path.extension().is_some_and(|e| e == "csv") {
+        read_csv(path)?
+    } else {
+        datasets::table::read_f64_columns(path)?
+    };
+    let get = |name: &str| columns.iter().find(|(n, _)| n == name).map(|(_, v)| v);
+    let f = get("f_hz").with_context(|| format!("{file}: no f_hz column"))?;
+    let names: Vec<&str> = columns.iter().map(|(n, _)| n.as_str()).collect();
+    let pick = match want {
+        Some(c) => c.to_string(),
+        None => ["psd_base_angle_rad", "psd_input"]
+            .into_iter()
+            .find(|n| names.contains(n))
+            .map(str::to_string)
+            .or_else(|| {
+                names
+                    .iter()
+                    .find(|n| n.starts_with("psd_") && !n.ends_with("_lo") && !n.ends_with("_hi"))
+                    .map(|n| n.to_string())
+            })
+            .with_context(|| format!("{file}: no PSD column (columns: {})", names.join(", ")))?,
+    };
+    let s =
+        get(&pick).with_context(|| format!("{file}: no column {pick:?} (columns: {})", names.join(", ")))?;
+    let (mut fs, mut ss) = (Vec::new(), Vec::new());
+    for (&a, &b) in f.iter().zip(s) {
+        if !(a.is_finite() && b.is_finite() && b >= 0.0) {
+            bail!("{file}: column {pick} has a value {b} at {a} Hz (a PSD is finite and >= 0)");
+        }
+        // DC has no |T| to tune.
+        if a > 0.0 {
+            fs.push(a);
+            ss.push(b);
         }
     }
-    if f.len() < 2 {
-        bail!("{}: fewer than two spectral lines", path.display());
+    if fs.len() < 2 {
+        bail!("{file}: fewer than two spectral lines");
     }
-    // The tuner needs the response only where the excitation is; DC has no |T| to tune.
-    let keep: Vec<usize> = (0..f.len()).filter(|&i| f[i] > 0.0).collect();
-    Ok((
-        keep.iter().map(|&i| f[i]).collect(),
-        keep.iter().map(|&i| s[i]).collect(),
-    ))
+    Ok((fs, ss))
+}
+
+fn read_csv(path: &Path) -> anyhow::Result<Vec<(String, Vec<f64>)>> {
+    let text = std::fs::read_to_string(path).with_context(|| format!("{}", path.display()))?;
+    let mut lines = text.lines();
+    let header: Vec<String> = lines
+        .next()
+        .unwrap_or("")
+        .split(',')
+        .map(|h| h.trim().to_string())
+        .collect();
+    let mut cols: Vec<Vec<f64>> = vec![Vec::new(); header.len()];
+    for (n, line) in lines.enumerate() {
+        for (i, v) in line.split(',').enumerate().take(header.len()) {
+            let x = v
+                .trim()
+                .parse::<f64>()
+                .with_context(|| format!("{} line {}: {v:?} is not a number", path.display(), n + 2))?;
+            cols[i].push(x);
+        }
+    }
+    Ok(header.into_iter().zip(cols).collect())
 }
 
 fn objective(text: &str) -> anyhow::Result<Objective> {
@@ -147,7 +183,7 @@ fn objective(text: &str) -> anyhow::Result<Objective> {
             Objective::BandMax { lo_hz, hi_hz }
         }
         Some(("rms", file)) => {
-            let (f_hz, psd) = read_psd(Path::new(file))?;
+            let (f_hz, psd) = read_psd(file)?;
             Objective::Rms { f_hz, psd }
         }
         None if text == "settling" => Objective::Settling,
