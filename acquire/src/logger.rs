@@ -705,11 +705,21 @@ impl<'a> Logger<'a> {
         let cpu0 = cpu_seconds();
         let result = self.main_loop(&rx, &control, &queue_full, on_live);
         control.abort.store(true, Ordering::Relaxed);
-        // Whatever the reader still has queued is recorded before the file is finished.
-        while let Ok(msg) = rx.try_recv() {
-            if let Msg::Samples(b) = msg {
-                let _ = self.write_batch(&b);
+        // Whatever the reader still hands over until it has ended is recorded before the file
+        // is finished (received while waiting, so that the reader never blocks on a full queue).
+        loop {
+            let ended = handle.is_finished();
+            while let Ok(msg) = rx.try_recv() {
+                if let Msg::Samples(b) = msg
+                    && result.is_ok()
+                {
+                    let _ = self.write_batch(&b);
+                }
             }
+            if ended {
+                break;
+            }
+            std::thread::sleep(Duration::from_millis(1));
         }
         let _ = handle.join();
         if let Ok(q) = queue_full.lock() {
