@@ -364,10 +364,6 @@ impl Rig {
         &self.descriptor
     }
 
-    pub fn config(&self) -> &EmulatorConfig {
-        &self.cfg
-    }
-
     /// Samples produced so far.
     pub fn samples(&self) -> u64 {
         self.k

@@ -3,7 +3,7 @@
 
 use std::time::Duration;
 
-use serialport::{SerialPort, TTYPort};
+use serialport::TTYPort;
 
 use crate::error::{AcquireError, Result};
 
@@ -62,9 +62,4 @@ pub fn list() -> Result<Vec<PortEntry>> {
             },
         })
         .collect())
-}
-
-/// Whether the port is still the one we opened (a pulled USB adapter leaves a dead handle).
-pub fn alive(port: &TTYPort) -> bool {
-    port.bytes_to_read().is_ok()
 }

@@ -410,11 +410,6 @@ impl Decoder {
         }
     }
 
-    /// The descriptor in force, if one has arrived.
-    pub fn descriptor(&self) -> Option<&Descriptor> {
-        self.descriptor.as_ref()
-    }
-
     /// Bytes of a segment whose delimiter has not come yet; never more than one frame is kept.
     fn partial(&mut self, bytes: &[u8]) {
         if !self.synced {

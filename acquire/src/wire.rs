@@ -60,21 +60,6 @@ pub struct WireCounters {
     pub dropped_no_descriptor: u64,
 }
 
-impl WireCounters {
-    /// Frames that reached the decoder but were not yielded, by reason.
-    pub fn rejected(&self) -> Vec<(&'static str, u64)> {
-        [
-            ("crc", self.crc_failures),
-            ("framing", self.framing_errors),
-            ("length", self.length_mismatches),
-            ("no_descriptor", self.dropped_no_descriptor),
-        ]
-        .into_iter()
-        .filter(|(_, n)| *n > 0)
-        .collect()
-    }
-}
-
 /// Unwraps a device counter of `bits` bits and counts gaps and reversals.
 #[derive(Debug, Clone, Copy, Default)]
 pub(crate) struct SeqTracker {
