@@ -125,6 +125,9 @@ pub struct Live {
     pub last_fault: Option<(f64, String)>,
     /// The last sample's values, with the channel names.
     pub channels: Vec<String>,
+    /// Their units, and the descriptor's nominal sample rate [Hz] (0 before the descriptor).
+    pub units: Vec<String>,
+    pub nominal_rate_hz: f64,
     pub last_values: Vec<f64>,
 }
 
@@ -416,7 +419,13 @@ pub struct Logger<'a> {
     last_fault: Option<(f64, String)>,
     last_values: Vec<f64>,
     run: RunInfo,
+    tap: Option<Box<SampleTap<'a>>>,
 }
+
+/// Sees every batch of samples once it is written: device times [s] (the host's where the
+/// rig has no clock) and the rows of values. Runs on the writer's thread: keep it cheap and
+/// never block in it.
+pub type SampleTap<'a> = dyn FnMut(&[f64], &[f64]) + Send + 'a;
 
 impl<'a> Logger<'a> {
     /// `stop` ends the run (Ctrl-C); `source_done`, when set, says the source has sent all it
@@ -472,6 +481,7 @@ impl<'a> Logger<'a> {
             last_fault: None,
             last_values: Vec::new(),
             run,
+            tap: None,
         })
     }
 
@@ -620,6 +630,12 @@ impl<'a> Logger<'a> {
                 .as_ref()
                 .map(|d| d.channels.iter().map(|c| c.name.clone()).collect())
                 .unwrap_or_default(),
+            units: self
+                .descriptor
+                .as_ref()
+                .map(|d| d.channels.iter().map(|c| c.unit.clone()).collect())
+                .unwrap_or_default(),
+            nominal_rate_hz: self.descriptor.as_ref().map_or(0.0, |d| d.sample_rate_hz),
             last_values: self.last_values.clone(),
         }
     }
@@ -669,6 +685,18 @@ impl<'a> Logger<'a> {
         self.last_values.clear();
         self.last_values
             .extend_from_slice(&b.values[b.values.len() - n_ch..]);
+        if let Some(tap) = self.tap.as_mut() {
+            if b.device_s.iter().any(|t| t.is_nan()) {
+                let t: Vec<f64> = b
+                    .device_s
+                    .iter()
+                    .map(|&t| if t.is_nan() { host_s } else { t })
+                    .collect();
+                tap(&t, &b.values);
+            } else {
+                tap(&b.device_s, &b.values);
+            }
+        }
         Ok(())
     }
 
@@ -683,6 +711,12 @@ impl<'a> Logger<'a> {
 
     /// Runs until stopped; `on_live` gets a snapshot about four times a second; `hook` runs
     /// before each file is finished. Returns what was recorded where.
+    /// Hands every written batch to `tap` as well (the live dashboard).
+    pub fn with_tap(mut self, tap: Box<SampleTap<'a>>) -> Self {
+        self.tap = Some(tap);
+        self
+    }
+
     pub fn run(mut self, on_live: &mut dyn FnMut(&Live), hook: &mut FinishHook<'_>) -> Result<LogReport> {
         let port = crate::port::open(&self.opts.port, self.opts.baud)?;
         let (tx, rx) = sync_channel(QUEUE_BATCHES);

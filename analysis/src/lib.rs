@@ -24,6 +24,8 @@ pub mod metrics;
 pub mod report;
 pub mod sampling;
 pub mod spectral;
+#[cfg(feature = "tui")]
+pub mod tui;
 pub mod window;
 
 pub use error::{AnalysisError, Result};

@@ -19,6 +19,7 @@
 //! assert_eq!(sim.frame_angle_rad.len(), t.len());
 //! ```
 
+pub mod calibrate;
 pub mod engine;
 mod error;
 pub mod force;

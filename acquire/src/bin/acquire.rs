@@ -13,6 +13,9 @@ use std::time::Duration;
 use acquire::emulator::{self, EmulatorConfig, EmulatorRecord, EmulatorReport, Faults, Profile, Pty};
 use acquire::logger::{Live, LogOptions, LogReport, Logger, Output};
 use acquire::wire::Format;
+use analysis::tui::{
+    self, ChannelInfo, Dashboard, Event as TuiEvent, EventSender, HealthView, Settings, Source,
+};
 use anyhow::{Context, Result, bail};
 use clap::{Args, Parser, Subcommand};
 use datasets::RecordingWriter;
@@ -84,6 +87,9 @@ struct RecordArgs {
     /// No live view or progress lines.
     #[arg(long, short)]
     quiet: bool,
+    /// Plain progress lines instead of the dashboard, even on a terminal.
+    #[arg(long)]
+    no_dashboard: bool,
     #[command(flatten)]
     rig: RigArgs,
 }
@@ -300,6 +306,110 @@ fn live_line(l: &Live) -> String {
     s
 }
 
+/// The live dashboard on its own thread: fed without blocking from the logger, it stops the
+/// run when the user quits.
+struct LiveDashboard {
+    tx: EventSender,
+    handle: std::thread::JoinHandle<std::io::Result<()>>,
+    channels_sent: bool,
+}
+
+impl LiveDashboard {
+    fn start(profile: &str) -> Result<Self> {
+        let mut settings = Settings {
+            title: "acquire".into(),
+            quit_on_end: true,
+            ..Settings::default()
+        };
+        if profile == "force" {
+            settings.excitation = "body_angle_rad".into();
+            settings.response = "platform_angle_rad".into();
+        }
+        let (tx, rx) = tui::channel(1024);
+        let input_tx = tx.clone();
+        let handle = std::thread::Builder::new()
+            .name("acquire-dashboard".into())
+            .spawn(move || {
+                let mut app = Dashboard::new(settings);
+                let r = tui::run(&mut app, &rx, &input_tx, 30.0);
+                // The user quit (or the run ended): either way the run stops, cleanly.
+                STOP.store(true, Ordering::SeqCst);
+                r
+            })
+            .context("starting the dashboard thread")?;
+        Ok(Self {
+            tx,
+            handle,
+            channels_sent: false,
+        })
+    }
+
+    fn live(&mut self, l: &Live) {
+        if !self.channels_sent && !l.channels.is_empty() {
+            let channels = l
+                .channels
+                .iter()
+                .zip(l.units.iter().chain(std::iter::repeat(&String::new())))
+                .map(|(n, u)| ChannelInfo::new(n.clone(), u.clone()))
+                .collect();
+            let fs = if l.health.fs_device_hz > 0.0 {
+                l.health.fs_device_hz
+            } else {
+                l.nominal_rate_hz
+            };
+            // Not waiting for room: retried on the next snapshot if the queue is full.
+            self.channels_sent = self.tx.try_control(TuiEvent::Channels {
+                source: Source::Measured,
+                channels,
+                fs_hz: fs,
+            });
+        }
+        let h = &l.health;
+        self.tx.data(TuiEvent::Health(HealthView {
+            elapsed_s: l.elapsed_s,
+            frames: h.frames,
+            fs_device_hz: h.fs_device_hz,
+            jitter_rms_s: h.jitter_rms_s,
+            jitter_max_s: h.jitter_max_s,
+            gaps: h.gaps,
+            frames_missing: h.frames_missing,
+            crc_failures: h.crc_failures,
+            framing_errors: h.framing_errors,
+            resyncs: h.resyncs,
+            drops: h.drops,
+            disconnects: l.disconnects,
+            connected: l.connected,
+            drift_ppm: l.drift_ppm,
+            file: l.file.as_ref().map(|p| p.display().to_string()),
+            file_bytes: l.file_bytes,
+            last_fault: l.last_fault.clone(),
+        }));
+    }
+
+    /// Samples go to the display only once it knows the channels.
+    fn tap(&self) -> impl FnMut(&[f64], &[f64]) + Send + 'static {
+        let tx = self.tx.clone();
+        move |t: &[f64], v: &[f64]| {
+            tx.data(TuiEvent::Samples {
+                source: Source::Measured,
+                t_s: t.to_vec(),
+                values: v.to_vec(),
+            });
+        }
+    }
+
+    /// Ends the view (if the user has not) and puts the terminal back.
+    fn finish(self, why: &str) {
+        self.tx.control(TuiEvent::End(why.into()));
+        drop(self.tx);
+        match self.handle.join() {
+            Ok(Ok(())) => {}
+            Ok(Err(e)) => eprintln!("acquire: the dashboard failed ({e}); the recording went on"),
+            Err(_) => eprintln!("acquire: the dashboard panicked; the recording went on"),
+        }
+    }
+}
+
 fn summary(r: &LogReport) -> String {
     let h = &r.health;
     let mut s = String::new();
@@ -400,8 +510,38 @@ fn record(args: RecordArgs) -> Result<ExitCode> {
     opts.start_timeout = parse_duration("--start-timeout", &args.start_timeout)?;
     install_signals()?;
 
+    // Bad emulator flags are refused before the terminal is taken over.
+    let emu_cfg = if args.emulate {
+        Some(emulator_config(&args.rig)?)
+    } else {
+        None
+    };
+    if !args.emulate
+        && let Some(p) = &args.rig.profile
+    {
+        Profile::parse(p).with_context(|| format!("--profile {p:?}: expected tandem or force"))?;
+        opts.profile = Some(p.clone());
+    }
     let tty = std::io::stderr().is_terminal() && !args.quiet;
-    let bar = tty.then(|| {
+    let profile = if args.emulate {
+        args.rig.profile.clone().unwrap_or_else(|| "tandem".into())
+    } else {
+        args.rig.profile.clone().unwrap_or_default()
+    };
+    let dashboard = tty
+        && !args.json
+        && !args.no_dashboard
+        && std::io::stdout().is_terminal()
+        && std::env::var("TERM").is_ok_and(|t| !t.is_empty() && t != "dumb");
+    let mut dash = if dashboard {
+        Some(LiveDashboard::start(&profile)?)
+    } else {
+        None
+    };
+    let tap = dash
+        .as_ref()
+        .map(|d| Box::new(d.tap()) as Box<acquire::logger::SampleTap<'static>>);
+    let bar = (tty && dash.is_none()).then(|| {
         let b = indicatif::ProgressBar::new_spinner();
         b.enable_steady_tick(Duration::from_millis(250));
         b
@@ -409,6 +549,11 @@ fn record(args: RecordArgs) -> Result<ExitCode> {
     let mut last_line = std::time::Instant::now();
     let quiet = args.quiet;
     let mut on_live = |l: &Live| match &bar {
+        _ if dash.is_some() => {
+            if let Some(d) = dash.as_mut() {
+                d.live(l);
+            }
+        }
         Some(b) => b.set_message(live_line(l)),
         None if !quiet && last_line.elapsed() >= Duration::from_secs(5) => {
             last_line = std::time::Instant::now();
@@ -418,92 +563,99 @@ fn record(args: RecordArgs) -> Result<ExitCode> {
     };
 
     let mut emu_report = None;
-    let report = if args.emulate {
-        let (cfg, truth_text) = emulator_config(&args.rig)?;
-        opts.profile = Some(cfg.profile.name().to_string());
-        let pty = Pty::open(None)?;
-        opts.port = pty.path().display().to_string();
-        let emu_duration = opts.duration.take().map(|d| d.as_secs_f64());
-        let mut dump = open_dump(&args.rig.dump)?;
-        let source_done = AtomicBool::new(false);
-        std::thread::scope(|scope| -> Result<LogReport> {
-            let cfg_ref = &cfg;
-            let done = &source_done;
-            let emu = std::thread::Builder::new()
-                .name("acquire-emulator".into())
-                .spawn_scoped(scope, move || {
-                    let r = emulator::serve(
-                        cfg_ref,
-                        pty,
-                        &STOP,
-                        emu_duration,
-                        dump.as_mut().map(|d| d as &mut dyn std::io::Write),
-                        &mut |_| {},
-                    );
-                    done.store(true, Ordering::SeqCst);
-                    r
-                })
-                .context("starting the emulator thread")?;
-            let mut emu = Some(emu);
-            let logger = Logger::new(opts, &STOP, Some(&source_done))?;
-            let mut hook = |w: &mut RecordingWriter, last: bool| -> acquire::Result<()> {
-                if !last {
-                    return Ok(());
+    let report = (|| -> Result<LogReport> {
+        Ok(if let Some((cfg, truth_text)) = emu_cfg {
+            opts.profile = Some(cfg.profile.name().to_string());
+            let pty = Pty::open(None)?;
+            opts.port = pty.path().display().to_string();
+            let emu_duration = opts.duration.take().map(|d| d.as_secs_f64());
+            let mut dump = open_dump(&args.rig.dump)?;
+            let source_done = AtomicBool::new(false);
+            std::thread::scope(|scope| -> Result<LogReport> {
+                let cfg_ref = &cfg;
+                let done = &source_done;
+                let emu = std::thread::Builder::new()
+                    .name("acquire-emulator".into())
+                    .spawn_scoped(scope, move || {
+                        let r = emulator::serve(
+                            cfg_ref,
+                            pty,
+                            &STOP,
+                            emu_duration,
+                            dump.as_mut().map(|d| d as &mut dyn std::io::Write),
+                            &mut |_| {},
+                        );
+                        done.store(true, Ordering::SeqCst);
+                        r
+                    })
+                    .context("starting the emulator thread")?;
+                let mut emu = Some(emu);
+                let mut logger = Logger::new(opts, &STOP, Some(&source_done))?;
+                if let Some(t) = tap {
+                    logger = logger.with_tap(t);
                 }
-                let Some(handle) = emu.take() else { return Ok(()) };
-                STOP.store(true, Ordering::SeqCst);
-                let (r, _pty) = handle.join().map_err(|_| acquire::AcquireError::Emulator {
-                    reason: "the emulator thread panicked".into(),
-                })??;
-                let path = w.path().to_path_buf();
-                let rec = |source| acquire::AcquireError::Recording {
-                    path: path.clone(),
-                    source,
+                let mut hook = |w: &mut RecordingWriter, last: bool| -> acquire::Result<()> {
+                    if !last {
+                        return Ok(());
+                    }
+                    let Some(handle) = emu.take() else { return Ok(()) };
+                    STOP.store(true, Ordering::SeqCst);
+                    let (r, _pty) = handle.join().map_err(|_| acquire::AcquireError::Emulator {
+                        reason: "the emulator thread panicked".into(),
+                    })??;
+                    let path = w.path().to_path_buf();
+                    let rec = |source| acquire::AcquireError::Recording {
+                        path: path.clone(),
+                        source,
+                    };
+                    w.write_metadata(&EmulatorRecord {
+                        profile: cfg.profile.name().into(),
+                        fs_hz: cfg.fs_hz,
+                        seed: cfg.seed,
+                        band_hz: format!("{}-{}", cfg.band_hz.0, cfg.band_hz.1),
+                        base_std_rad: cfg.base_std_rad,
+                        angle_noise_rad: cfg.angle_noise_rad,
+                        clock_ppm: cfg.clock_ppm,
+                        truth: if truth_text.is_empty() {
+                            "nominal".into()
+                        } else {
+                            "truth.toml".into()
+                        },
+                        bit_error_rate: cfg.faults.bit_error_rate,
+                        drop_byte_rate: cfg.faults.drop_byte_rate,
+                        garbage_per_s: cfg.faults.garbage_per_s,
+                        injected: r.injected,
+                        bytes_sent: r.bytes_sent,
+                        descriptors_sent: r.descriptors_sent,
+                    })
+                    .map_err(rec)?;
+                    if !truth_text.is_empty() {
+                        w.attach("truth.toml", "application/toml", truth_text.as_bytes(), 0)
+                            .map_err(rec)?;
+                    }
+                    emu_report = Some(r);
+                    Ok(())
                 };
-                w.write_metadata(&EmulatorRecord {
-                    profile: cfg.profile.name().into(),
-                    fs_hz: cfg.fs_hz,
-                    seed: cfg.seed,
-                    band_hz: format!("{}-{}", cfg.band_hz.0, cfg.band_hz.1),
-                    base_std_rad: cfg.base_std_rad,
-                    angle_noise_rad: cfg.angle_noise_rad,
-                    clock_ppm: cfg.clock_ppm,
-                    truth: if truth_text.is_empty() {
-                        "nominal".into()
-                    } else {
-                        "truth.toml".into()
-                    },
-                    bit_error_rate: cfg.faults.bit_error_rate,
-                    drop_byte_rate: cfg.faults.drop_byte_rate,
-                    garbage_per_s: cfg.faults.garbage_per_s,
-                    injected: r.injected,
-                    bytes_sent: r.bytes_sent,
-                    descriptors_sent: r.descriptors_sent,
-                })
-                .map_err(rec)?;
-                if !truth_text.is_empty() {
-                    w.attach("truth.toml", "application/toml", truth_text.as_bytes(), 0)
-                        .map_err(rec)?;
+                let report = logger.run(&mut on_live, &mut hook);
+                // On an early error the hook has not run: stop the emulator all the same.
+                STOP.store(true, Ordering::SeqCst);
+                if let Some(handle) = emu.take() {
+                    let _ = handle.join();
                 }
-                emu_report = Some(r);
-                Ok(())
-            };
-            let report = logger.run(&mut on_live, &mut hook);
-            // On an early error the hook has not run: stop the emulator all the same.
-            STOP.store(true, Ordering::SeqCst);
-            if let Some(handle) = emu.take() {
-                let _ = handle.join();
+                Ok(report?)
+            })?
+        } else {
+            let mut logger = Logger::new(opts, &STOP, None)?;
+            if let Some(t) = tap {
+                logger = logger.with_tap(t);
             }
-            Ok(report?)
-        })?
-    } else {
-        if let Some(p) = &args.rig.profile {
-            Profile::parse(p).with_context(|| format!("--profile {p:?}: expected tandem or force"))?;
-            opts.profile = Some(p.clone());
-        }
-        let logger = Logger::new(opts, &STOP, None)?;
-        logger.run(&mut on_live, &mut |_, _| Ok(()))?
-    };
+            logger.run(&mut on_live, &mut |_, _| Ok(()))?
+        })
+    })();
+    if let Some(d) = dash.take() {
+        d.finish("run finished");
+    }
+    let report = report?;
     if let Some(b) = &bar {
         b.finish_and_clear();
     }

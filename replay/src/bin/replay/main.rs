@@ -22,6 +22,7 @@ use replay::params::{ForceParams, ParamFile, TandemParams, TwoAxisParams};
 use replay::{ReplayError, scenario};
 use sha2::Digest;
 
+mod calibrate;
 mod tune;
 
 #[derive(Parser)]
@@ -133,6 +134,9 @@ enum Command {
     /// Feedback gains that minimize an objective under stability with a margin, or (--map) the
     /// stability map over two gains.
     Tune(Box<tune::TuneArgs>),
+    /// Estimate model parameters from a recorded run (output error, Levenberg-Marquardt), with
+    /// their uncertainty and the fit before and after; writes a parameter file.
+    Calibrate(Box<calibrate::CalibrateArgs>),
     /// The papers' scenarios, without a recording.
     Scenario {
         /// force-lock, force-sine, force-rate, tandem-sweep, tandem-tilt, tandem-stiction, or all.
@@ -176,6 +180,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Some(Command::Modes { model, params, json }) => modes(model, params.as_deref(), json),
         Some(Command::Tune(args)) => tune::run(&args),
+        Some(Command::Calibrate(args)) => calibrate::run(&args),
         Some(Command::Scenario {
             name,
             params,

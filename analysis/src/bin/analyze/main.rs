@@ -72,6 +72,9 @@ struct SpectralArgs {
 
 #[derive(Subcommand)]
 enum Command {
+    /// A recording in the terminal dashboard (measured beside simulated), played back at a
+    /// pace: space pauses, arrows scroll, ? shows the keys.
+    Tui(Box<tui::TuiArgs>),
     /// Welch PSD of each field of a channel, with chi-square confidence bands.
     Spectra {
         file: PathBuf,
@@ -248,6 +251,8 @@ fn read_tolerances(path: Option<&Path>) -> anyhow::Result<Tolerances> {
     }
 }
 
+mod tui;
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
     match run(cli) {
@@ -388,6 +393,10 @@ fn not_all_zero(x: &[f64], name: &str) -> anyhow::Result<()> {
 
 fn run(cli: Cli) -> anyhow::Result<Outcome> {
     match cli.command {
+        Command::Tui(a) => {
+            tui::run(*a)?;
+            Ok(Outcome::Done)
+        }
         Command::Spectra {
             file,
             topic,

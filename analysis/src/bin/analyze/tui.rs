@@ -1,0 +1,313 @@
+//! `analyze tui RUN.mcap [--sim SIM.mcap]`: a recording in the dashboard, played back at a
+//! pace (rate, loop, start offset) and free to scroll when paused.
+
+use std::io::IsTerminal;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+use analysis::tui::{self, ChannelInfo, Dashboard, Event, EventSender, HealthView, Settings, Source};
+use anyhow::{Context, bail};
+use datasets::{Columns, Health, Recording, TimeRange};
+
+#[derive(clap::Args)]
+pub struct TuiArgs {
+    file: PathBuf,
+    /// The simulated recording to overlay (`replay RUN.mcap --out SIM.mcap`).
+    #[arg(long)]
+    sim: Option<PathBuf>,
+    #[arg(long, default_value = "/rig/samples")]
+    topic: String,
+    #[arg(long, default_value = "/sim/tandem")]
+    sim_topic: String,
+    /// Input and output of the transmission estimate.
+    #[arg(long, default_value = "base_angle_rad")]
+    input: String,
+    #[arg(long, default_value = "frame_angle_rad")]
+    output: String,
+    /// Playback speed: 1 is the recorded pace, 10 ten times faster.
+    #[arg(long, default_value_t = 1.0)]
+    rate: f64,
+    /// Start this far into the recording [s].
+    #[arg(long, default_value_t = 0.0)]
+    start: f64,
+    /// Play again from the start at the end.
+    #[arg(long = "loop")]
+    looped: bool,
+    /// Initial time window of the traces [s].
+    #[arg(long, default_value_t = 10.0)]
+    window: f64,
+}
+
+/// One source as rows, ready to hand out in slices.
+struct Rows {
+    channels: Vec<ChannelInfo>,
+    t: Vec<f64>,
+    seq: Vec<u64>,
+    values: Vec<f64>,
+    fs_hz: f64,
+}
+
+impl Rows {
+    fn from_columns(c: &Columns) -> Self {
+        let n = c.len();
+        let t0 = c.device_time_s.first().copied().unwrap_or(0.0);
+        let mut values = Vec::with_capacity(n * c.fields.len());
+        for i in 0..n {
+            values.extend(c.fields.iter().map(|f| f.2[i]));
+        }
+        let span = c.device_time_s.last().copied().unwrap_or(t0) - t0;
+        let frames = c.seq.last().copied().unwrap_or(0) - c.seq.first().copied().unwrap_or(0);
+        Self {
+            channels: c.fields.iter().map(|f| ChannelInfo::new(&f.0, &f.1)).collect(),
+            t: c.device_time_s.iter().map(|t| t - t0).collect(),
+            seq: c.seq.clone(),
+            values,
+            fs_hz: if span > 0.0 { frames as f64 / span } else { 0.0 },
+        }
+    }
+
+    fn width(&self) -> usize {
+        self.channels.len()
+    }
+}
+
+fn load(path: &Path, topic: &str) -> anyhow::Result<(Rows, Option<Health>)> {
+    let rec = Recording::open(path)?;
+    let cols = rec.read_columns(topic, TimeRange::ALL)?;
+    if cols.len() < 2 {
+        bail!(
+            "{}: {topic} has {} frames, too few to show",
+            path.display(),
+            cols.len()
+        );
+    }
+    if cols
+        .device_time_s
+        .windows(2)
+        .any(|w| w[1].partial_cmp(&w[0]) != Some(std::cmp::Ordering::Greater))
+    {
+        bail!(
+            "{}: {topic}: the device times are not increasing; `analyze spectra --resample` tells where",
+            path.display()
+        );
+    }
+    let health = rec.metadata::<Health>()?;
+    Ok((Rows::from_columns(&cols), health))
+}
+
+pub fn run(a: TuiArgs) -> anyhow::Result<()> {
+    if !(a.rate.is_finite() && a.rate > 0.0) {
+        bail!(
+            "--rate {}: expected a speed above 0 (1 = the recorded pace)",
+            a.rate
+        );
+    }
+    if !(a.window.is_finite() && a.window > 0.0) {
+        bail!("--window {}: expected a length above 0 s", a.window);
+    }
+    let (meas, health) = load(&a.file, &a.topic)?;
+    let sim = match &a.sim {
+        Some(p) => {
+            let (s, _) = load(p, &a.sim_topic)?;
+            if s.seq != meas.seq {
+                bail!(
+                    "{} and {}: the simulated frames are not the measured ones (device counters differ); replay this recording",
+                    a.file.display(),
+                    p.display()
+                );
+            }
+            Some(s)
+        }
+        None => None,
+    };
+    let duration = meas.t.last().copied().unwrap_or(0.0);
+    if !(a.start.is_finite() && a.start >= 0.0 && a.start < duration) {
+        bail!(
+            "--start {}: expected 0 to {duration:.1} s (the recording's length)",
+            a.start
+        );
+    }
+    if !std::io::stdout().is_terminal() {
+        bail!("analyze tui needs a terminal: stdout is not one (use `analyze report` for files)");
+    }
+    let paused = Arc::new(AtomicBool::new(false));
+    let stop = Arc::new(AtomicBool::new(false));
+    let name = a
+        .file
+        .file_name()
+        .map_or_else(String::new, |s| s.to_string_lossy().into_owned());
+    let mut app = Dashboard::new(Settings {
+        title: format!("analyze tui · {name}"),
+        excitation: a.input.clone(),
+        response: a.output.clone(),
+        window_s: a.window,
+        // The whole recording (up to ten minutes of it) stays scrollable.
+        history_s: (duration + 1.0).min(600.0),
+        quit_on_end: false,
+        pause_flag: Some(Arc::clone(&paused)),
+        ..Settings::default()
+    });
+    let (tx, rx) = tui::channel(256);
+    let player = {
+        let tx = tx.clone();
+        let (paused, stop) = (Arc::clone(&paused), Arc::clone(&stop));
+        let file = (
+            a.file.display().to_string(),
+            std::fs::metadata(&a.file).map_or(0, |m| m.len()),
+        );
+        let pace = Pace {
+            rate: a.rate,
+            start_s: a.start,
+            looped: a.looped,
+        };
+        std::thread::Builder::new()
+            .name("analyze-player".into())
+            .spawn(move || {
+                play(
+                    &meas,
+                    sim.as_ref(),
+                    health.as_ref(),
+                    pace,
+                    &file,
+                    &tx,
+                    &paused,
+                    &stop,
+                )
+            })
+            .context("starting the playback thread")?
+    };
+    let result = tui::run(&mut app, &rx, &tx, 30.0);
+    stop.store(true, Ordering::Relaxed);
+    drop(rx);
+    let _ = player.join();
+    result.context("the terminal")?;
+    Ok(())
+}
+
+#[derive(Clone, Copy)]
+struct Pace {
+    rate: f64,
+    start_s: f64,
+    looped: bool,
+}
+
+/// Hands the rows out at the pace; waits while paused. Health from the recording, with the
+/// gaps counted up to the playback position.
+#[allow(clippy::too_many_arguments)]
+fn play(
+    m: &Rows,
+    s: Option<&Rows>,
+    health: Option<&Health>,
+    pace: Pace,
+    file: &(String, u64),
+    tx: &EventSender,
+    paused: &AtomicBool,
+    stop: &AtomicBool,
+) {
+    let send_channels = |source, r: &Rows| {
+        tx.control(Event::Channels {
+            source,
+            channels: r.channels.clone(),
+            fs_hz: r.fs_hz,
+        })
+    };
+    if !send_channels(Source::Measured, m) || s.is_some_and(|s| !send_channels(Source::Simulated, s)) {
+        return;
+    }
+    let n = m.t.len();
+    let duration = m.t[n - 1] + 1.0 / m.fs_hz.max(1e-9);
+    let mut i = m.t.partition_point(|&t| t < pace.start_s);
+    // Data time at the wall-clock origin, and the loop's time offset.
+    let (mut origin, mut data0, mut offset) = (Instant::now(), m.t[i], 0.0);
+    let mut last_health = Instant::now() - Duration::from_secs(1);
+    let (mut gaps, mut missing) = (0u64, 0u64);
+    let step = |rows: &Rows, a: usize, b: usize, offset: f64| {
+        let w = rows.width();
+        (
+            rows.t[a..b].iter().map(|t| t + offset).collect::<Vec<f64>>(),
+            rows.values[a * w..b * w].to_vec(),
+        )
+    };
+    while !stop.load(Ordering::Relaxed) {
+        std::thread::sleep(Duration::from_millis(20));
+        if paused.load(Ordering::Relaxed) {
+            // Resume where it stopped.
+            origin = Instant::now();
+            data0 = m.t.get(i).copied().unwrap_or(m.t[n - 1]);
+            continue;
+        }
+        let now_data = data0 + origin.elapsed().as_secs_f64() * pace.rate;
+        let j = m.t.partition_point(|&t| t <= now_data).max(i);
+        if j > i {
+            for k in i.max(1)..j {
+                let d = m.seq[k].saturating_sub(m.seq[k - 1]);
+                if d > 1 {
+                    gaps += 1;
+                    missing += d - 1;
+                }
+            }
+            // Measured first, then the model's same frames: the dashboard pairs them.
+            let (t, v) = step(m, i, j, offset);
+            if !tx.control(Event::Samples {
+                source: Source::Measured,
+                t_s: t,
+                values: v,
+            }) {
+                return;
+            }
+            if let Some(s) = s {
+                let (t, v) = step(s, i, j, offset);
+                if !tx.control(Event::Samples {
+                    source: Source::Simulated,
+                    t_s: t,
+                    values: v,
+                }) {
+                    return;
+                }
+            }
+            i = j;
+        }
+        if last_health.elapsed() >= Duration::from_millis(250) {
+            last_health = Instant::now();
+            let h = health.cloned().unwrap_or_default();
+            tx.data(Event::Health(HealthView {
+                elapsed_s: offset + m.t[i.min(n - 1)],
+                frames: i as u64,
+                fs_device_hz: if h.fs_device_hz > 0.0 {
+                    h.fs_device_hz
+                } else {
+                    m.fs_hz
+                },
+                jitter_rms_s: h.jitter_rms_s,
+                jitter_max_s: h.jitter_max_s,
+                gaps,
+                frames_missing: missing,
+                crc_failures: h.crc_failures,
+                framing_errors: h.framing_errors,
+                resyncs: h.resyncs,
+                drops: h.drops,
+                disconnects: h.disconnects,
+                connected: true,
+                drift_ppm: f64::NAN,
+                file: Some(file.0.clone()),
+                file_bytes: file.1,
+                last_fault: None,
+            }));
+        }
+        if i >= n {
+            if pace.looped {
+                offset += duration;
+                i = 0;
+                (origin, data0) = (Instant::now(), m.t[0]);
+                (gaps, missing) = (0, 0);
+            } else {
+                tx.control(Event::End(
+                    "end of recording; q quits, space and arrows scroll".into(),
+                ));
+                return;
+            }
+        }
+    }
+}

@@ -1,0 +1,701 @@
+//! The dashboard's state and its event handling (no terminal here).
+
+use std::collections::VecDeque;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+
+use ratatui::crossterm::event::{KeyCode, KeyEvent, KeyEventKind, KeyModifiers};
+
+use crate::spectral::{WelchSettings, WelchStream};
+
+/// Where samples come from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Source {
+    /// The rig (or its recording).
+    Measured,
+    /// The model's replay of the same excitation, sample for sample.
+    Simulated,
+}
+
+/// A channel's name and SI unit.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct ChannelInfo {
+    pub name: String,
+    pub unit: String,
+}
+
+impl ChannelInfo {
+    pub fn new(name: impl Into<String>, unit: impl Into<String>) -> Self {
+        Self {
+            name: name.into(),
+            unit: unit.into(),
+        }
+    }
+}
+
+/// What the health panel shows (the acquisition's counters, copied out by the producer).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct HealthView {
+    pub elapsed_s: f64,
+    pub frames: u64,
+    /// Sample rate from the device counter and clock [Hz].
+    pub fs_device_hz: f64,
+    pub jitter_rms_s: f64,
+    pub jitter_max_s: f64,
+    pub gaps: u64,
+    pub frames_missing: u64,
+    pub crc_failures: u64,
+    pub framing_errors: u64,
+    pub resyncs: u64,
+    /// Frames dropped on the host.
+    pub drops: u64,
+    pub disconnects: u64,
+    pub connected: bool,
+    pub drift_ppm: f64,
+    pub file: Option<String>,
+    pub file_bytes: u64,
+    /// The last fault, with its time [s since start].
+    pub last_fault: Option<(f64, String)>,
+}
+
+/// Everything the loop reacts to: one closed set.
+#[derive(Debug, Clone)]
+pub enum Event {
+    Key(KeyEvent),
+    /// The terminal changed size (the next frame is drawn to the new size).
+    Resize,
+    /// Nothing happened; lets a caller advance the loop.
+    Tick,
+    /// The channels of a source (sent before its first samples, and again when they change).
+    Channels {
+        source: Source,
+        channels: Vec<ChannelInfo>,
+        fs_hz: f64,
+    },
+    /// Frames of a source: `t_s[i]` and the row `values[i * channels .. (i + 1) * channels]`.
+    Samples {
+        source: Source,
+        t_s: Vec<f64>,
+        values: Vec<f64>,
+    },
+    Health(HealthView),
+    /// A message for the status line.
+    Status(String),
+    /// The producer has finished (with why).
+    End(String),
+}
+
+/// What the loop does after an event.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Flow {
+    Continue,
+    Quit,
+}
+
+/// The panels, in `tab` order.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Panel {
+    Traces,
+    Psd,
+    Frf,
+    Health,
+}
+
+impl Panel {
+    pub const ALL: [Panel; 4] = [Panel::Traces, Panel::Psd, Panel::Frf, Panel::Health];
+    pub fn title(self) -> &'static str {
+        match self {
+            Panel::Traces => "traces",
+            Panel::Psd => "PSD",
+            Panel::Frf => "transmission |H1|",
+            Panel::Health => "acquisition health",
+        }
+    }
+}
+
+/// What the dashboard is set up with.
+#[derive(Debug, Clone)]
+pub struct Settings {
+    pub title: String,
+    /// The input of the transmission estimate (the base excitation).
+    pub excitation: String,
+    /// Its output (the frame angle).
+    pub response: String,
+    /// The precession angle, watched for the gyro lock.
+    pub precession: String,
+    /// Precession magnitude at which the lock warning shows [rad].
+    pub lock_warn_rad: f64,
+    /// Band over which the coherence is watched [Hz].
+    pub band_hz: (f64, f64),
+    /// Mean coherence in the band below which the warning shows.
+    pub min_coherence: f64,
+    /// Initial time window of the traces [s].
+    pub window_s: f64,
+    /// Samples kept for the traces [s of data].
+    pub history_s: f64,
+    /// Welch segment length [s] (rounded up to a power of two of samples).
+    pub segment_s: f64,
+    pub max_traces: usize,
+    /// End the loop when the producer ends (live runs); otherwise stay until `q`.
+    pub quit_on_end: bool,
+    /// Set while paused, for a producer that pauses with the display (playback).
+    pub pause_flag: Option<Arc<AtomicBool>>,
+}
+
+impl Default for Settings {
+    fn default() -> Self {
+        Self {
+            title: "gyrorig".into(),
+            excitation: "base_angle_rad".into(),
+            response: "frame_angle_rad".into(),
+            precession: "precession_angle_rad".into(),
+            lock_warn_rad: 60f64.to_radians(),
+            band_hz: (5.0, 9.0),
+            min_coherence: 0.5,
+            window_s: 10.0,
+            history_s: 120.0,
+            segment_s: 2.0,
+            max_traces: 8,
+            quit_on_end: true,
+            pause_flag: None,
+        }
+    }
+}
+
+/// One source's frames in bounded ring buffers.
+#[derive(Debug, Default)]
+pub(crate) struct Stream {
+    pub channels: Vec<ChannelInfo>,
+    pub fs_hz: f64,
+    pub t: VecDeque<f64>,
+    pub cols: Vec<VecDeque<f64>>,
+    pub cap: usize,
+    pub frames: u64,
+}
+
+impl Stream {
+    fn configure(&mut self, channels: Vec<ChannelInfo>, fs_hz: f64, history_s: f64) {
+        let cap = ((history_s * fs_hz.max(1.0)) as usize).clamp(16, 50_000_000 / channels.len().max(1));
+        self.cols = channels
+            .iter()
+            .map(|_| VecDeque::with_capacity(cap.min(1 << 16)))
+            .collect();
+        self.t = VecDeque::with_capacity(cap.min(1 << 16));
+        self.channels = channels;
+        self.fs_hz = fs_hz;
+        self.cap = cap;
+    }
+
+    /// Takes whole rows (a batch whose length is not a multiple of the channels is cut).
+    fn push(&mut self, t: &[f64], values: &[f64]) -> usize {
+        let n_ch = self.channels.len();
+        if n_ch == 0 {
+            return 0;
+        }
+        let rows = t.len().min(values.len() / n_ch);
+        for (i, &ti) in t.iter().take(rows).enumerate() {
+            if self.t.len() == self.cap {
+                self.t.pop_front();
+                for c in &mut self.cols {
+                    c.pop_front();
+                }
+            }
+            self.t.push_back(ti);
+            for (c, &v) in self.cols.iter_mut().zip(&values[i * n_ch..(i + 1) * n_ch]) {
+                c.push_back(v);
+            }
+        }
+        self.frames += rows as u64;
+        rows
+    }
+
+    pub fn index(&self, name: &str) -> Option<usize> {
+        self.channels.iter().position(|c| c.name == name)
+    }
+
+    pub fn first_t(&self) -> Option<f64> {
+        self.t.front().copied()
+    }
+
+    pub fn last_t(&self) -> Option<f64> {
+        self.t.back().copied()
+    }
+
+    /// Indices of the samples with t0 <= t <= t1.
+    pub fn range(&self, t0: f64, t1: f64) -> std::ops::Range<usize> {
+        let a = self.t.partition_point(|&t| t < t0);
+        let b = self.t.partition_point(|&t| t <= t1);
+        a..b.max(a)
+    }
+}
+
+/// Spectra made ready for drawing: log10 coordinates, computed when samples arrive.
+#[derive(Debug, Clone, Default)]
+pub(crate) struct SpectraView {
+    pub averages: usize,
+    pub resolution_hz: f64,
+    /// (log10 f, log10 Pxx) of the excitation, and of the response.
+    pub pxx: Vec<(f64, f64)>,
+    pub pyy: Vec<(f64, f64)>,
+    /// (log10 f, log10 |H1|) measured, and simulated when loaded.
+    pub h1: Vec<(f64, f64)>,
+    pub h1_sim: Vec<(f64, f64)>,
+    /// (log10 f, coherence).
+    pub coherence: Vec<(f64, f64)>,
+    pub band_coherence: f64,
+    pub band_h1: f64,
+    pub band_h1_sim: Option<f64>,
+    pub f_range: (f64, f64),
+}
+
+/// The dashboard: what is shown and how the keys change it.
+pub struct Dashboard {
+    pub(crate) settings: Settings,
+    pub(crate) measured: Stream,
+    pub(crate) simulated: Stream,
+    welch: Option<WelchStream>,
+    welch_sim: Option<WelchStream>,
+    /// Excitation samples waiting for their simulated response (paired by position).
+    pending_exc: VecDeque<f64>,
+    pub(crate) spectra: Option<SpectraView>,
+    pub(crate) sim_spectra: Option<SpectraView>,
+    pub(crate) health: Option<HealthView>,
+    /// Elapsed time at which the gap or CRC counters last went up.
+    pub(crate) last_gap_at: Option<f64>,
+    pub(crate) last_crc_at: Option<f64>,
+    /// Chosen channels (indices into the measured channels).
+    pub(crate) chosen: Vec<usize>,
+    pub(crate) window_s: f64,
+    pub(crate) paused: bool,
+    /// The right edge of the traces while paused.
+    pub(crate) view_end: Option<f64>,
+    pub(crate) focus: Panel,
+    pub(crate) expanded: bool,
+    pub(crate) help: bool,
+    pub(crate) chooser: Option<usize>,
+    pub(crate) status: String,
+    pub(crate) ended: Option<String>,
+    /// Batches the display had to skip because it fell behind (set by the loop).
+    pub(crate) display_drops: u64,
+    pub(crate) bad_samples: u64,
+}
+
+impl Dashboard {
+    pub fn new(settings: Settings) -> Self {
+        let window_s = settings.window_s;
+        Self {
+            settings,
+            measured: Stream::default(),
+            simulated: Stream::default(),
+            welch: None,
+            welch_sim: None,
+            pending_exc: VecDeque::new(),
+            spectra: None,
+            sim_spectra: None,
+            health: None,
+            last_gap_at: None,
+            last_crc_at: None,
+            chosen: Vec::new(),
+            window_s,
+            paused: false,
+            view_end: None,
+            focus: Panel::Traces,
+            expanded: false,
+            help: false,
+            chooser: None,
+            status: String::new(),
+            ended: None,
+            display_drops: 0,
+            bad_samples: 0,
+        }
+    }
+
+    pub fn paused(&self) -> bool {
+        self.paused
+    }
+
+    pub fn focus(&self) -> Panel {
+        self.focus
+    }
+
+    pub fn expanded(&self) -> bool {
+        self.expanded
+    }
+
+    pub fn help_shown(&self) -> bool {
+        self.help
+    }
+
+    pub fn window_s(&self) -> f64 {
+        self.window_s
+    }
+
+    /// Names of the channels shown as traces.
+    pub fn chosen(&self) -> Vec<&str> {
+        self.chosen
+            .iter()
+            .filter_map(|&i| self.measured.channels.get(i).map(|c| c.name.as_str()))
+            .collect()
+    }
+
+    /// Averages in the measured spectra so far.
+    pub fn averages(&self) -> usize {
+        self.spectra.as_ref().map_or(0, |s| s.averages)
+    }
+
+    /// The right edge of the trace window [s].
+    pub fn view_end(&self) -> Option<f64> {
+        if self.paused {
+            self.view_end
+        } else {
+            self.measured.last_t()
+        }
+    }
+
+    /// Measured frames held for the traces (bounded by the history).
+    pub fn kept_frames(&self) -> usize {
+        self.measured.t.len()
+    }
+
+    /// The measured band mean of |H1| and of the coherence over the watched band.
+    pub fn band_summary(&self) -> Option<(f64, f64)> {
+        self.spectra.as_ref().map(|s| (s.band_h1, s.band_coherence))
+    }
+
+    pub fn set_display_drops(&mut self, n: u64) {
+        self.display_drops = n;
+    }
+
+    /// Reacts to one event.
+    pub fn handle(&mut self, ev: Event) -> Flow {
+        match ev {
+            Event::Key(k) => return self.key(k),
+            Event::Resize | Event::Tick => {}
+            Event::Channels {
+                source,
+                channels,
+                fs_hz,
+            } => self.channels(source, channels, fs_hz),
+            Event::Samples { source, t_s, values } => self.samples(source, &t_s, &values),
+            Event::Health(h) => self.health(h),
+            Event::Status(s) => self.status = s,
+            Event::End(why) => {
+                self.ended = Some(why);
+                if self.settings.quit_on_end {
+                    return Flow::Quit;
+                }
+            }
+        }
+        Flow::Continue
+    }
+
+    fn channels(&mut self, source: Source, channels: Vec<ChannelInfo>, fs_hz: f64) {
+        let history = self.settings.history_s;
+        match source {
+            Source::Measured => {
+                if self.measured.channels == channels && self.measured.fs_hz == fs_hz {
+                    return;
+                }
+                self.measured.configure(channels, fs_hz, history);
+                self.chosen = (0..self.measured.channels.len())
+                    .take(self.settings.max_traces)
+                    .collect();
+                self.welch = self.new_welch(fs_hz);
+                self.spectra = None;
+                self.pending_exc.clear();
+            }
+            Source::Simulated => {
+                if self.simulated.channels == channels && self.simulated.fs_hz == fs_hz {
+                    return;
+                }
+                self.simulated.configure(channels, fs_hz, history);
+                self.welch_sim = self.new_welch(fs_hz);
+                self.sim_spectra = None;
+                self.pending_exc.clear();
+            }
+        }
+    }
+
+    fn new_welch(&self, fs_hz: f64) -> Option<WelchStream> {
+        if !(fs_hz.is_finite() && fs_hz > 0.0) {
+            return None;
+        }
+        let n = ((self.settings.segment_s * fs_hz).ceil().max(16.0) as usize).next_power_of_two();
+        WelchStream::new(WelchSettings::new(fs_hz, n)).ok()
+    }
+
+    fn samples(&mut self, source: Source, t: &[f64], values: &[f64]) {
+        let stream = match source {
+            Source::Measured => &mut self.measured,
+            Source::Simulated => &mut self.simulated,
+        };
+        let n_ch = stream.channels.len();
+        let rows = stream.push(t, values);
+        if rows == 0 {
+            return;
+        }
+        let values = &values[..rows * n_ch];
+        let column = |s: &Stream, name: &str| -> Option<Vec<f64>> {
+            let i = s.index(name)?;
+            Some(values.chunks_exact(n_ch).map(|r| r[i]).collect())
+        };
+        match source {
+            Source::Measured => {
+                let (Some(x), Some(y)) = (
+                    column(&self.measured, &self.settings.excitation),
+                    column(&self.measured, &self.settings.response),
+                ) else {
+                    return;
+                };
+                if !self.simulated.channels.is_empty() {
+                    self.pending_exc.extend(&x);
+                    let cap = self.measured.cap;
+                    while self.pending_exc.len() > cap {
+                        self.pending_exc.pop_front();
+                    }
+                }
+                if let Some(w) = self.welch.as_mut() {
+                    let before = w.segments();
+                    if w.push(&x, &y).is_err() {
+                        self.bad_samples += rows as u64;
+                    }
+                    if w.segments() != before {
+                        self.spectra = self.view_of(false);
+                    }
+                }
+            }
+            Source::Simulated => {
+                let Some(y) = column(&self.simulated, &self.settings.response) else {
+                    return;
+                };
+                let k = y.len().min(self.pending_exc.len());
+                let x: Vec<f64> = self.pending_exc.drain(..k).collect();
+                if let Some(w) = self.welch_sim.as_mut() {
+                    let before = w.segments();
+                    if w.push(&x, &y[..k]).is_err() {
+                        self.bad_samples += k as u64;
+                    }
+                    if w.segments() != before {
+                        self.sim_spectra = self.view_of(true);
+                        if let (Some(m), Some(s)) = (self.spectra.as_mut(), self.sim_spectra.as_ref()) {
+                            m.h1_sim = s.h1.clone();
+                            m.band_h1_sim = Some(s.band_h1);
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    /// Turns the running estimate into drawable points (runs when an average is added).
+    fn view_of(&self, sim: bool) -> Option<SpectraView> {
+        let w = if sim {
+            self.welch_sim.as_ref()
+        } else {
+            self.welch.as_ref()
+        }?;
+        let c = w.estimate().ok()?;
+        let coh = c.coherence();
+        let (lo, hi) = self.settings.band_hz;
+        let mut v = SpectraView {
+            averages: c.segments,
+            resolution_hz: c.settings.resolution_hz(),
+            ..SpectraView::default()
+        };
+        let (mut n, mut sc, mut sh) = (0usize, 0.0, 0.0);
+        for (j, &f) in c.f_hz.iter().enumerate() {
+            if f <= 0.0 {
+                continue;
+            }
+            let lf = f.log10();
+            let h1 = if c.pxx[j] > 0.0 {
+                c.pxy[j].norm() / c.pxx[j]
+            } else {
+                0.0
+            };
+            if c.pxx[j] > 0.0 {
+                v.pxx.push((lf, c.pxx[j].log10()));
+            }
+            if c.pyy[j] > 0.0 {
+                v.pyy.push((lf, c.pyy[j].log10()));
+            }
+            if h1 > 0.0 {
+                v.h1.push((lf, h1.log10()));
+            }
+            v.coherence.push((lf, coh[j]));
+            if f >= lo && f <= hi {
+                n += 1;
+                sc += coh[j];
+                sh += h1;
+            }
+        }
+        if n > 0 {
+            v.band_coherence = sc / n as f64;
+            v.band_h1 = sh / n as f64;
+        } else {
+            v.band_coherence = f64::NAN;
+            v.band_h1 = f64::NAN;
+        }
+        v.f_range = (
+            c.f_hz.get(1).copied().unwrap_or(1.0).log10(),
+            c.f_hz.last().copied().unwrap_or(10.0).max(1e-9).log10(),
+        );
+        if !sim && let Some(s) = &self.sim_spectra {
+            v.h1_sim = s.h1.clone();
+            v.band_h1_sim = Some(s.band_h1);
+        }
+        Some(v)
+    }
+
+    fn health(&mut self, h: HealthView) {
+        if let Some(old) = &self.health {
+            if h.gaps > old.gaps || h.disconnects > old.disconnects {
+                self.last_gap_at = Some(h.elapsed_s);
+            }
+            if h.crc_failures > old.crc_failures || h.resyncs > old.resyncs {
+                self.last_crc_at = Some(h.elapsed_s);
+            }
+        } else {
+            if h.gaps > 0 {
+                self.last_gap_at = Some(h.elapsed_s);
+            }
+            if h.crc_failures > 0 || h.resyncs > 0 {
+                self.last_crc_at = Some(h.elapsed_s);
+            }
+        }
+        self.health = Some(h);
+    }
+
+    /// A gap (or a disconnect) in the last five seconds.
+    pub fn gap_just_now(&self) -> bool {
+        recent(self.last_gap_at, self.health.as_ref())
+    }
+
+    /// A CRC failure or resync in the last five seconds.
+    pub fn crc_just_now(&self) -> bool {
+        recent(self.last_crc_at, self.health.as_ref())
+    }
+
+    /// Mean coherence in the watched band is too low (after four averages).
+    pub fn coherence_low(&self) -> bool {
+        self.spectra.as_ref().is_some_and(|s| {
+            s.averages >= 4 && (s.band_coherence.is_nan() || s.band_coherence < self.settings.min_coherence)
+        })
+    }
+
+    /// The latest precession angle is near the lock angle.
+    pub fn near_lock(&self) -> Option<f64> {
+        let i = self.measured.index(&self.settings.precession)?;
+        let v = *self.measured.cols.get(i)?.back()?;
+        (v.abs() >= self.settings.lock_warn_rad).then_some(v)
+    }
+
+    fn key(&mut self, k: KeyEvent) -> Flow {
+        if k.kind == KeyEventKind::Release {
+            return Flow::Continue;
+        }
+        if k.modifiers.contains(KeyModifiers::CONTROL) && matches!(k.code, KeyCode::Char('c' | 'q')) {
+            return Flow::Quit;
+        }
+        if let Some(cursor) = self.chooser {
+            return self.chooser_key(k, cursor);
+        }
+        match k.code {
+            KeyCode::Char('q') => return Flow::Quit,
+            KeyCode::Char('?') | KeyCode::F(1) => self.help = !self.help,
+            KeyCode::Esc => {
+                if self.help {
+                    self.help = false;
+                } else {
+                    self.expanded = false;
+                }
+            }
+            KeyCode::Char(' ') | KeyCode::Char('p') => self.toggle_pause(),
+            KeyCode::Char('+') | KeyCode::Char('=') => self.zoom(0.5),
+            KeyCode::Char('-') | KeyCode::Char('_') => self.zoom(2.0),
+            KeyCode::Tab => self.focus = next_panel(self.focus, 1),
+            KeyCode::BackTab => self.focus = next_panel(self.focus, 3),
+            KeyCode::Char('e') | KeyCode::Enter => self.expanded = !self.expanded,
+            KeyCode::Left | KeyCode::Char('h') => self.pan(-0.25),
+            KeyCode::Right | KeyCode::Char('l') => self.pan(0.25),
+            KeyCode::PageUp => self.pan(-1.0),
+            KeyCode::PageDown => self.pan(1.0),
+            KeyCode::Home if self.paused => {
+                if let Some(t0) = self.measured.first_t() {
+                    self.view_end = Some(t0 + self.window_s);
+                }
+            }
+            KeyCode::End if self.paused => self.view_end = self.measured.last_t(),
+            KeyCode::Char('c') if !self.measured.channels.is_empty() => self.chooser = Some(0),
+            _ => {}
+        }
+        Flow::Continue
+    }
+
+    fn chooser_key(&mut self, k: KeyEvent, cursor: usize) -> Flow {
+        let n = self.measured.channels.len();
+        match k.code {
+            KeyCode::Char('q') => return Flow::Quit,
+            KeyCode::Esc | KeyCode::Char('c') => self.chooser = None,
+            KeyCode::Up | KeyCode::Char('k') => self.chooser = Some(cursor.saturating_sub(1)),
+            KeyCode::Down | KeyCode::Char('j') => self.chooser = Some((cursor + 1).min(n.saturating_sub(1))),
+            KeyCode::Char(' ') | KeyCode::Enter => {
+                if let Some(pos) = self.chosen.iter().position(|&i| i == cursor) {
+                    // Keep at least one trace.
+                    if self.chosen.len() > 1 {
+                        self.chosen.remove(pos);
+                    }
+                } else if cursor < n {
+                    if self.chosen.len() >= self.settings.max_traces {
+                        self.status = format!("at most {} traces", self.settings.max_traces);
+                    } else {
+                        self.chosen.push(cursor);
+                        self.chosen.sort_unstable();
+                    }
+                }
+            }
+            _ => {}
+        }
+        Flow::Continue
+    }
+
+    fn toggle_pause(&mut self) {
+        self.paused = !self.paused;
+        self.view_end = if self.paused { self.measured.last_t() } else { None };
+        if let Some(f) = &self.settings.pause_flag {
+            f.store(self.paused, Ordering::Relaxed);
+        }
+    }
+
+    fn zoom(&mut self, factor: f64) {
+        let fs = self.measured.fs_hz.max(1.0);
+        let min = (20.0 / fs).max(0.01);
+        let max = (self.measured.cap.max(16) as f64 / fs).max(min);
+        self.window_s = (self.window_s * factor).clamp(min, max);
+    }
+
+    fn pan(&mut self, windows: f64) {
+        if !self.paused {
+            self.status = "pause (space) to pan".into();
+            return;
+        }
+        let (Some(first), Some(last)) = (self.measured.first_t(), self.measured.last_t()) else {
+            return;
+        };
+        let end = self.view_end.unwrap_or(last) + windows * self.window_s;
+        let lo = (first + self.window_s).min(last);
+        self.view_end = Some(end.clamp(lo, last));
+    }
+}
+
+fn next_panel(p: Panel, step: usize) -> Panel {
+    let i = Panel::ALL.iter().position(|&q| q == p).unwrap_or(0);
+    Panel::ALL[(i + step) % Panel::ALL.len()]
+}
+
+fn recent(at: Option<f64>, h: Option<&HealthView>) -> bool {
+    match (at, h) {
+        (Some(t), Some(h)) => h.elapsed_s - t <= 5.0,
+        _ => false,
+    }
+}

@@ -1,0 +1,18 @@
+//! The terminal dashboard: time traces, a streaming PSD and |H1| with coherence, and the
+//! acquisition's health, live during a run (`acquire`) or over a recording (`analyze tui`).
+//!
+//! The shape is the one the best terminal tools have: one closed [`Event`] enum and one loop
+//! ([`run`]). Data arrives through a bounded queue ([`EventSender::data`] never blocks, so a slow
+//! terminal cannot slow the producer) into bounded ring buffers; the spectra are updated when
+//! samples arrive, never while drawing; drawing runs at a fixed rate (at most 30 Hz) and renders
+//! from borrowed state (`impl Widget for &Dashboard`). [`Dashboard`] itself knows no terminal,
+//! so its rendering and key handling are tested on ratatui's `TestBackend`.
+//!
+//! The numeric core of `analysis` does not import this module: it is behind the `tui` feature.
+
+mod app;
+mod term;
+mod view;
+
+pub use app::{ChannelInfo, Dashboard, Event, Flow, HealthView, Panel, Settings, Source};
+pub use term::{EventSender, channel, run};

@@ -1,0 +1,443 @@
+//! The dashboard on ratatui's TestBackend: every panel at sizes down to 1x1, the keys, the
+//! health panel under faults, and the streaming spectra against the batch Welch estimate.
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
+use analysis::spectral::{Welch, WelchSettings};
+use analysis::tui::{ChannelInfo, Dashboard, Event, Flow, HealthView, Panel, Settings, Source};
+use rand::SeedableRng;
+use rand_distr::{Distribution, StandardNormal};
+use ratatui::Terminal;
+use ratatui::backend::TestBackend;
+use ratatui::crossterm::event::{KeyCode, KeyEvent, KeyModifiers};
+
+const FS: f64 = 1000.0;
+
+fn channels() -> Vec<ChannelInfo> {
+    vec![
+        ChannelInfo::new("base_angle_rad", "rad"),
+        ChannelInfo::new("frame_angle_rad", "rad"),
+        ChannelInfo::new("precession_angle_rad", "rad"),
+        ChannelInfo::new("p1_pa", "Pa"),
+        ChannelInfo::new("p2_pa", "Pa"),
+    ]
+}
+
+/// x: seeded white noise; y[n] = 0.5 x[n] + 0.3 x[n-1]; precession and pressures.
+fn signals(n: usize, seed: u64) -> (Vec<f64>, Vec<f64>, Vec<f64>) {
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let x: Vec<f64> = (0..n)
+        .map(|_| 0.01 * Distribution::<f64>::sample(&StandardNormal, &mut rng))
+        .collect();
+    let y: Vec<f64> = (0..n)
+        .map(|i| 0.5 * x[i] + if i > 0 { 0.3 * x[i - 1] } else { 0.0 })
+        .collect();
+    let t: Vec<f64> = (0..n).map(|i| i as f64 / FS).collect();
+    (t, x, y)
+}
+
+fn rows(x: &[f64], y: &[f64], precession: f64) -> Vec<f64> {
+    let mut v = Vec::with_capacity(x.len() * 5);
+    for (a, b) in x.iter().zip(y) {
+        v.extend_from_slice(&[*a, *b, precession, 2.0e5 + a * 1e5, 2.0e5 - a * 1e5]);
+    }
+    v
+}
+
+/// A dashboard fed `secs` of data in 10 ms batches.
+fn fed(secs: f64, precession: f64) -> Dashboard {
+    let mut d = Dashboard::new(Settings {
+        title: "test".into(),
+        ..Settings::default()
+    });
+    d.handle(Event::Channels {
+        source: Source::Measured,
+        channels: channels(),
+        fs_hz: FS,
+    });
+    let n = (secs * FS) as usize;
+    let (t, x, y) = signals(n, 7);
+    for k in (0..n).step_by(10) {
+        let e = (k + 10).min(n);
+        d.handle(Event::Samples {
+            source: Source::Measured,
+            t_s: t[k..e].to_vec(),
+            values: rows(&x[k..e], &y[k..e], precession),
+        });
+    }
+    d
+}
+
+fn screen(d: &Dashboard, w: u16, h: u16) -> String {
+    let mut term = Terminal::new(TestBackend::new(w, h)).unwrap();
+    term.draw(|f| f.render_widget(d, f.area())).unwrap();
+    let buf = term.backend().buffer();
+    let mut s = String::new();
+    for y in 0..h {
+        for x in 0..w {
+            s.push_str(buf[(x, y)].symbol());
+        }
+        s.push('\n');
+    }
+    s
+}
+
+fn key(d: &mut Dashboard, code: KeyCode) -> Flow {
+    d.handle(Event::Key(KeyEvent::new(code, KeyModifiers::NONE)))
+}
+
+fn health(elapsed: f64, crc: u64, gaps: u64) -> HealthView {
+    HealthView {
+        elapsed_s: elapsed,
+        frames: 12_345,
+        fs_device_hz: 1000.03,
+        jitter_rms_s: 12e-6,
+        jitter_max_s: 80e-6,
+        gaps,
+        frames_missing: gaps * 3,
+        crc_failures: crc,
+        framing_errors: if crc > 0 { 2 } else { 0 },
+        resyncs: u64::from(crc > 0),
+        drops: 0,
+        disconnects: 0,
+        connected: true,
+        drift_ppm: 29.7,
+        file: Some("runs/run-0001.mcap".into()),
+        file_bytes: 1_500_000,
+        last_fault: (crc > 0).then(|| (elapsed - 1.0, "CRC mismatch".to_string())),
+    }
+}
+
+#[test]
+fn every_panel_renders_at_every_size_without_panic() {
+    let mut states = vec![
+        Dashboard::new(Settings::default()),
+        fed(0.05, 0.0),
+        fed(12.0, 1.3),
+    ];
+    let mut full = fed(12.0, 0.1);
+    full.handle(Event::Health(health(12.0, 3, 1)));
+    states.push(full);
+    for d in &mut states {
+        for mode in 0..7 {
+            match mode {
+                1 => {
+                    key(d, KeyCode::Char('?'));
+                }
+                2 => {
+                    key(d, KeyCode::Esc);
+                    key(d, KeyCode::Char('c'));
+                }
+                3..=6 => {
+                    key(d, KeyCode::Esc);
+                    if mode == 3 {
+                        key(d, KeyCode::Char('e'));
+                    } else {
+                        key(d, KeyCode::Tab);
+                    }
+                }
+                _ => {}
+            }
+            for (w, h) in [
+                (1, 1),
+                (20, 5),
+                (39, 9),
+                (40, 10),
+                (80, 24),
+                (200, 60),
+                (2, 60),
+                (200, 2),
+            ] {
+                screen(d, w, h);
+            }
+            for w in (1..=120).step_by(17) {
+                for h in (1..=50).step_by(7) {
+                    screen(d, w, h);
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn tiny_terminal_says_so() {
+    let s = screen(&fed(1.0, 0.0), 30, 6);
+    assert!(s.contains("terminal too small"), "{s}");
+    assert_eq!(screen(&fed(1.0, 0.0), 1, 1).chars().count(), 2);
+}
+
+#[test]
+fn full_screen_shows_traces_spectra_health_and_keys() {
+    let mut d = fed(12.0, 0.1);
+    d.handle(Event::Health(health(12.0, 0, 0)));
+    let s = screen(&d, 200, 60);
+    for want in [
+        "traces",
+        "base_angle [deg]",
+        "frame_angle [deg]",
+        "precession_angle [deg]",
+        "p1 [kPa]",
+        "averages",
+        "|H1| base_angle→frame_angle",
+        "acquisition health",
+        "1000.030 Hz",
+        "drift +29.7 ppm",
+        "runs/run-0001.mcap",
+        "q quit",
+        " LIVE ",
+    ] {
+        assert!(s.contains(want), "missing {want:?} in\n{s}");
+    }
+    // 12 s at 2048-sample segments, half overlap: (12000 - 2048) / 1024 + 1 = 10 averages.
+    assert_eq!(d.averages(), 10);
+    assert!(s.contains(" 10 averages"), "{s}");
+}
+
+#[test]
+fn streaming_spectra_equal_the_batch_estimate() {
+    let d = fed(12.0, 0.0);
+    let (_, x, y) = signals(12_000, 7);
+    let welch = Welch::new(WelchSettings::new(FS, 2048)).unwrap();
+    let c = welch.cross(&x, &y).unwrap();
+    assert_eq!(c.segments, d.averages());
+    let coh = c.coherence();
+    let (mut h, mut g, mut n) = (0.0, 0.0, 0);
+    for (j, &f) in c.f_hz.iter().enumerate() {
+        if (5.0..=9.0).contains(&f) {
+            h += c.pxy[j].norm() / c.pxx[j];
+            g += coh[j];
+            n += 1;
+        }
+    }
+    let (bh, bg) = d.band_summary().unwrap();
+    assert!((bh - h / n as f64).abs() < 1e-12, "{bh} vs {}", h / n as f64);
+    assert!((bg - g / n as f64).abs() < 1e-12);
+    // The FIR's |H| at 5-9 Hz is 0.8 to 1e-3; its coherence is 1.
+    assert!((bh - 0.8).abs() < 1e-3, "{bh}");
+    assert!(bg > 0.999, "{bg}");
+}
+
+#[test]
+fn keys_quit_help_pause_zoom_pan_panels_and_channels() {
+    let mut d = fed(12.0, 0.0);
+    assert_eq!(key(&mut d, KeyCode::Char('x')), Flow::Continue);
+    // help
+    key(&mut d, KeyCode::Char('?'));
+    assert!(d.help_shown());
+    assert!(screen(&d, 120, 40).contains("choose the channels"));
+    key(&mut d, KeyCode::Esc);
+    assert!(!d.help_shown());
+    // zoom
+    let w = d.window_s();
+    key(&mut d, KeyCode::Char('+'));
+    assert_eq!(d.window_s(), w / 2.0);
+    key(&mut d, KeyCode::Char('-'));
+    key(&mut d, KeyCode::Char('-'));
+    assert_eq!(d.window_s(), w * 2.0);
+    for _ in 0..40 {
+        key(&mut d, KeyCode::Char('+'));
+    }
+    assert!(d.window_s() >= 0.02 && d.window_s() < 0.05, "{}", d.window_s());
+    for _ in 0..40 {
+        key(&mut d, KeyCode::Char('-'));
+    }
+    assert!(d.window_s() <= Settings::default().history_s + 1e-9);
+    for _ in 0..6 {
+        key(&mut d, KeyCode::Char('+'));
+    }
+    let w = d.window_s();
+    assert!((w - 120.0 / 64.0).abs() < 1e-9, "{w}");
+    // pan: not while live
+    let live_end = d.view_end().unwrap();
+    key(&mut d, KeyCode::Left);
+    assert_eq!(d.view_end().unwrap(), live_end);
+    assert!(screen(&d, 200, 60).contains("pause (space) to pan"));
+    // pause freezes the view while data goes on
+    key(&mut d, KeyCode::Char(' '));
+    assert!(d.paused());
+    assert!(screen(&d, 200, 60).contains(" PAUSED "));
+    d.handle(Event::Samples {
+        source: Source::Measured,
+        t_s: vec![20.0],
+        values: vec![0.0; 5],
+    });
+    assert_eq!(d.view_end().unwrap(), live_end);
+    key(&mut d, KeyCode::Left);
+    assert!((d.view_end().unwrap() - (live_end - w / 4.0)).abs() < 1e-9);
+    key(&mut d, KeyCode::Right);
+    key(&mut d, KeyCode::Right);
+    assert!((d.view_end().unwrap() - (live_end + w / 4.0)).abs() < 1e-9);
+    key(&mut d, KeyCode::Home);
+    assert!((d.view_end().unwrap() - w).abs() < 1e-9);
+    for _ in 0..10 {
+        key(&mut d, KeyCode::Left);
+    }
+    assert!((d.view_end().unwrap() - w).abs() < 1e-9, "clamped at the start");
+    key(&mut d, KeyCode::End);
+    assert_eq!(d.view_end().unwrap(), 20.0);
+    key(&mut d, KeyCode::Char(' '));
+    assert!(!d.paused());
+    assert_eq!(
+        d.view_end().unwrap(),
+        20.0,
+        "live again: follows the newest sample"
+    );
+    // panels
+    assert_eq!(d.focus(), Panel::Traces);
+    key(&mut d, KeyCode::Tab);
+    assert_eq!(d.focus(), Panel::Psd);
+    key(&mut d, KeyCode::Tab);
+    key(&mut d, KeyCode::Tab);
+    assert_eq!(d.focus(), Panel::Health);
+    key(&mut d, KeyCode::Tab);
+    assert_eq!(d.focus(), Panel::Traces);
+    key(&mut d, KeyCode::BackTab);
+    assert_eq!(d.focus(), Panel::Health);
+    key(&mut d, KeyCode::Tab);
+    key(&mut d, KeyCode::Tab);
+    key(&mut d, KeyCode::Char('e'));
+    assert!(d.expanded());
+    let s = screen(&d, 120, 40);
+    assert!(s.contains("averages") && !s.contains("traces"), "{s}");
+    key(&mut d, KeyCode::Esc);
+    assert!(!d.expanded());
+    // channels
+    assert_eq!(d.chosen().len(), 5);
+    key(&mut d, KeyCode::Char('c'));
+    assert!(screen(&d, 120, 40).contains("[x] p2_pa"));
+    key(&mut d, KeyCode::Down);
+    key(&mut d, KeyCode::Down);
+    key(&mut d, KeyCode::Char(' '));
+    assert_eq!(
+        d.chosen(),
+        ["base_angle_rad", "frame_angle_rad", "p1_pa", "p2_pa"]
+    );
+    assert!(screen(&d, 120, 40).contains("[ ] precession_angle_rad"));
+    key(&mut d, KeyCode::Char(' '));
+    assert_eq!(d.chosen().len(), 5);
+    key(&mut d, KeyCode::Char(' '));
+    key(&mut d, KeyCode::Esc);
+    let s = screen(&d, 200, 60);
+    assert!(
+        !s.contains("precession_angle [deg]") && s.contains("p2 [kPa]"),
+        "{s}"
+    );
+    // quit, also with Ctrl-C
+    assert_eq!(key(&mut d, KeyCode::Char('q')), Flow::Quit);
+    assert_eq!(
+        d.handle(Event::Key(KeyEvent::new(
+            KeyCode::Char('c'),
+            KeyModifiers::CONTROL
+        ))),
+        Flow::Quit
+    );
+}
+
+#[test]
+fn health_panel_shows_injected_faults_and_warns_while_recent() {
+    let mut d = fed(3.0, 0.0);
+    d.handle(Event::Health(health(2.0, 0, 0)));
+    let s = screen(&d, 200, 60);
+    assert!(!s.contains("GAP") && !s.contains(" CRC "), "{s}");
+    d.handle(Event::Health(health(3.0, 7, 2)));
+    let s = screen(&d, 200, 60);
+    for want in [
+        "7 failures",
+        "framing 2",
+        "resyncs 1",
+        "gaps       2   missing 6",
+        "2.0 s: CRC mismatch",
+        "GAP · CRC",
+    ] {
+        assert!(s.contains(want), "missing {want:?} in\n{s}");
+    }
+    assert!(d.gap_just_now() && d.crc_just_now());
+    // Five seconds later with no new faults the warnings go, the counts stay.
+    d.handle(Event::Health(health(8.5, 7, 2)));
+    assert!(!d.gap_just_now() && !d.crc_just_now());
+    let s = screen(&d, 200, 60);
+    assert!(s.contains("7 failures") && !s.contains("GAP · CRC"), "{s}");
+}
+
+#[test]
+fn warnings_for_low_coherence_and_the_lock_angle() {
+    // Response unrelated to the excitation: coherence near 0.
+    let mut d = Dashboard::new(Settings::default());
+    d.handle(Event::Channels {
+        source: Source::Measured,
+        channels: channels(),
+        fs_hz: FS,
+    });
+    let (t, x, _) = signals(12_000, 1);
+    let (_, y, _) = signals(12_000, 2);
+    d.handle(Event::Samples {
+        source: Source::Measured,
+        t_s: t,
+        values: rows(&x, &y, 0.0),
+    });
+    assert!(d.coherence_low());
+    assert!(screen(&d, 200, 60).contains("LOW COHERENCE"));
+    assert!(!fed(12.0, 0.0).coherence_low());
+    // Precession at 70 deg: near the lock.
+    let d = fed(1.0, 70f64.to_radians());
+    assert!(screen(&d, 200, 60).contains("PRECESSION 70 deg NEAR LOCK"));
+    assert!(fed(1.0, 50f64.to_radians()).near_lock().is_none());
+}
+
+#[test]
+fn simulated_channels_are_overlaid_and_their_transmission_shown() {
+    let mut d = fed(0.0, 0.0);
+    d.handle(Event::Channels {
+        source: Source::Simulated,
+        channels: vec![ChannelInfo::new("frame_angle_rad", "rad")],
+        fs_hz: FS,
+    });
+    let (t, x, y) = signals(12_000, 7);
+    for k in (0..12_000).step_by(100) {
+        d.handle(Event::Samples {
+            source: Source::Measured,
+            t_s: t[k..k + 100].to_vec(),
+            values: rows(&x[k..k + 100], &y[k..k + 100], 0.0),
+        });
+        // The model sees the same excitation; say it transmits 0.4 x.
+        d.handle(Event::Samples {
+            source: Source::Simulated,
+            t_s: t[k..k + 100].to_vec(),
+            values: x[k..k + 100].iter().map(|v| 0.4 * v).collect(),
+        });
+    }
+    let s = screen(&d, 200, 60);
+    assert!(s.contains("measured vs simulated"), "{s}");
+    assert!(
+        s.contains("sim 0.400"),
+        "band |H1| of the simulation in the FRF title:\n{s}"
+    );
+}
+
+#[test]
+fn history_is_bounded_and_the_end_quits_only_when_asked() {
+    let mut d = Dashboard::new(Settings {
+        history_s: 2.0,
+        ..Settings::default()
+    });
+    d.handle(Event::Channels {
+        source: Source::Measured,
+        channels: channels(),
+        fs_hz: FS,
+    });
+    for k in 0..100 {
+        let t: Vec<f64> = (0..100).map(|i| (k * 100 + i) as f64 / FS).collect();
+        d.handle(Event::Samples {
+            source: Source::Measured,
+            t_s: t,
+            values: vec![0.0; 500],
+        });
+    }
+    assert_eq!(d.kept_frames(), 2000);
+    assert_eq!(d.handle(Event::End("done".into())), Flow::Quit);
+    let mut d = Dashboard::new(Settings {
+        quit_on_end: false,
+        ..Settings::default()
+    });
+    assert_eq!(d.handle(Event::End("end of recording".into())), Flow::Continue);
+    assert!(screen(&d, 120, 30).contains("ENDED: end of recording"));
+}

@@ -1,0 +1,159 @@
+//! The dashboard in a real terminal (tmux): `acquire --emulate` live, and `analyze tui` over a
+//! recording, driven by keys and read back with capture-pane.
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
+use std::time::Duration;
+
+use datasets::Recording;
+use tests::{Tmux, bin, ok, p};
+
+const WAIT: Duration = Duration::from_secs(30);
+
+fn exit_code(path: &std::path::Path) -> Option<i32> {
+    std::fs::read_to_string(path).ok()?.trim().parse().ok()
+}
+
+fn wait_exit(path: &std::path::Path) -> i32 {
+    let t0 = std::time::Instant::now();
+    loop {
+        if let Some(c) = exit_code(path) {
+            return c;
+        }
+        assert!(t0.elapsed() < WAIT, "no exit code in {}", path.display());
+        std::thread::sleep(Duration::from_millis(100));
+    }
+}
+
+#[test]
+fn acquire_shows_the_live_dashboard_and_q_ends_the_run_cleanly() {
+    if !Tmux::available() {
+        panic!("tmux is not installed (.ci/run installs it)");
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let run = dir.path().join("live.mcap");
+    let code = dir.path().join("exit");
+    let cmd = format!(
+        "{} --emulate --duration 120s --bit-error-rate 0.002 --out {}; echo $? > {}",
+        p(&bin("acquire")),
+        p(&run),
+        p(&code)
+    );
+    let t = Tmux::start("live", 200, 60, &cmd);
+    t.wait_for(
+        &[
+            " acquire ",
+            " LIVE ",
+            "traces",
+            "base_angle [deg]",
+            "frame_angle [deg]",
+            "acquisition health",
+            "q quit",
+        ],
+        WAIT,
+    );
+    // The spectra fill in, and the injected bit errors show as CRC failures.
+    let s = t.wait_for(&[" averages", "|H1| base_angle→frame_angle"], WAIT);
+    assert!(s.contains("1000.0") && s.contains("Hz (device)"), "{s}");
+    let crc = t.wait_for(&["failures"], WAIT);
+    let line = crc.lines().find(|l| l.contains("failures")).unwrap();
+    assert!(!line.contains(" 0 failures"), "bit errors were injected: {line}");
+    // Keys: help, pause, zoom, expand, channels.
+    t.keys(&["?"]);
+    t.wait_for(&["choose the channels shown as traces"], WAIT);
+    t.keys(&["Escape"]);
+    t.wait_gone("choose the channels shown as traces", WAIT);
+    t.keys(&["Space"]);
+    t.wait_for(&[" PAUSED "], WAIT);
+    t.keys(&["+"]);
+    t.wait_for(&["window 5.00 s"], WAIT);
+    t.keys(&["Tab", "e"]);
+    let s = t.wait_gone("acquisition health", WAIT);
+    assert!(
+        s.contains("averages") && !s.contains("base_angle [deg]"),
+        "the PSD alone:\n{s}"
+    );
+    t.keys(&["Escape", "c"]);
+    t.wait_for(&["[x] base_angle_rad", "[x] precession_angle_rad"], WAIT);
+    t.keys(&["Down", "Space"]);
+    t.wait_for(&["[ ] frame_angle_rad"], WAIT);
+    t.keys(&["Escape"]);
+    let s = t.wait_gone("[ ] frame_angle_rad", WAIT);
+    assert!(
+        !s.contains("frame_angle [deg]") && s.contains("precession_angle [deg]"),
+        "{s}"
+    );
+    t.keys(&["Space"]);
+    t.wait_for(&[" LIVE "], WAIT);
+    // q stops the run: the terminal comes back with the summary, the file is complete.
+    t.keys(&["q"]);
+    let rc = wait_exit(&code);
+    t.wait_for(&["frames over"], WAIT);
+    let s = t.history();
+    assert!(s.contains(&format!("recorded {}", p(&run))), "{s}");
+    assert!(!s.contains("q quit"), "the dashboard is gone:\n{s}");
+    assert_eq!(rc, 3, "recorded, with the injected CRC failures: exit 3\n{s}");
+    let rec = Recording::open(&run).unwrap();
+    assert_eq!(*rec.completeness(), datasets::Completeness::Complete);
+    let cols = rec
+        .read_columns("/rig/samples", datasets::TimeRange::ALL)
+        .unwrap();
+    assert!(cols.len() > 2000 && cols.len() < 100_000, "{} frames", cols.len());
+}
+
+#[test]
+fn a_tiny_terminal_degrades_and_grows_back() {
+    let dir = tempfile::tempdir().unwrap();
+    let code = dir.path().join("exit");
+    let cmd = format!(
+        "{} --emulate --duration 60s --out {}; echo $? > {}",
+        p(&bin("acquire")),
+        p(&dir.path().join("tiny.mcap")),
+        p(&code)
+    );
+    let t = Tmux::start("tiny", 30, 8, &cmd);
+    t.wait_for(&["terminal too small"], WAIT);
+    t.resize(120, 40);
+    t.wait_for(&["traces", "acquisition health"], WAIT);
+    t.resize(1, 1);
+    std::thread::sleep(Duration::from_millis(500));
+    t.resize(100, 30);
+    t.wait_for(&["traces"], WAIT);
+    t.keys(&["q"]);
+    assert_eq!(wait_exit(&code), 0);
+}
+
+#[test]
+fn analyze_tui_plays_a_recording_beside_its_simulation() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = dir.path().join("run.mcap");
+    let sim = dir.path().join("run.sim.mcap");
+    ok(
+        "acquire",
+        &["--emulate", "--duration", "12s", "--quiet", "--out", p(&run)],
+    );
+    ok("replay", &[p(&run), "--out", p(&sim)]);
+    let code = dir.path().join("exit");
+    let cmd = format!(
+        "{} tui {} --sim {} --rate 4; echo $? > {}",
+        p(&bin("analyze")),
+        p(&run),
+        p(&sim),
+        p(&code)
+    );
+    let t = Tmux::start("play", 180, 50, &cmd);
+    t.wait_for(&["analyze tui · run.mcap", "measured vs simulated", "sim "], WAIT);
+    // 12 s at four times the pace: the end in about 3 s; the dashboard stays.
+    let s = t.wait_for(&["ENDED: end of recording"], WAIT);
+    assert!(s.contains("t = 12.00 s") || s.contains("t = 11.99 s"), "{s}");
+    assert!(s.contains("averages") && s.contains("γ² 1.00"), "{s}");
+    t.keys(&["+", "Space", "Left", "Left"]);
+    let s = t.wait_for(&[" PAUSED ", "window 5.00 s"], WAIT);
+    assert!(
+        s.contains("t = 9.50 s") || s.contains("t = 9.49 s"),
+        "two quarter windows back from 12 s:\n{s}"
+    );
+    t.keys(&["q"]);
+    assert_eq!(wait_exit(&code), 0);
+    let s = t.wait_gone("q quit", WAIT);
+    assert!(!s.contains("traces"), "terminal restored:\n{s}");
+}
