@@ -157,3 +157,44 @@ fn analyze_tui_plays_a_recording_beside_its_simulation() {
     let s = t.wait_gone("q quit", WAIT);
     assert!(!s.contains("traces"), "terminal restored:\n{s}");
 }
+
+#[test]
+fn closing_the_terminal_ends_the_run_and_keeps_the_file() {
+    // An ssh session that drops: the terminal goes away under the live dashboard. The run
+    // must end on its own (SIGHUP), with a complete file, and not spin on a dead terminal.
+    let dir = tempfile::tempdir().unwrap();
+    let run = dir.path().join("hangup.mcap");
+    let pid_file = dir.path().join("pid");
+    let cmd = format!(
+        "echo $$ > {}; exec {} --emulate --duration 120s --out {}",
+        p(&pid_file),
+        p(&bin("acquire")),
+        p(&run)
+    );
+    let t = Tmux::start("hangup", 120, 40, &cmd);
+    t.wait_for(&[" LIVE ", "acquisition health"], WAIT);
+    std::thread::sleep(Duration::from_secs(2));
+    let pid: u32 = std::fs::read_to_string(&pid_file)
+        .unwrap()
+        .trim()
+        .parse()
+        .unwrap();
+    drop(t); // kills the tmux server: the pty is gone
+    let t0 = std::time::Instant::now();
+    while std::path::Path::new(&format!("/proc/{pid}")).exists()
+        && !std::fs::read_to_string(format!("/proc/{pid}/stat")).is_ok_and(|s| s.contains(") Z "))
+    {
+        assert!(
+            t0.elapsed() < Duration::from_secs(10),
+            "acquire still runs 10 s after its terminal closed"
+        );
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    let rec = Recording::open(&run).unwrap();
+    assert_eq!(*rec.completeness(), datasets::Completeness::Complete);
+    let n = rec
+        .read_columns("/rig/samples", datasets::TimeRange::ALL)
+        .unwrap()
+        .len();
+    assert!(n > 1500, "{n} frames");
+}

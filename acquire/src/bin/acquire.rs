@@ -7,7 +7,7 @@
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
-use std::sync::atomic::{AtomicBool, AtomicU32, Ordering};
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
 use acquire::emulator::{self, EmulatorConfig, EmulatorRecord, EmulatorReport, Faults, Profile, Pty};
@@ -21,7 +21,6 @@ use clap::{Args, Parser, Subcommand};
 use datasets::RecordingWriter;
 
 static STOP: AtomicBool = AtomicBool::new(false);
-static SIGNALS: AtomicU32 = AtomicU32::new(0);
 
 #[derive(Parser)]
 #[command(
@@ -268,9 +267,13 @@ fn open_dump(path: &Option<PathBuf>) -> Result<Option<std::io::BufWriter<std::fs
 }
 
 fn install_signals() -> Result<()> {
-    ctrlc::set_handler(|| {
-        if SIGNALS.fetch_add(1, Ordering::SeqCst) >= 1 {
-            // A second Ctrl-C: the user wants out now. The file keeps what was flushed.
+    let first = std::sync::OnceLock::<std::time::Instant>::new();
+    ctrlc::set_handler(move || {
+        let at = *first.get_or_init(std::time::Instant::now);
+        // A second Ctrl-C: the user wants out now (the file keeps what was flushed). Signals
+        // within half a second of the first are the same event: a closed terminal sends
+        // SIGHUP from the kernel and from its owner (tmux, sshd) at once.
+        if at.elapsed() > Duration::from_millis(500) {
             std::process::exit(130);
         }
         STOP.store(true, Ordering::SeqCst);
@@ -402,10 +405,18 @@ impl LiveDashboard {
     fn finish(self, why: &str) {
         self.tx.control(TuiEvent::End(why.into()));
         drop(self.tx);
+        // Not eprintln!: the terminal may be the reason the dashboard ended (gone), and the
+        // run must still finish.
+        use std::io::Write as _;
+        let mut err = std::io::stderr();
         match self.handle.join() {
             Ok(Ok(())) => {}
-            Ok(Err(e)) => eprintln!("acquire: the dashboard failed ({e}); the recording went on"),
-            Err(_) => eprintln!("acquire: the dashboard panicked; the recording went on"),
+            Ok(Err(e)) => {
+                let _ = writeln!(err, "acquire: the dashboard ended ({e}); the recording went on");
+            }
+            Err(_) => {
+                let _ = writeln!(err, "acquire: the dashboard panicked; the recording went on");
+            }
         }
     }
 }
@@ -662,7 +673,9 @@ fn record(args: RecordArgs) -> Result<ExitCode> {
     if args.json {
         println!("{}", report_json(&report, emu_report.as_ref()));
     } else {
-        print!("{}", summary(&report));
+        // A closed terminal must not turn a finished recording into a panic.
+        use std::io::Write as _;
+        let _ = std::io::stdout().write_all(summary(&report).as_bytes());
     }
     Ok(if report.lossy() {
         ExitCode::from(3)

@@ -6,7 +6,13 @@ use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::mpsc::{Receiver, RecvTimeoutError, SyncSender, TrySendError, sync_channel};
 use std::time::{Duration, Instant};
 
+use std::io::Stdout;
+
+use ratatui::Terminal;
+use ratatui::backend::CrosstermBackend;
+use ratatui::crossterm::cursor::Show;
 use ratatui::crossterm::event as ct;
+use ratatui::crossterm::terminal as ct_term;
 
 use super::app::{Dashboard, Event, Flow};
 
@@ -59,20 +65,46 @@ pub fn channel(capacity: usize) -> (EventSender, Receiver<Event>) {
     )
 }
 
+/// Puts the terminal back, quietly: on a terminal that is gone (a closed ssh session) there is
+/// nothing to restore and nowhere to say so. (`ratatui::restore` reports its failure with
+/// `eprintln!`, which panics when stderr is that same dead terminal.)
+fn restore() {
+    let _ = ct_term::disable_raw_mode();
+    let _ = ratatui::crossterm::execute!(std::io::stdout(), ct_term::LeaveAlternateScreen, Show);
+}
+
 /// Puts the terminal back however the loop ends (return, error or unwinding panic).
 struct Restore;
 
 impl Drop for Restore {
     fn drop(&mut self) {
-        ratatui::restore();
+        restore();
     }
+}
+
+/// Raw mode, the alternate screen, and a panic hook that restores the terminal first.
+fn init() -> io::Result<Terminal<CrosstermBackend<Stdout>>> {
+    static HOOK: std::sync::Once = std::sync::Once::new();
+    HOOK.call_once(|| {
+        let previous = std::panic::take_hook();
+        std::panic::set_hook(Box::new(move |info| {
+            restore();
+            previous(info);
+        }));
+    });
+    ct_term::enable_raw_mode()?;
+    if let Err(e) = ratatui::crossterm::execute!(std::io::stdout(), ct_term::EnterAlternateScreen) {
+        restore();
+        return Err(e);
+    }
+    Terminal::new(CrosstermBackend::new(std::io::stdout())).inspect_err(|_| restore())
 }
 
 /// Runs the dashboard on this process's terminal until `q` (or the producer's end when the
 /// settings say so, or every sender gone). Draws at `fps` (capped at 30). The terminal is
-/// restored on return and on panic (ratatui's hook).
+/// restored on return, on error and on panic (a hook installed once).
 pub fn run(app: &mut Dashboard, rx: &Receiver<Event>, tx: &EventSender, fps: f64) -> io::Result<()> {
-    let mut terminal = ratatui::try_init()?;
+    let mut terminal = init()?;
     let _restore = Restore;
     let stop = Arc::new(AtomicBool::new(false));
     let input = {
