@@ -6,70 +6,10 @@ use replay::calibrate::{Param, Settings, calibrate};
 use replay::engine::{ReplaySettings, replay_tandem};
 use replay::params::TandemParams;
 
-const FS: f64 = 1000.0;
+#[path = "common/calibration_data.rs"]
+mod data;
 
-/// Seeded noise in [-0.5, 0.5) (xorshift), scaled.
-fn noise(n: usize, seed: u64, std: f64) -> Vec<f64> {
-    let mut s = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1;
-    (0..n)
-        .map(|_| {
-            s ^= s << 13;
-            s ^= s >> 7;
-            s ^= s << 17;
-            // uniform: std = width / sqrt(12)
-            ((s >> 11) as f64 / (1u64 << 53) as f64 - 0.5) * std * 12f64.sqrt()
-        })
-        .collect()
-}
-
-/// A multisine 0.5-15 Hz with seeded phases, 0.01 rad RMS.
-fn excitation(n: usize) -> (Vec<f64>, Vec<f64>) {
-    let t: Vec<f64> = (0..n).map(|i| i as f64 / FS).collect();
-    let freqs: Vec<f64> = (1..=145).map(|k| 0.4 + 0.1 * k as f64).collect();
-    let phases = noise(freqs.len(), 3, 1.0);
-    let amp = 0.01 * (2.0 / freqs.len() as f64).sqrt();
-    let x = t
-        .iter()
-        .map(|t| {
-            freqs
-                .iter()
-                .zip(&phases)
-                .map(|(f, p)| amp * (2.0 * std::f64::consts::PI * (f * t + p)).sin())
-                .sum()
-        })
-        .collect();
-    (t, x)
-}
-
-fn truth() -> TandemParams {
-    let mut p = TandemParams::default();
-    p.h_n_m_s *= 1.08;
-    p.k_n_m_per_rad *= 0.93;
-    p.b_n_m_s_per_rad *= 1.15;
-    p.k_c_n_m_per_rad *= 0.9;
-    p.k_k_n_m_per_rad *= 1.12;
-    p
-}
-
-fn data(secs: f64) -> (Vec<f64>, Vec<f64>, Vec<f64>) {
-    let n = (secs * FS) as usize;
-    let (t, x) = excitation(n);
-    let sim = replay_tandem(&truth(), &ReplaySettings::default(), &t, &x).unwrap();
-    let u: Vec<f64> = x.iter().zip(noise(n, 11, 2e-5)).map(|(a, b)| a + b).collect();
-    let y: Vec<f64> = sim
-        .frame_angle_rad
-        .iter()
-        .zip(noise(n, 12, 2e-5))
-        .map(|(a, b)| a + b)
-        .collect();
-    let yp: Vec<f64> = sim
-        .precession_angle_rad
-        .iter()
-        .zip(noise(n, 13, 1e-5))
-        .map(|(a, b)| a + b)
-        .collect();
-    (u, y, yp)
-}
+use data::{FS, excitation, measured as data, truth};
 
 const FREE: [Param; 5] = [Param::H, Param::K, Param::B, Param::Kc, Param::Kk];
 
@@ -137,8 +77,7 @@ fn recovers_h_k_b_kc_kk_within_2_percent_from_two_minutes() {
 fn the_start_is_the_answer_when_the_data_are_the_model() {
     // Noise-free, from the nonlinear engine at a tenth of the amplitude (its nonlinearity a
     // hundred times smaller): what is left is the discretization, exact for a linear input.
-    let (t, x) = excitation(30_000);
-    let u: Vec<f64> = x.iter().map(|v| v * 0.1).collect();
+    let (t, u) = excitation(30_000, 0.001);
     let p = TandemParams::default();
     let y = replay_tandem(&p, &ReplaySettings::default(), &t, &u)
         .unwrap()
