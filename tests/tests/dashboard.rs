@@ -118,7 +118,8 @@ fn a_tiny_terminal_degrades_and_grows_back() {
     std::thread::sleep(Duration::from_millis(500));
     t.resize(100, 30);
     t.wait_for(&["traces"], WAIT);
-    t.keys(&["q"]);
+    // Ctrl-C (a key in raw mode) ends the run as q does.
+    t.keys(&["C-c"]);
     assert_eq!(wait_exit(&code), 0);
 }
 
