@@ -108,6 +108,18 @@ pub fn run(a: TuiArgs) -> anyhow::Result<()> {
         bail!("--window {}: expected a length above 0 s", a.window);
     }
     let (meas, health) = load(&a.file, &a.topic)?;
+    // A force stabilizer's recording: its own names, unless the user gave others.
+    let has = |n: &str| meas.channels.iter().any(|c| c.name == n);
+    let mut a = a;
+    if a.input == "base_angle_rad" && !has("base_angle_rad") && has("body_angle_rad") {
+        a.input = "body_angle_rad".into();
+        if a.output == "frame_angle_rad" {
+            a.output = "platform_angle_rad".into();
+        }
+        if a.sim_topic == "/sim/tandem" {
+            a.sim_topic = "/sim/force".into();
+        }
+    }
     let sim = match &a.sim {
         Some(p) => {
             let (s, _) = load(p, &a.sim_topic)?;
