@@ -133,3 +133,37 @@ pub(crate) fn create_output(path: &std::path::Path, overwrite: bool) -> Result<s
         Err(e) => Err(e).at(path),
     }
 }
+
+/// An error and its causes on one line, each cause once: the errors of this workspace carry
+/// their cause in their own message as well as in `source()` (so that each reads alone), and
+/// a plain walk of the chain would say it twice. For the binaries' one-line error reports.
+pub fn error_line(e: &(dyn std::error::Error + 'static)) -> String {
+    let mut line = e.to_string();
+    let mut cause = e.source();
+    while let Some(c) = cause {
+        let text = c.to_string();
+        if !line.contains(&text) {
+            line.push_str(": ");
+            line.push_str(&text);
+        }
+        cause = c.source();
+    }
+    line
+}
+
+#[cfg(test)]
+mod line_tests {
+    use super::*;
+
+    #[test]
+    fn each_cause_is_said_once() {
+        let io = std::io::Error::new(std::io::ErrorKind::NotFound, "No such file or directory");
+        let e = DatasetError::Io {
+            path: "/x.mcap".into(),
+            source: io,
+        };
+        assert_eq!(error_line(&e), "/x.mcap: No such file or directory");
+        let outer = std::io::Error::other(e);
+        assert_eq!(error_line(&outer), "/x.mcap: No such file or directory");
+    }
+}

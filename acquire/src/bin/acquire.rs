@@ -769,7 +769,7 @@ fn main() -> ExitCode {
     match result {
         Ok(code) => code,
         Err(e) => {
-            eprintln!("acquire: {e:#}");
+            eprintln!("acquire: {}", datasets::error_line(e.as_ref()));
             ExitCode::FAILURE
         }
     }

@@ -117,7 +117,7 @@ fn main() -> ExitCode {
             {
                 return ExitCode::SUCCESS;
             }
-            eprintln!("datasets: {e:#}");
+            eprintln!("datasets: {}", datasets::error_line(e.as_ref()));
             ExitCode::from(1)
         }
     }

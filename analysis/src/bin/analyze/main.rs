@@ -264,7 +264,7 @@ fn main() -> ExitCode {
             {
                 return ExitCode::SUCCESS;
             }
-            eprintln!("analyze: {e:#}");
+            eprintln!("analyze: {}", datasets::error_line(e.as_ref()));
             ExitCode::from(1)
         }
     }

@@ -163,7 +163,7 @@ fn main() -> ExitCode {
             {
                 return ExitCode::SUCCESS;
             }
-            eprintln!("replay: {e:#}");
+            eprintln!("replay: {}", datasets::error_line(e.as_ref()));
             ExitCode::from(1)
         }
     }
@@ -519,7 +519,7 @@ fn replay_files(a: &RunArgs) -> anyhow::Result<()> {
     }
     // An error names its input once.
     let named = |input: &Path, e: &anyhow::Error| {
-        let text = format!("{e:#}");
+        let text = datasets::error_line(e.as_ref());
         if text.contains(&input.display().to_string()) {
             text
         } else {
