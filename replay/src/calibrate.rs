@@ -511,6 +511,7 @@ pub fn calibrate(
     // Each output weighted by 1/its residual RMS (a noise estimate): first at the start, then
     // at the first optimum, and fitted again from there.
     let mut report = None;
+    let mut evaluations = 0;
     for _pass in 0..2 {
         let (wf, wp) = problem.weights;
         let theta = problem.theta.clone();
@@ -533,17 +534,19 @@ pub fn calibrate(
             },
         );
         problem.penalty = 1e6;
-        // First steps of at most ~30 % in each parameter: far trial points are often unstable.
+        // A small first trust region: far trial points are often unstable models.
         let (p, r) = LevenbergMarquardt::new()
             .with_patience(200)
             .with_stepbound(0.05)
             .minimize(problem);
         problem = p;
+        evaluations += r.number_of_evaluations;
         report = Some(r);
     }
-    let Some(report) = report else {
-        unreachable!("two passes ran")
-    };
+    let report = report.ok_or_else(|| ReplayError::Setting {
+        name: "fit",
+        reason: "no fit ran".into(),
+    })?;
     let theta = problem.theta.clone();
     let r_all = problem.residuals_at(&theta).ok_or_else(|| ReplayError::Setting {
         name: "fit",
@@ -606,7 +609,7 @@ pub fn calibrate(
         // (over a band: the RMS of the residual's part in the band)
         fit_before_pct: fit_pct(&r0, y_win),
         fit_after_pct: fit_pct(&r, y_win),
-        evaluations: report.number_of_evaluations,
+        evaluations,
         termination: format!("{:?}", report.termination),
         samples: window.len(),
         residuals: r_all.len(),
