@@ -274,9 +274,12 @@ struct Problem<'a> {
     weights: (f64, f64),
     dt: f64,
     residual_len: usize,
-    penalty: f64,
     window: std::ops::Range<usize>,
 }
+
+/// The residual of a trial step onto an unstable model, far above any stable one's (the
+/// outputs are weighted to unit RMS).
+const PENALTY: f64 = 1e6;
 
 impl Problem<'_> {
     fn params_at(&self, theta: &DVector<f64>) -> TandemParams {
@@ -342,7 +345,7 @@ impl LeastSquaresProblem<f64, Dyn, Dyn> for Problem<'_> {
     /// the step is refused and the trust region shrinks (instead of ending the fit).
     fn residuals(&self) -> Option<DVector<f64>> {
         self.residuals_at(&self.theta)
-            .or_else(|| Some(DVector::from_element(self.residual_len, self.penalty)))
+            .or_else(|| Some(DVector::from_element(self.residual_len, PENALTY)))
     }
 
     fn jacobian(&self) -> Option<DMatrix<f64>> {
@@ -484,7 +487,7 @@ pub fn calibrate(
         None => None,
     };
     let theta0 = DVector::from_iterator(free.len(), free.iter().map(|f| f.get(start).ln()));
-    let problem = Problem {
+    let mut problem = Problem {
         base: start.clone(),
         band,
         free,
@@ -496,7 +499,6 @@ pub fn calibrate(
         dt: 1.0 / fs_hz,
         window: window.clone(),
         residual_len: 0,
-        penalty: 0.0,
     };
     let y_win = &output[window.clone()];
     let r0 = problem
@@ -506,7 +508,6 @@ pub fn calibrate(
             reason: "the model at the starting parameters diverges (unstable); start from a stable set"
                 .into(),
         })?;
-    let mut problem = problem;
     problem.residual_len = r0.len() * if precession.is_some() { 2 } else { 1 };
     // Each output weighted by 1/its residual RMS (a noise estimate): first at the start, then
     // at the first optimum, and fitted again from there.
@@ -533,7 +534,6 @@ pub fn calibrate(
                 1.0
             },
         );
-        problem.penalty = 1e6;
         // A small first trust region: far trial points are often unstable models.
         let (p, r) = LevenbergMarquardt::new()
             .with_patience(200)

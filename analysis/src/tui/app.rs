@@ -237,14 +237,12 @@ pub(crate) struct SpectraView {
     /// (log10 f, log10 Pxx) of the excitation, and of the response.
     pub pxx: Vec<(f64, f64)>,
     pub pyy: Vec<(f64, f64)>,
-    /// (log10 f, log10 |H1|) measured, and simulated when loaded.
+    /// (log10 f, log10 |H1|).
     pub h1: Vec<(f64, f64)>,
-    pub h1_sim: Vec<(f64, f64)>,
     /// (log10 f, coherence).
     pub coherence: Vec<(f64, f64)>,
     pub band_coherence: f64,
     pub band_h1: f64,
-    pub band_h1_sim: Option<f64>,
     pub f_range: (f64, f64),
 }
 
@@ -477,10 +475,6 @@ impl Dashboard {
                     }
                     if w.segments() != before {
                         self.sim_spectra = self.view_of(true);
-                        if let (Some(m), Some(s)) = (self.spectra.as_mut(), self.sim_spectra.as_ref()) {
-                            m.h1_sim = s.h1.clone();
-                            m.band_h1_sim = Some(s.band_h1);
-                        }
                     }
                 }
             }
@@ -540,10 +534,6 @@ impl Dashboard {
             c.f_hz.get(1).copied().unwrap_or(1.0).log10(),
             c.f_hz.last().copied().unwrap_or(10.0).max(1e-9).log10(),
         );
-        if !sim && let Some(s) = &self.sim_spectra {
-            v.h1_sim = s.h1.clone();
-            v.band_h1_sim = Some(s.band_h1);
-        }
         Some(v)
     }
 

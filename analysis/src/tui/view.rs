@@ -356,8 +356,8 @@ impl Dashboard {
                     num(s.band_h1),
                     s.band_coherence
                 );
-                if let Some(v) = s.band_h1_sim {
-                    t.push_str(&format!("  sim {}", num(v)));
+                if let Some(sim) = &self.sim_spectra {
+                    t.push_str(&format!("  sim {}", num(sim.band_h1)));
                 }
                 t.push(' ');
                 t
@@ -381,7 +381,9 @@ impl Dashboard {
         };
         let [top, bottom] =
             Layout::vertical([Constraint::Percentage(62), Constraint::Percentage(38)]).areas(inner);
-        let (lo, hi) = y_range(s.h1.iter().chain(&s.h1_sim));
+        // The model's |H1| from its own estimate (measured excitation, simulated response).
+        let h1_sim: &[(f64, f64)] = self.sim_spectra.as_ref().map_or(&[], |v| &v.h1);
+        let (lo, hi) = y_range(s.h1.iter().chain(h1_sim));
         let mut sets = vec![
             Dataset::default()
                 .name("measured")
@@ -390,14 +392,14 @@ impl Dashboard {
                 .style(Style::default().fg(MEASURED))
                 .data(&s.h1),
         ];
-        if !s.h1_sim.is_empty() {
+        if !h1_sim.is_empty() {
             sets.push(
                 Dataset::default()
                     .name("simulated")
                     .marker(Marker::Braille)
                     .graph_type(GraphType::Line)
                     .style(Style::default().fg(SIMULATED))
-                    .data(&s.h1_sim),
+                    .data(h1_sim),
             );
         }
         Chart::new(sets)
