@@ -16,7 +16,7 @@ use crate::error::{ReplayError, Result};
 use crate::force::{self, DrivenForce, Force, ForceInput};
 use crate::integrate::{Integrator, Stats, Stepper};
 use crate::params::{ForceParams, SpringModel, TandemParams, VerticalSensor};
-use crate::tandem::{self, DrivenTandem, Tandem, TandemInput};
+use crate::tandem::{self, SampledTandem, Tandem, TandemInput};
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -45,7 +45,7 @@ pub struct ReplaySettings {
 impl Default for ReplaySettings {
     fn default() -> Self {
         Self {
-            integrator: Integrator::Dopri5 {
+            integrator: Integrator::Tsit5 {
                 rtol: 1e-8,
                 atol: 1e-10,
             },
@@ -213,24 +213,19 @@ pub fn replay_tandem_with_progress(
         ..TandemInput::default()
     };
     out.push(t_s[0], &model, &x, &u0);
+    let continuous = settings.interpolation == Interpolation::Linear;
     for i in 0..n - 1 {
         let (ta, va, slope) = input.segment(i, settings.interpolation);
-        let driven = DrivenTandem {
+        let driven = SampledTandem {
             model: &model,
-            input: |t: f64| TandemInput {
-                phi0_rad: va + slope * (t - ta),
-                phi0_dot_rad_per_s: slope,
-                ..TandemInput::default()
-            },
+            t0_s: ta,
+            phi0_rad: va,
+            slope_rad_per_s: slope,
+            continuous,
         };
-        stepper.advance(&driven, ta, t_s[i + 1], &mut x, &mut |_| {})?;
         let tb = t_s[i + 1];
-        let u = TandemInput {
-            phi0_rad: va + slope * (tb - ta),
-            phi0_dot_rad_per_s: slope,
-            ..TandemInput::default()
-        };
-        out.push(tb, &model, &x, &u);
+        stepper.advance_to(&driven, ta, tb, &mut x)?;
+        out.push(tb, &model, &x, &driven.input(tb));
         if i % 65_536 == 65_535 {
             progress(i + 1);
         }
@@ -286,7 +281,7 @@ pub fn initial_tandem(model: &Tandem, initial: InitialCondition, phi0: f64) -> [
 #[derive(Debug, Clone)]
 pub struct TandemStream {
     model: Tandem,
-    stepper: Stepper,
+    stepper: Stepper<{ tandem::N }>,
     interpolation: Interpolation,
     x: [f64; tandem::N],
     last: (f64, f64),
@@ -339,22 +334,16 @@ impl TandemStream {
             Interpolation::Linear => (phi0_rad - va) / (t_s - ta),
             Interpolation::ZeroOrderHold => 0.0,
         };
-        let driven = DrivenTandem {
+        let driven = SampledTandem {
             model: &self.model,
-            input: |t: f64| TandemInput {
-                phi0_rad: va + slope * (t - ta),
-                phi0_dot_rad_per_s: slope,
-                ..TandemInput::default()
-            },
+            t0_s: ta,
+            phi0_rad: va,
+            slope_rad_per_s: slope,
+            continuous: self.interpolation == Interpolation::Linear,
         };
-        self.stepper.advance(&driven, ta, t_s, &mut self.x, &mut |_| {})?;
-        let u = TandemInput {
-            phi0_rad: va + slope * (t_s - ta),
-            phi0_dot_rad_per_s: slope,
-            ..TandemInput::default()
-        };
+        self.stepper.advance_to(&driven, ta, t_s, &mut self.x)?;
         self.last = (t_s, phi0_rad);
-        Ok(self.model.outputs(&self.x, &u))
+        Ok(self.model.outputs(&self.x, &driven.input(t_s)))
     }
 }
 
@@ -372,7 +361,7 @@ pub struct ForceOutputs {
 #[derive(Debug, Clone)]
 pub struct ForceStream {
     model: Force,
-    stepper: Stepper,
+    stepper: Stepper<{ force::N }>,
     interpolation: Interpolation,
     x: [f64; force::N],
     last: (f64, f64),
@@ -441,7 +430,7 @@ impl ForceStream {
             model: &self.model,
             input,
         };
-        self.stepper.advance(&driven, ta, t_s, &mut self.x, &mut |_| {})?;
+        self.stepper.advance_to(&driven, ta, t_s, &mut self.x)?;
         self.last = (t_s, phi_b_rad);
         Ok(self.outputs_at(&input(t_s)))
     }
@@ -520,7 +509,7 @@ pub fn replay_force(
             m_d_n_m: ma + mslope * (t - ta),
         };
         let driven = DrivenForce { model: &model, input };
-        stepper.advance(&driven, ta, t_s[i + 1], &mut x, &mut |_| {})?;
+        stepper.advance_to(&driven, ta, t_s[i + 1], &mut x)?;
         record(&mut out, t_s[i + 1], &x, &input(t_s[i + 1]));
     }
     out.stats = stepper.stats;

@@ -1,17 +1,23 @@
-//! Integrators on fixed-size state arrays: classic fixed-step RK4, and the adaptive embedded
-//! Dormand–Prince 5(4) with Hairer's PI step control and its 4th-order dense output.
+//! Integrators on fixed-size state arrays: classic fixed-step RK4, and two adaptive embedded
+//! 5(4) pairs with Hairer's PI step control: Tsitouras 5(4) (the replay default) and
+//! Dormand–Prince 5(4) with its 4th-order dense output.
 //!
-//! Both integrate one interval `[t0, t1]` at a time and land on `t1` exactly, so a caller that
+//! All integrate one interval `[t0, t1]` at a time and land on `t1` exactly, so a caller that
 //! drives a model with sampled inputs integrates sample to sample and never steps across a kink
-//! of the interpolated input. The adaptive stepper carries its step size from one interval to
-//! the next. No allocation happens while integrating.
+//! of the interpolated input. Three things make that cheap for the adaptive pairs: the step
+//! size is carried from one interval to the next; an interval a little longer than the proposed
+//! step is reached in one step (`STRETCH`) instead of a step and a sliver; and for a system
+//! affine in its input's slope ([`Rhs::input_slope`]) the last stage of one interval becomes
+//! the first of the next by a correction, not an evaluation. No allocation happens while
+//! integrating.
 //!
 //! Written here rather than taken from a crate, after measuring `ode_solvers` 0.6 (Dopri5 with
 //! the same Hairer step control) driven the only way it can respect the kinks, one solver per
-//! sample interval: as fast (1339x against 1410x real time on the replay benchmark) and equal to
-//! 1e-11 rad, but it needs a second nalgebra (0.34 beside our 0.35), cannot carry its step size
-//! from one interval to the next, has no fixed-step dense output, and reports steps only into its
-//! own output vectors. See docs/BENCHMARKS.md.
+//! sample interval: it was as fast as this stepper was then (1383x against 1526x real time on
+//! the replay benchmark) and equal to 1e-11 rad, but it cannot carry its step size or its last
+//! stage from one interval to the next, has no fixed-step dense output, and reports steps only
+//! into its own output vectors; with those three this stepper is now 1.6x faster than it
+//! (docs/BENCHMARKS.md).
 
 use serde::{Deserialize, Serialize};
 
@@ -20,6 +26,23 @@ use crate::error::{ReplayError, Result};
 /// A right-hand side dx/dt = f(t, x).
 pub trait Rhs<const N: usize> {
     fn rhs(&self, t: f64, x: &[f64; N], dx: &mut [f64; N]);
+
+    /// For a system driven by a piecewise-linear input: the input's slope r on this interval,
+    /// when f depends on the interval only through r, and affinely, f = F(t, x) + G(t, x) r,
+    /// and the input's value is continuous where two intervals meet. Then the integrator
+    /// carries the last stage of one interval into the next as f + G (r_new - r_old) instead
+    /// of evaluating it afresh at the kink, and [`Rhs::rhs_and_slope_gain`] must give G.
+    /// `None` (the default): no such structure, every interval starts with an evaluation.
+    fn input_slope(&self) -> Option<f64> {
+        None
+    }
+
+    /// f(t, x) and G = df/dr at (t, x), in one evaluation (see [`Rhs::input_slope`]). The
+    /// default gives G = NaN, so a system that claims a slope without a gain fails loudly.
+    fn rhs_and_slope_gain(&self, t: f64, x: &[f64; N], dx: &mut [f64; N], g: &mut [f64; N]) {
+        self.rhs(t, x, dx);
+        *g = [f64::NAN; N];
+    }
 }
 
 /// Which integrator, with its settings (recorded in provenance).
@@ -28,8 +51,14 @@ pub trait Rhs<const N: usize> {
 pub enum Integrator {
     /// Fixed-step classic Runge–Kutta; each interval is cut into equal steps no longer than dt.
     Rk4 { dt_s: f64 },
-    /// Adaptive Dormand–Prince 5(4): error per step below atol + rtol |x| (RMS norm).
+    /// Adaptive Dormand–Prince 5(4): error per step below atol + rtol |x| (RMS norm), with its
+    /// 4th-order dense output.
     Dopri5 { rtol: f64, atol: f64 },
+    /// Adaptive Tsitouras 5(4) (Ch. Tsitouras, Comput. Math. Appl. 62 (2011) 770-775): the same
+    /// 7-stage FSAL shape, error control and norm as Dopri5, with smaller error coefficients:
+    /// on the replay benchmark it needs a second step in a 1 ms sample far less often, at a
+    /// smaller global error (docs/BENCHMARKS.md). Dense output: the cubic Hermite interpolant.
+    Tsit5 { rtol: f64, atol: f64 },
 }
 
 impl Integrator {
@@ -39,7 +68,7 @@ impl Integrator {
                 name: "dt",
                 reason: format!("{dt_s} must be > 0"),
             }),
-            Integrator::Dopri5 { rtol, atol }
+            Integrator::Dopri5 { rtol, atol } | Integrator::Tsit5 { rtol, atol }
                 if !(rtol.is_finite() && atol.is_finite() && rtol >= 1e-14 && atol > 0.0 && rtol < 1.0) =>
             {
                 Err(ReplayError::Setting {
@@ -55,6 +84,7 @@ impl Integrator {
         match self {
             Integrator::Rk4 { dt_s } => format!("rk4 dt={dt_s:e}"),
             Integrator::Dopri5 { rtol, atol } => format!("dopri5 rtol={rtol:e} atol={atol:e}"),
+            Integrator::Tsit5 { rtol, atol } => format!("tsit5 rtol={rtol:e} atol={atol:e}"),
         }
     }
 }
@@ -88,37 +118,113 @@ impl<const N: usize> DenseStep<N> {
     }
 }
 
-// Dormand–Prince 5(4) tableau.
-const C2: f64 = 1.0 / 5.0;
-const C3: f64 = 3.0 / 10.0;
-const C4: f64 = 4.0 / 5.0;
-const C5: f64 = 8.0 / 9.0;
-const A21: f64 = 1.0 / 5.0;
-const A31: f64 = 3.0 / 40.0;
-const A32: f64 = 9.0 / 40.0;
-const A41: f64 = 44.0 / 45.0;
-const A42: f64 = -56.0 / 15.0;
-const A43: f64 = 32.0 / 9.0;
-const A51: f64 = 19372.0 / 6561.0;
-const A52: f64 = -25360.0 / 2187.0;
-const A53: f64 = 64448.0 / 6561.0;
-const A54: f64 = -212.0 / 729.0;
-const A61: f64 = 9017.0 / 3168.0;
-const A62: f64 = -355.0 / 33.0;
-const A63: f64 = 46732.0 / 5247.0;
-const A64: f64 = 49.0 / 176.0;
-const A65: f64 = -5103.0 / 18656.0;
-const A71: f64 = 35.0 / 384.0;
-const A73: f64 = 500.0 / 1113.0;
-const A74: f64 = 125.0 / 192.0;
-const A75: f64 = -2187.0 / 6784.0;
-const A76: f64 = 11.0 / 84.0;
-const E1: f64 = 71.0 / 57600.0;
-const E3: f64 = -71.0 / 16695.0;
-const E4: f64 = 71.0 / 1920.0;
-const E5: f64 = -17253.0 / 339200.0;
-const E6: f64 = 22.0 / 525.0;
-const E7: f64 = -1.0 / 40.0;
+/// A 7-stage FSAL embedded pair: nodes c2..c5 (c6 = c7 = 1), the stage rows a2..a7 (a7 = b,
+/// the 5th-order weights) and the error weights e = b - b_hat.
+struct Pair {
+    c: [f64; 4],
+    a: [[f64; 6]; 6],
+    e: [f64; 7],
+}
+
+const DOPRI5: Pair = Pair {
+    c: [1.0 / 5.0, 3.0 / 10.0, 4.0 / 5.0, 8.0 / 9.0],
+    a: [
+        [1.0 / 5.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+        [3.0 / 40.0, 9.0 / 40.0, 0.0, 0.0, 0.0, 0.0],
+        [44.0 / 45.0, -56.0 / 15.0, 32.0 / 9.0, 0.0, 0.0, 0.0],
+        [
+            19372.0 / 6561.0,
+            -25360.0 / 2187.0,
+            64448.0 / 6561.0,
+            -212.0 / 729.0,
+            0.0,
+            0.0,
+        ],
+        [
+            9017.0 / 3168.0,
+            -355.0 / 33.0,
+            46732.0 / 5247.0,
+            49.0 / 176.0,
+            -5103.0 / 18656.0,
+            0.0,
+        ],
+        [
+            35.0 / 384.0,
+            0.0,
+            500.0 / 1113.0,
+            125.0 / 192.0,
+            -2187.0 / 6784.0,
+            11.0 / 84.0,
+        ],
+    ],
+    e: [
+        71.0 / 57600.0,
+        0.0,
+        -71.0 / 16695.0,
+        71.0 / 1920.0,
+        -17253.0 / 339200.0,
+        22.0 / 525.0,
+        -1.0 / 40.0,
+    ],
+};
+
+// Tsitouras 2011, Table 1 (the coefficients as OrdinaryDiffEq.jl carries them).
+const TSIT5: Pair = Pair {
+    c: [0.161, 0.327, 0.9, 0.980_025_540_904_509_7],
+    a: [
+        [0.161, 0.0, 0.0, 0.0, 0.0, 0.0],
+        [
+            -0.008_480_655_492_356_989,
+            0.335_480_655_492_357,
+            0.0,
+            0.0,
+            0.0,
+            0.0,
+        ],
+        [
+            2.897_153_057_105_493_5,
+            -6.359_448_489_975_075,
+            4.362_295_432_869_581_5,
+            0.0,
+            0.0,
+            0.0,
+        ],
+        [
+            5.325_864_828_439_257,
+            -11.748_883_564_062_828,
+            7.495_539_342_889_836_5,
+            -0.092_495_066_361_755_25,
+            0.0,
+            0.0,
+        ],
+        [
+            5.861_455_442_946_42,
+            -12.920_969_317_847_11,
+            8.159_367_898_576_159,
+            -0.071_584_973_281_401,
+            -0.028_269_050_394_068_383,
+            0.0,
+        ],
+        [
+            0.096_460_766_818_065_23,
+            0.01,
+            0.479_889_650_414_499_6,
+            1.379_008_574_103_742,
+            -3.290_069_515_436_081,
+            2.324_710_524_099_774,
+        ],
+    ],
+    e: [
+        -0.001_780_011_052_225_777,
+        -0.000_816_434_459_656_746_9,
+        0.007_880_878_010_261_995,
+        -0.144_711_007_173_262_9,
+        0.582_357_165_452_555_2,
+        -0.458_082_105_929_186_97,
+        1.0 / 66.0,
+    ],
+};
+
 // Dense output (Hairer, Norsett, Wanner, contd5).
 const D1: f64 = -12715105075.0 / 11282082432.0;
 const D3: f64 = 87487479700.0 / 32700410799.0;
@@ -126,23 +232,46 @@ const D4: f64 = -10690763975.0 / 1880347072.0;
 const D5: f64 = 701980252875.0 / 199316789632.0;
 const D6: f64 = -1453857185.0 / 822651844.0;
 const D7: f64 = 69997945.0 / 29380423.0;
+/// ln(1e-4): Hairer's floor on the remembered error.
+const LN_ERR_FLOOR: f64 = -9.210_340_371_976_184;
 
-/// An integrator with its carried state (step size, counters).
+/// How far past its proposed step the adaptive stepper reaches to end an interval in one step.
+/// The controller proposes a step with a safety margin (its error aims at about 0.45 of the
+/// tolerance), and an interval a little longer than that would otherwise cost a second, tiny
+/// step; a reach that fails its error test is rejected and retried shorter, never stretched
+/// again. MATLAB's ode45 stretches by 1.1; 1.5 is the cheapest on the replay benchmark (one
+/// step per 1 kHz sample for most samples, docs/BENCHMARKS.md).
+const STRETCH: f64 = 1.5;
+
+/// The last stage of an interval, kept for the next one (see [`Rhs::input_slope`]).
 #[derive(Debug, Clone)]
-pub struct Stepper {
+struct Carry<const N: usize> {
+    t: f64,
+    x: [f64; N],
+    f: [f64; N],
+    g: [f64; N],
+    slope: f64,
+}
+
+/// An integrator with its carried state (step size, controller memory, last stage, counters).
+#[derive(Debug, Clone)]
+pub struct Stepper<const N: usize> {
     method: Integrator,
     h: Option<f64>,
-    facold: f64,
+    /// ln of the last accepted error (Hairer's facold), for the PI controller.
+    ln_errold: f64,
+    carry: Option<Carry<N>>,
     pub stats: Stats,
 }
 
-impl Stepper {
+impl<const N: usize> Stepper<N> {
     pub fn new(method: Integrator) -> Result<Self> {
         method.validate()?;
         Ok(Self {
             method,
             h: None,
-            facold: 1e-4,
+            ln_errold: 1e-4f64.ln(),
+            carry: None,
             stats: Stats::default(),
         })
     }
@@ -152,7 +281,7 @@ impl Stepper {
     }
 
     /// Integrates `x` from `t0` to `t1` (> t0), calling `observe` with every accepted step.
-    pub fn advance<const N: usize, S: Rhs<N>>(
+    pub fn advance<S: Rhs<N>>(
         &mut self,
         sys: &S,
         t0: f64,
@@ -165,11 +294,33 @@ impl Stepper {
         }
         match self.method {
             Integrator::Rk4 { dt_s } => self.rk4(sys, t0, t1, dt_s, x, observe),
-            Integrator::Dopri5 { rtol, atol } => self.dopri5(sys, t0, t1, rtol, atol, x, observe),
+            Integrator::Dopri5 { rtol, atol } => {
+                self.embedded::<true, false, S>(sys, t0, t1, rtol, atol, x, observe)
+            }
+            Integrator::Tsit5 { rtol, atol } => {
+                self.embedded::<true, true, S>(sys, t0, t1, rtol, atol, x, observe)
+            }
         }
     }
 
-    fn rk4<const N: usize, S: Rhs<N>>(
+    /// [`Stepper::advance`] without dense output: the same steps and the same end state, with
+    /// none of the interpolation coefficients made.
+    pub fn advance_to<S: Rhs<N>>(&mut self, sys: &S, t0: f64, t1: f64, x: &mut [f64; N]) -> Result<()> {
+        if t1.partial_cmp(&t0) != Some(std::cmp::Ordering::Greater) {
+            return Ok(());
+        }
+        match self.method {
+            Integrator::Rk4 { dt_s } => self.rk4(sys, t0, t1, dt_s, x, &mut |_| {}),
+            Integrator::Dopri5 { rtol, atol } => {
+                self.embedded::<false, false, S>(sys, t0, t1, rtol, atol, x, &mut |_| {})
+            }
+            Integrator::Tsit5 { rtol, atol } => {
+                self.embedded::<false, true, S>(sys, t0, t1, rtol, atol, x, &mut |_| {})
+            }
+        }
+    }
+
+    fn rk4<S: Rhs<N>>(
         &mut self,
         sys: &S,
         t0: f64,
@@ -218,7 +369,8 @@ impl Stepper {
     }
 
     #[allow(clippy::too_many_arguments)]
-    fn dopri5<const N: usize, S: Rhs<N>>(
+    /// One interval of an embedded pair (Dormand–Prince, or Tsitouras with `TSIT`).
+    fn embedded<const DENSE: bool, const TSIT: bool, S: Rhs<N>>(
         &mut self,
         sys: &S,
         t0: f64,
@@ -235,10 +387,23 @@ impl Stepper {
         let mut k5 = [0.0; N];
         let mut k6 = [0.0; N];
         let mut k7 = [0.0; N];
+        let pair = if TSIT { &TSIT5 } else { &DOPRI5 };
+        let ew = &pair.e;
+        let mut g7 = [0.0; N];
         let mut y1 = [0.0; N];
         let mut tmp = [0.0; N];
-        sys.rhs(t0, x, &mut k1);
-        self.stats.rhs_evals += 1;
+        let slope = sys.input_slope();
+        match (slope, self.carry.take()) {
+            // The same instant and state as the last interval's end: only the slope changed.
+            (Some(r), Some(c)) if c.t == t0 && c.x == *x => {
+                let dr = r - c.slope;
+                k1 = std::array::from_fn(|j| c.f[j] + c.g[j] * dr);
+            }
+            _ => {
+                sys.rhs(t0, x, &mut k1);
+                self.stats.rhs_evals += 1;
+            }
+        }
         let span = t1 - t0;
         let mut h = match self.h {
             Some(h) => h,
@@ -249,44 +414,66 @@ impl Stepper {
         let mut steps_here = 0u64;
         loop {
             let remaining = t1 - t;
-            let clipped = h >= remaining * (1.0 - 1e-12);
+            let reach = if last_rejected { 1.0 } else { STRETCH };
+            let clipped = h * reach >= remaining * (1.0 - 1e-12);
             let hs = if clipped { remaining } else { h };
             if hs < 1e-14 * t.abs().max(1.0) {
                 return Err(ReplayError::StepUnderflow { t_s: t, h_s: hs });
             }
+            let [c2, c3, c4, c5] = pair.c;
+            let [a2, a3, a4, a5, a6, b] = &pair.a;
             for j in 0..N {
-                tmp[j] = x[j] + hs * A21 * k1[j];
+                tmp[j] = x[j] + hs * a2[0] * k1[j];
             }
-            sys.rhs(t + C2 * hs, &tmp, &mut k2);
+            sys.rhs(t + c2 * hs, &tmp, &mut k2);
             for j in 0..N {
-                tmp[j] = x[j] + hs * (A31 * k1[j] + A32 * k2[j]);
+                tmp[j] = x[j] + hs * (a3[0] * k1[j] + a3[1] * k2[j]);
             }
-            sys.rhs(t + C3 * hs, &tmp, &mut k3);
+            sys.rhs(t + c3 * hs, &tmp, &mut k3);
             for j in 0..N {
-                tmp[j] = x[j] + hs * (A41 * k1[j] + A42 * k2[j] + A43 * k3[j]);
+                tmp[j] = x[j] + hs * (a4[0] * k1[j] + a4[1] * k2[j] + a4[2] * k3[j]);
             }
-            sys.rhs(t + C4 * hs, &tmp, &mut k4);
+            sys.rhs(t + c4 * hs, &tmp, &mut k4);
             for j in 0..N {
-                tmp[j] = x[j] + hs * (A51 * k1[j] + A52 * k2[j] + A53 * k3[j] + A54 * k4[j]);
+                tmp[j] = x[j] + hs * (a5[0] * k1[j] + a5[1] * k2[j] + a5[2] * k3[j] + a5[3] * k4[j]);
             }
-            sys.rhs(t + C5 * hs, &tmp, &mut k5);
+            sys.rhs(t + c5 * hs, &tmp, &mut k5);
             for j in 0..N {
-                tmp[j] = x[j] + hs * (A61 * k1[j] + A62 * k2[j] + A63 * k3[j] + A64 * k4[j] + A65 * k5[j]);
+                tmp[j] = x[j]
+                    + hs * (a6[0] * k1[j] + a6[1] * k2[j] + a6[2] * k3[j] + a6[3] * k4[j] + a6[4] * k5[j]);
             }
             sys.rhs(t + hs, &tmp, &mut k6);
             for j in 0..N {
-                y1[j] = x[j] + hs * (A71 * k1[j] + A73 * k3[j] + A74 * k4[j] + A75 * k5[j] + A76 * k6[j]);
+                let b_k = b[0] * k1[j] + b[2] * k3[j] + b[3] * k4[j] + b[4] * k5[j] + b[5] * k6[j];
+                // Dormand–Prince has b2 = 0 (and e2 = 0): its term is left out, not added as 0.
+                y1[j] = x[j] + hs * if TSIT { b_k + b[1] * k2[j] } else { b_k };
             }
             let t_new = if clipped { t1 } else { t + hs };
-            sys.rhs(t_new, &y1, &mut k7);
+            if clipped && slope.is_some() {
+                sys.rhs_and_slope_gain(t_new, &y1, &mut k7, &mut g7);
+            } else {
+                sys.rhs(t_new, &y1, &mut k7);
+            }
             self.stats.rhs_evals += 6;
+            // Hairer's RMS norm over the components that take part: a slot that stays zero with
+            // a zero error estimate (a state the variant does not use) would only dilute the
+            // mean, so it is not counted: the norm SciPy applies to the same equations without
+            // the padding. (Leaving out a component whose term is zero can only raise the norm.)
             let mut err = 0.0;
+            let mut live = 0u32;
             for j in 0..N {
-                let e = hs * (E1 * k1[j] + E3 * k3[j] + E4 * k4[j] + E5 * k5[j] + E6 * k6[j] + E7 * k7[j]);
+                let e_k = ew[0] * k1[j]
+                    + ew[2] * k3[j]
+                    + ew[3] * k4[j]
+                    + ew[4] * k5[j]
+                    + ew[5] * k6[j]
+                    + ew[6] * k7[j];
+                let e = hs * if TSIT { e_k + ew[1] * k2[j] } else { e_k };
                 let sc = atol + rtol * x[j].abs().max(y1[j].abs());
                 err += (e / sc) * (e / sc);
+                live += u32::from(!(x[j] == 0.0 && y1[j] == 0.0 && e == 0.0));
             }
-            let err = (err / N as f64).sqrt();
+            let err = (err / f64::from(live.max(1))).sqrt();
             if !err.is_finite() {
                 if hs < 1e-12 {
                     return Err(ReplayError::Diverged {
@@ -299,28 +486,34 @@ impl Stepper {
                 last_rejected = true;
                 continue;
             }
-            // Hairer's PI controller (beta = 0.04).
-            let fac11 = err.powf(0.2 - 0.04 * 0.75);
-            let mut fac = (fac11 / self.facold.powf(0.04) / 0.9).clamp(0.1, 5.0);
+            // Hairer's PI controller (beta = 0.04): fac = err^0.17 / errold^0.04 / 0.9, from
+            // logarithms (one ln and one exp a step instead of two powers).
+            let ln_err = err.ln();
+            let fac11 = (0.17 * ln_err).exp();
+            let mut fac = ((0.17 * ln_err - 0.04 * self.ln_errold).exp() / 0.9).clamp(0.1, 5.0);
             if err <= 1.0 {
-                self.facold = err.max(1e-4);
-                let mut r = [[0.0; N]; 5];
-                for j in 0..N {
-                    let dy = y1[j] - x[j];
-                    let bspl = hs * k1[j] - dy;
-                    r[0][j] = x[j];
-                    r[1][j] = dy;
-                    r[2][j] = bspl;
-                    r[3][j] = dy - hs * k7[j] - bspl;
-                    r[4][j] =
-                        hs * (D1 * k1[j] + D3 * k3[j] + D4 * k4[j] + D5 * k5[j] + D6 * k6[j] + D7 * k7[j]);
+                self.ln_errold = ln_err.max(LN_ERR_FLOOR);
+                if DENSE && TSIT {
+                    observe(&hermite(t, hs, x, &y1, &k1, &k7));
+                } else if DENSE {
+                    let mut r = [[0.0; N]; 5];
+                    for j in 0..N {
+                        let dy = y1[j] - x[j];
+                        let bspl = hs * k1[j] - dy;
+                        r[0][j] = x[j];
+                        r[1][j] = dy;
+                        r[2][j] = bspl;
+                        r[3][j] = dy - hs * k7[j] - bspl;
+                        r[4][j] = hs
+                            * (D1 * k1[j] + D3 * k3[j] + D4 * k4[j] + D5 * k5[j] + D6 * k6[j] + D7 * k7[j]);
+                    }
+                    observe(&DenseStep { t0: t, h: hs, r });
                 }
                 *x = y1;
                 check_finite(t_new, x)?;
                 k1 = k7;
                 self.stats.steps += 1;
                 steps_here += 1;
-                observe(&DenseStep { t0: t, h: hs, r });
                 t = t_new;
                 if last_rejected {
                     fac = fac.max(1.0);
@@ -331,6 +524,15 @@ impl Stepper {
                 last_rejected = false;
                 if clipped {
                     self.h = Some(h);
+                    if let Some(r) = slope {
+                        self.carry = Some(Carry {
+                            t: t1,
+                            x: *x,
+                            f: k7,
+                            g: g7,
+                            slope: r,
+                        });
+                    }
                     return Ok(());
                 }
                 if steps_here > 50_000_000 {
@@ -467,27 +669,170 @@ mod tests {
     }
 
     #[test]
-    fn dopri5_converges_at_fifth_order() {
-        // Fixed small tolerance ratio: error ratio between rtol 1e-7 and 1e-9 about 100.
-        let (_, s7, _) = run(
-            Integrator::Dopri5 {
-                rtol: 1e-7,
-                atol: 1e-7,
-            },
-            2.0,
-            1,
+    fn tsit5_meets_its_tolerance_and_its_hermite_output_is_third_order() {
+        let w = 2.0 * std::f64::consts::PI * 3.0;
+        for rtol in [1e-6, 1e-9, 1e-12] {
+            let (x, stats, dense) = run(Integrator::Tsit5 { rtol, atol: rtol }, 2.0, 1);
+            let err = (x[0] - (w * 2.0).cos())
+                .abs()
+                .max((x[1] / w + (w * 2.0).sin()).abs());
+            assert!(err < 200.0 * rtol, "rtol {rtol}: err {err:e} ({stats:?})");
+            // The cubic Hermite between steps of a 5th-order method: error ~ (w h)^4 / 384.
+            let h = 2.0 / stats.steps as f64;
+            assert!(dense < 0.01 * (w * h).powi(4), "rtol {rtol}: dense err {dense:e}");
+        }
+    }
+
+    /// The error of one step of length h from x = (1, 0) (loose tolerance, and a first
+    /// interval to let the step size grow past h: the measured interval is one step).
+    fn one_step_error(method: Integrator, h: f64) -> f64 {
+        let w = 2.0 * std::f64::consts::PI * 3.0;
+        let mut s = Stepper::new(method).unwrap();
+        let mut x = [1.0, 0.0];
+        s.advance(&Osc(w), 0.0, h, &mut x, &mut |_| {}).unwrap();
+        let before = s.stats;
+        let mut x = [1.0, 0.0];
+        s.advance(&Osc(w), h, 2.0 * h, &mut x, &mut |_| {}).unwrap();
+        assert_eq!(
+            (s.stats.steps - before.steps, s.stats.rejected - before.rejected),
+            (1, 0),
+            "{method:?} h {h}"
         );
-        let (_, s9, _) = run(
-            Integrator::Dopri5 {
-                rtol: 1e-9,
-                atol: 1e-9,
-            },
-            2.0,
-            1,
+        (x[0] - (w * h).cos()).abs().max((x[1] / w + (w * h).sin()).abs())
+    }
+
+    #[test]
+    fn both_pairs_have_a_local_error_of_sixth_order() {
+        for method in [
+            Integrator::Dopri5 { rtol: 0.5, atol: 0.5 },
+            Integrator::Tsit5 { rtol: 0.5, atol: 0.5 },
+        ] {
+            let (e1, e2) = (one_step_error(method, 0.004), one_step_error(method, 0.002));
+            // A 5th-order method's local error is O(h^6): halving h divides it by 64.
+            let ratio = e1 / e2;
+            assert!(
+                (50.0..80.0).contains(&ratio),
+                "{method:?}: {e1:e} / {e2:e} = {ratio}"
+            );
+        }
+    }
+
+    /// x' = -a x + r t-affine input: x' = -a x + b (v0 + r (t - t0)) + c r, piecewise linear.
+    struct Ramp {
+        t0: f64,
+        v0: f64,
+        r: f64,
+        carry: bool,
+    }
+    impl Rhs<2> for Ramp {
+        fn rhs(&self, t: f64, x: &[f64; 2], dx: &mut [f64; 2]) {
+            let u = self.v0 + self.r * (t - self.t0);
+            dx[0] = x[1];
+            dx[1] = -40.0 * x[0] - 0.3 * x[1] + 5.0 * u + 0.7 * self.r * (1.0 + x[0] * x[0]);
+        }
+        fn input_slope(&self) -> Option<f64> {
+            self.carry.then_some(self.r)
+        }
+        fn rhs_and_slope_gain(&self, t: f64, x: &[f64; 2], dx: &mut [f64; 2], g: &mut [f64; 2]) {
+            self.rhs(t, x, dx);
+            *g = [0.0, 0.7 * (1.0 + x[0] * x[0])];
+        }
+    }
+
+    fn ramp_run(carry: bool) -> ([f64; 2], Stats) {
+        let v: Vec<f64> = (0..=400)
+            .map(|i| (i as f64 * 0.37).sin() + 0.1 * (i % 7) as f64)
+            .collect();
+        let mut s = Stepper::new(Integrator::Tsit5 {
+            rtol: 1e-9,
+            atol: 1e-12,
+        })
+        .unwrap();
+        let mut x = [0.0, 0.0];
+        for i in 0..400 {
+            let (t0, t1) = (i as f64 * 1e-2, (i + 1) as f64 * 1e-2);
+            let sys = Ramp {
+                t0,
+                v0: v[i],
+                r: (v[i + 1] - v[i]) / 1e-2,
+                carry,
+            };
+            s.advance_to(&sys, t0, t1, &mut x).unwrap();
+        }
+        (x, s.stats)
+    }
+
+    #[test]
+    fn the_carried_first_stage_is_the_evaluated_one() {
+        let (fresh, fresh_stats) = ramp_run(false);
+        let (carried, carried_stats) = ramp_run(true);
+        // One evaluation fewer per interval after the first, the same solution to rounding.
+        assert_eq!(fresh_stats.rhs_evals - carried_stats.rhs_evals, 399);
+        for j in 0..2 {
+            assert!(
+                (fresh[j] - carried[j]).abs() <= 1e-12 * fresh[j].abs().max(1.0),
+                "{fresh:?} vs {carried:?}"
+            );
+        }
+    }
+
+    /// x' = -x: with a relative tolerance only, every step's error depends on h alone.
+    struct Decay;
+    impl Rhs<1> for Decay {
+        fn rhs(&self, _t: f64, x: &[f64; 1], dx: &mut [f64; 1]) {
+            dx[0] = -x[0];
+        }
+    }
+
+    fn decay_steps(intervals: usize, t_end: f64) -> (Stats, f64) {
+        let mut s = Stepper::new(Integrator::Tsit5 {
+            rtol: 1e-9,
+            atol: 1e-300,
+        })
+        .unwrap();
+        let mut x = [1.0];
+        for i in 0..intervals {
+            let (a, b) = (
+                t_end * i as f64 / intervals as f64,
+                t_end * (i + 1) as f64 / intervals as f64,
+            );
+            s.advance_to(&Decay, a, b, &mut x).unwrap();
+        }
+        (s.stats, x[0])
+    }
+
+    #[test]
+    fn an_interval_a_little_longer_than_the_proposed_step_is_one_step() {
+        // The step the controller settles on when free (its error about 0.45 of the
+        // tolerance), then intervals 10 % longer: each is taken whole (error about 0.45 x
+        // 1.1^5 = 0.72 of the tolerance), not as a step and a sliver, two steps per interval.
+        let (free, _) = decay_steps(1, 20.0);
+        let h_free = 20.0 / free.steps as f64;
+        let intervals = (20.0 / (1.1 * h_free)).round() as usize;
+        let (stats, x) = decay_steps(intervals, 20.0);
+        assert!(
+            stats.steps <= intervals as u64 + 5 && stats.rejected <= 5,
+            "{stats:?} for {intervals} intervals (free: {free:?})"
         );
-        let ratio = s9.steps as f64 / s7.steps as f64;
-        // steps grow as tol^(-1/5): 100^(1/5) = 2.51
-        assert!((2.0..3.2).contains(&ratio), "step ratio {ratio}");
+        assert!((x - (-20.0f64).exp()).abs() < 1e-6 * (-20.0f64).exp());
+    }
+
+    #[test]
+    fn steps_grow_as_the_fifth_root_of_the_tolerance() {
+        for method in [
+            |tol| Integrator::Dopri5 { rtol: tol, atol: tol },
+            |tol| Integrator::Tsit5 { rtol: tol, atol: tol },
+        ] {
+            let (_, s7, _) = run(method(1e-7), 2.0, 1);
+            let (_, s9, _) = run(method(1e-9), 2.0, 1);
+            // 100^(1/5) = 2.51
+            let ratio = s9.steps as f64 / s7.steps as f64;
+            assert!(
+                (2.0..3.2).contains(&ratio),
+                "{:?}: step ratio {ratio}",
+                method(1.0)
+            );
+        }
     }
 
     #[test]
@@ -526,9 +871,16 @@ mod tests {
 
     #[test]
     fn bad_settings_and_divergence_are_errors() {
-        assert!(Stepper::new(Integrator::Rk4 { dt_s: 0.0 }).is_err());
+        assert!(Stepper::<1>::new(Integrator::Rk4 { dt_s: 0.0 }).is_err());
         assert!(
-            Stepper::new(Integrator::Dopri5 {
+            Stepper::<1>::new(Integrator::Tsit5 {
+                rtol: 1e-8,
+                atol: -1.0
+            })
+            .is_err()
+        );
+        assert!(
+            Stepper::<1>::new(Integrator::Dopri5 {
                 rtol: f64::NAN,
                 atol: 1e-9
             })

@@ -122,6 +122,21 @@ impl Tandem {
     /// Air torque and the pressure derivatives (p1', p2') of the pneumatic variant at precession
     /// angle q2, spring deflection q_r and its rate, and pressures p1, p2.
     pub fn pressure_rates(&self, q2: f64, qr: f64, qr_dot: f64, p1: f64, p2: f64) -> (f64, f64, f64) {
+        let (m_air, dp1, dp2, _) = self.pressure_rates_and_gains(q2, qr, qr_dot, p1, p2);
+        (m_air, dp1, dp2)
+    }
+
+    /// [`Tandem::pressure_rates`] and the derivatives of (p1', p2') with respect to q_r' (the
+    /// pressure rates are affine in it).
+    #[inline]
+    fn pressure_rates_and_gains(
+        &self,
+        q2: f64,
+        qr: f64,
+        qr_dot: f64,
+        p1: f64,
+        p2: f64,
+    ) -> (f64, f64, f64, (f64, f64)) {
         let p = &self.p;
         let (sq, cq) = qr.sin_cos();
         let (l1, l2) = (p.l0_m + p.r_m * sq, p.l0_m - p.r_m * sq);
@@ -139,14 +154,34 @@ impl Tandem {
         let g1 = flows(p1, p.p0_pa + 0.5 * dp_des);
         let g2 = flows(p2, p.p0_pa - 0.5 * dp_des);
         let rt = R_AIR * p.t_gas_k;
-        let dp1 = (rt * g1 - p1 * a1 * l1_dot) / self.volume(l1);
-        let dp2 = (rt * g2 + p2 * a2 * l1_dot) / self.volume(l2);
-        (m_air, dp1, dp2)
+        let (v1, v2) = (self.volume(l1), self.volume(l2));
+        let dp1 = (rt * g1 - p1 * a1 * l1_dot) / v1;
+        let dp2 = (rt * g2 + p2 * a2 * l1_dot) / v2;
+        let dl_dqr = p.r_m * cq;
+        (m_air, dp1, dp2, (-p1 * a1 * dl_dqr / v1, p2 * a2 * dl_dqr / v2))
     }
 
     /// dx/dt for the state `x` under input `u`.
     #[inline]
     pub fn derivatives(&self, x: &[f64; N], u: &TandemInput, dx: &mut [f64; N]) {
+        self.eval::<false>(x, u, dx, &mut [0.0; N]);
+    }
+
+    /// dx/dt and its derivative `g` with respect to the base rate `u.phi0_dot_rad_per_s`, which
+    /// dx/dt is affine in (for carrying the last stage of an interval over a sample's kink).
+    #[inline]
+    pub fn derivatives_and_rate_gain(
+        &self,
+        x: &[f64; N],
+        u: &TandemInput,
+        dx: &mut [f64; N],
+        g: &mut [f64; N],
+    ) {
+        self.eval::<true>(x, u, dx, g);
+    }
+
+    #[inline(always)]
+    fn eval<const GAIN: bool>(&self, x: &[f64; N], u: &TandemInput, dx: &mut [f64; N], g: &mut [f64; N]) {
         let p = &self.p;
         let [q1, q1d, q2, q2d, q3, q3d, s6, s7] = *x;
         let (s2, c2) = q2.sin_cos();
@@ -156,19 +191,23 @@ impl Tandem {
         let qr_dot = q1d - u.phi0_dot_rad_per_s;
         dx[6] = 0.0;
         dx[7] = 0.0;
+        // d(dx)/d(phi0'), for GAIN: phi0' enters only through q_r' = q1' - phi0'.
+        let (mut g6, mut g7) = (0.0, 0.0);
         let (m_spr, m_comp) = match p.spring {
             SpringModel::Linear => (
                 -p.k_n_m_per_rad * qr,
                 -p.k_c_n_m_per_rad * q2 - p.k_cd_n_m_s_per_rad * q2d,
             ),
             SpringModel::Pneumatic => {
-                let (m_air, dp1, dp2) = self.pressure_rates(q2, qr, qr_dot, s6, s7);
+                let (m_air, dp1, dp2, (d1, d2)) = self.pressure_rates_and_gains(q2, qr, qr_dot, s6, s7);
                 dx[6] = dp1;
                 dx[7] = dp2;
+                (g6, g7) = (-d1, -d2);
                 (m_air, -p.k_cd_n_m_s_per_rad * q2d)
             }
             SpringModel::Servo => {
                 dx[6] = (-p.k_c_n_m_per_rad * q2 - s6) / p.tau_v_s - self.k_theta * qr_dot;
+                g6 = self.k_theta;
                 (s6, -p.k_cd_n_m_s_per_rad * q2d)
             }
         };
@@ -179,10 +218,12 @@ impl Tandem {
         } else {
             -p.m_f_e_kg_m * gravity_term(q1, u, p.g_m_per_s2)
         };
+        let inv_m11 = 1.0 / m11;
         let q1dd = (m_spr + m_damp + m_grav + m_comp + u.m_e_n_m
             - h2 * c2 * q2d
             - 4.0 * self.delta_j * s2 * c2 * q1d * q2d)
-            / m11;
+            * inv_m11;
+        let g1 = p.b_n_m_s_per_rad * inv_m11;
         let (eps, eps_dot) = match p.sensor {
             VerticalSensor::Pendulum => (q3 - q1, q3d - q1d),
             VerticalSensor::Ideal => (-q1, -q1d),
@@ -206,19 +247,27 @@ impl Tandem {
                     * self.inv_j_delta
             }
         };
-        let q3dd = match p.sensor {
+        let (q3dd, g5) = match p.sensor {
             VerticalSensor::Pendulum => {
-                let coupling = if self.mu == 0.0 {
-                    0.0
+                let (coupling, dcoupling_dq1dd) = if self.mu == 0.0 {
+                    (0.0, 0.0)
                 } else {
                     let (sd, cd) = (q3 - q1).sin_cos();
-                    self.mu * (cd * q1dd + sd * q1d * q1d)
+                    (self.mu * (cd * q1dd + sd * q1d * q1d), self.mu * cd)
                 };
-                (coupling - self.mpl * gravity_term(q3, u, p.g_m_per_s2) - p.b_p_n_m_s_per_rad * (q3d - q1d))
-                    * self.inv_j_pp
+                (
+                    (coupling
+                        - self.mpl * gravity_term(q3, u, p.g_m_per_s2)
+                        - p.b_p_n_m_s_per_rad * (q3d - q1d))
+                        * self.inv_j_pp,
+                    dcoupling_dq1dd * g1 * self.inv_j_pp,
+                )
             }
-            VerticalSensor::Ideal => 0.0,
+            VerticalSensor::Ideal => (0.0, 0.0),
         };
+        if GAIN {
+            *g = [0.0, g1, 0.0, 0.0, 0.0, g5, g6, g7];
+        }
         dx[0] = q1d;
         dx[1] = q1dd;
         dx[2] = q2d;
@@ -293,5 +342,47 @@ pub struct DrivenTandem<'a, F: Fn(f64) -> TandemInput> {
 impl<F: Fn(f64) -> TandemInput> Rhs<N> for DrivenTandem<'_, F> {
     fn rhs(&self, t: f64, x: &[f64; N], dx: &mut [f64; N]) {
         self.model.derivatives(x, &(self.input)(t), dx);
+    }
+}
+
+/// Model A driven by a base angle linear in time over one interval between two input samples:
+/// the replay engine's system. With `continuous` (linear interpolation) the base angle is
+/// continuous where intervals meet, so the integrator carries its last stage over the kink
+/// ([`Rhs::input_slope`]); under zero-order hold the angle jumps and every interval starts
+/// afresh.
+#[derive(Debug, Clone, Copy)]
+pub struct SampledTandem<'a> {
+    pub model: &'a Tandem,
+    pub t0_s: f64,
+    pub phi0_rad: f64,
+    pub slope_rad_per_s: f64,
+    pub continuous: bool,
+}
+
+impl SampledTandem<'_> {
+    /// The input at time `t`.
+    #[inline]
+    pub fn input(&self, t: f64) -> TandemInput {
+        TandemInput {
+            phi0_rad: self.phi0_rad + self.slope_rad_per_s * (t - self.t0_s),
+            phi0_dot_rad_per_s: self.slope_rad_per_s,
+            ..TandemInput::default()
+        }
+    }
+}
+
+impl Rhs<N> for SampledTandem<'_> {
+    #[inline]
+    fn rhs(&self, t: f64, x: &[f64; N], dx: &mut [f64; N]) {
+        self.model.derivatives(x, &self.input(t), dx);
+    }
+
+    fn input_slope(&self) -> Option<f64> {
+        self.continuous.then_some(self.slope_rad_per_s)
+    }
+
+    #[inline]
+    fn rhs_and_slope_gain(&self, t: f64, x: &[f64; N], dx: &mut [f64; N], g: &mut [f64; N]) {
+        self.model.derivatives_and_rate_gain(x, &self.input(t), dx, g);
     }
 }

@@ -59,7 +59,7 @@ fn replay_writes_simulated_channels_with_provenance_and_is_reproducible() {
     let prov: Provenance = rec.require_metadata().unwrap();
     assert_eq!(prov.input_sha256, datasets::file_sha256(&run).unwrap());
     assert_eq!(prov.model, "tandem");
-    assert!(prov.solver.starts_with("dopri5 rtol=1e-8"), "{}", prov.solver);
+    assert!(prov.solver.starts_with("tsit5 rtol=1e-8"), "{}", prov.solver);
     assert_eq!(prov.settings["interpolation"], "linear");
     assert!(prov.parameters.contains("h_n_m_s = 7.854"), "{}", prov.parameters);
     // The output hash is over the simulated messages, in order.

@@ -480,3 +480,118 @@ fn linearized_servo_variant_matches_its_reference_numbers() {
     );
     assert_rel(linear::ss_transmissibility(&ss, 7.0).unwrap().norm(), r, 1e-3);
 }
+
+#[test]
+fn the_base_rate_gain_is_the_exact_slope_of_the_derivatives_in_every_variant() {
+    // dx/dt is affine in the base rate phi0': f(x, r2) - f(x, r1) = G(x) (r2 - r1) for the
+    // gain the integrator carries a stage over a sample's kink with.
+    let springs = [SpringModel::Linear, SpringModel::Pneumatic, SpringModel::Servo];
+    let sensors = [VerticalSensor::Pendulum, VerticalSensor::Ideal];
+    let frictions = [FrictionModel::None, FrictionModel::Karnopp, FrictionModel::Smooth];
+    for spring in springs {
+        for sensor in sensors {
+            for friction in frictions {
+                let p = TandemParams {
+                    spring,
+                    sensor,
+                    friction,
+                    b_n_m_s_per_rad: 3.6,
+                    ..defaults()
+                };
+                let m = Tandem::new(p.clone());
+                let mut x = m.rest_state(0.01);
+                x[0] = 0.013;
+                x[1] = -0.2;
+                x[2] = 0.3;
+                x[3] = 0.8;
+                x[4] = 0.004;
+                x[5] = 0.05;
+                if spring == SpringModel::Pneumatic {
+                    x[6] = 1.1 * p.p0_pa;
+                    x[7] = 0.95 * p.p0_pa;
+                } else if spring == SpringModel::Servo {
+                    x[6] = -2.0;
+                }
+                let u = |r: f64| TandemInput {
+                    phi0_rad: 0.01,
+                    phi0_dot_rad_per_s: r,
+                    ..TandemInput::default()
+                };
+                let (mut f1, mut f2, mut g, mut f_again) = ([0.0; 8], [0.0; 8], [0.0; 8], [0.0; 8]);
+                m.derivatives(&x, &u(-0.7), &mut f1);
+                m.derivatives(&x, &u(1.9), &mut f2);
+                m.derivatives_and_rate_gain(&x, &u(-0.7), &mut f_again, &mut g);
+                assert_eq!(
+                    f_again, f1,
+                    "{spring:?} {sensor:?} {friction:?}: the same derivatives"
+                );
+                for j in 0..8 {
+                    let predicted = f1[j] + g[j] * (1.9 - (-0.7));
+                    let scale = f1[j].abs().max(f2[j].abs()).max(1e-300);
+                    assert!(
+                        (predicted - f2[j]).abs() <= 1e-12 * scale,
+                        "{spring:?} {sensor:?} {friction:?} slot {j}: {predicted:e} vs {:e}",
+                        f2[j]
+                    );
+                }
+                assert!(g[1] > 0.0, "{spring:?}: the damper's gain b / m11");
+            }
+        }
+    }
+}
+
+#[test]
+fn tsit5_and_dopri5_replays_agree_and_the_default_is_tsit5() {
+    let n = 20_001;
+    let t: Vec<f64> = (0..n).map(|i| i as f64 * 1e-3).collect();
+    let phi: Vec<f64> = t
+        .iter()
+        .map(|&t| 0.01 * (2.0 * std::f64::consts::PI * 6.3 * t).sin() + 0.004 * (41.0 * t).sin())
+        .collect();
+    let run = |integrator| {
+        let s = ReplaySettings {
+            integrator,
+            ..ReplaySettings::default()
+        };
+        engine::replay_tandem(&defaults(), &s, &t, &phi).unwrap()
+    };
+    assert!(matches!(
+        ReplaySettings::default().integrator,
+        Integrator::Tsit5 { .. }
+    ));
+    let reference = run(Integrator::Dopri5 {
+        rtol: 1e-13,
+        atol: 1e-15,
+    });
+    for integrator in [
+        Integrator::Tsit5 {
+            rtol: 1e-8,
+            atol: 1e-10,
+        },
+        Integrator::Dopri5 {
+            rtol: 1e-8,
+            atol: 1e-10,
+        },
+    ] {
+        let sim = run(integrator);
+        let err = sim
+            .frame_angle_rad
+            .iter()
+            .zip(&reference.frame_angle_rad)
+            .chain(
+                sim.precession_angle_rad
+                    .iter()
+                    .zip(&reference.precession_angle_rad),
+            )
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max);
+        // 20 s of a 1e-2 rad drive at rtol 1e-8: the global error stays near 1e-8 of it.
+        assert!(err < 1e-9, "{integrator:?}: max error {err:e} rad");
+        // At most two steps a sample on average, most samples one (with the carried stage).
+        let per_sample = sim.stats.rhs_evals as f64 / n as f64;
+        assert!(
+            per_sample < 12.0,
+            "{integrator:?}: {per_sample} evaluations a sample"
+        );
+    }
+}

@@ -59,6 +59,7 @@ impl Model {
 
 #[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
 enum Method {
+    Tsit5,
     Dopri5,
     Rk4,
 }
@@ -99,7 +100,7 @@ struct RunArgs {
     /// Field with the excitation (default: base_angle_rad for tandem, body_angle_rad for force).
     #[arg(long)]
     field: Option<String>,
-    #[arg(long, value_enum, default_value = "dopri5")]
+    #[arg(long, value_enum, default_value = "tsit5")]
     integrator: Method,
     #[arg(long, default_value_t = 1e-8)]
     rtol: f64,
@@ -548,6 +549,10 @@ fn replay_files(a: &RunArgs) -> anyhow::Result<()> {
 fn settings(a: &RunArgs) -> ReplaySettings {
     ReplaySettings {
         integrator: match a.integrator {
+            Method::Tsit5 => Integrator::Tsit5 {
+                rtol: a.rtol,
+                atol: a.atol,
+            },
             Method::Dopri5 => Integrator::Dopri5 {
                 rtol: a.rtol,
                 atol: a.atol,
