@@ -1,6 +1,7 @@
 //! Replay benchmark: Model A (nonlinear, pendulum sensor) driven by 1 h of 1 kHz stochastic base
-//! excitation (band-limited Gaussian noise, 5-9 Hz), Dormand–Prince 5(4) at rtol 1e-8, on one
-//! core; then SciPy's solve_ivp (RK45 and DOP853, same equations, same tolerances, script
+//! excitation (band-limited Gaussian noise, 5-9 Hz), Tsitouras 5(4) (the default) and
+//! Dormand–Prince 5(4) at rtol 1e-8, on one core, each with its error against a tight reference
+//! over the first minute; then SciPy's solve_ivp (RK45 and DOP853, same equations, same tolerances, script
 //! tools/bench/scipy_tandem.py) on the first minute of the same input, side by side.
 //!
 //! Run: `cargo bench -p replay --no-default-features --bench realtime`
@@ -69,19 +70,36 @@ fn main() {
     println!(
         "# replay benchmark: Model A with pendulum, {seconds} s of 1 kHz base noise (5-9 Hz, 0.5 deg RMS)"
     );
+    // The accuracy yardstick: the first minute at rtol 1e-13 (Dormand–Prince), against which
+    // each integrator's own first minute is compared.
+    let slice = ((seconds.min(60.0)) * fs) as usize + 1;
+    let reference = engine::replay_tandem(
+        &p,
+        &ReplaySettings {
+            integrator: Integrator::Dopri5 {
+                rtol: 1e-13,
+                atol: 1e-15,
+            },
+            ..ReplaySettings::default()
+        },
+        &t[..slice],
+        &phi[..slice],
+    )
+    .unwrap();
+    let max_diff = |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max);
     for (name, integrator) in [
         (
-            "dopri5 rtol 1e-8 atol 1e-10",
-            Integrator::Dopri5 {
+            "tsit5 rtol 1e-8 atol 1e-10",
+            Integrator::Tsit5 {
                 rtol: 1e-8,
                 atol: 1e-10,
             },
         ),
         (
-            "dopri5 rtol 1e-8 atol 1e-8",
+            "dopri5 rtol 1e-8 atol 1e-10",
             Integrator::Dopri5 {
                 rtol: 1e-8,
-                atol: 1e-8,
+                atol: 1e-10,
             },
         ),
         ("rk4 dt 1e-4 (Karnopp-ready)", Integrator::Rk4 { dt_s: 1e-4 }),
@@ -97,12 +115,18 @@ fn main() {
         let q1 = &sim.frame_angle_rad;
         let rms_out = (q1.iter().map(|v| v * v).sum::<f64>() / n as f64).sqrt();
         println!(
-            "rust {name:<28} {wall:>8.3} s  {:>8.0}x real time  {:>5.2} rhs evals/sample  {} steps, {} rejected  (rms q1/phi0 = {:.5})",
+            "rust {name:<28} {wall:>8.3} s  {:>8.0}x real time  {:>5.2} rhs evals/sample  {} steps, {} rejected  (rms q1/phi0 = {:.5}); first {} s against rtol 1e-13: max |dq1| {:.1e} rad, |dq2| {:.1e} rad",
             seconds / wall,
             sim.stats.rhs_evals as f64 / n as f64,
             sim.stats.steps,
             sim.stats.rejected,
-            rms_out / rms_in
+            rms_out / rms_in,
+            seconds.min(60.0),
+            max_diff(&q1[..slice], &reference.frame_angle_rad),
+            max_diff(
+                &sim.precession_angle_rad[..slice],
+                &reference.precession_angle_rad
+            ),
         );
     }
 
