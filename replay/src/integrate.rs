@@ -421,32 +421,38 @@ impl<const N: usize> Stepper<N> {
                 return Err(ReplayError::StepUnderflow { t_s: t, h_s: hs });
             }
             let [c2, c3, c4, c5] = pair.c;
-            let [a2, a3, a4, a5, a6, b] = &pair.a;
+            // The rows scaled by the step, and each stage's sum ordered oldest slope first: the
+            // part from the older slopes is ready while the newest is being evaluated, so only
+            // one multiply-add stands between one evaluation and the next.
+            let [a2, a3, a4, a5, a6, b] = pair.a.map(|row| row.map(|v| v * hs));
             for j in 0..N {
-                tmp[j] = x[j] + hs * a2[0] * k1[j];
+                tmp[j] = x[j] + a2[0] * k1[j];
             }
             sys.rhs(t + c2 * hs, &tmp, &mut k2);
             for j in 0..N {
-                tmp[j] = x[j] + hs * (a3[0] * k1[j] + a3[1] * k2[j]);
+                tmp[j] = x[j] + a3[0] * k1[j] + a3[1] * k2[j];
             }
             sys.rhs(t + c3 * hs, &tmp, &mut k3);
             for j in 0..N {
-                tmp[j] = x[j] + hs * (a4[0] * k1[j] + a4[1] * k2[j] + a4[2] * k3[j]);
+                tmp[j] = x[j] + a4[0] * k1[j] + a4[1] * k2[j] + a4[2] * k3[j];
             }
             sys.rhs(t + c4 * hs, &tmp, &mut k4);
             for j in 0..N {
-                tmp[j] = x[j] + hs * (a5[0] * k1[j] + a5[1] * k2[j] + a5[2] * k3[j] + a5[3] * k4[j]);
+                tmp[j] = x[j] + a5[0] * k1[j] + a5[1] * k2[j] + a5[2] * k3[j] + a5[3] * k4[j];
             }
             sys.rhs(t + c5 * hs, &tmp, &mut k5);
             for j in 0..N {
-                tmp[j] = x[j]
-                    + hs * (a6[0] * k1[j] + a6[1] * k2[j] + a6[2] * k3[j] + a6[3] * k4[j] + a6[4] * k5[j]);
+                tmp[j] = x[j] + a6[0] * k1[j] + a6[1] * k2[j] + a6[2] * k3[j] + a6[3] * k4[j] + a6[4] * k5[j];
             }
             sys.rhs(t + hs, &tmp, &mut k6);
             for j in 0..N {
-                let b_k = b[0] * k1[j] + b[2] * k3[j] + b[3] * k4[j] + b[4] * k5[j] + b[5] * k6[j];
                 // Dormand–Prince has b2 = 0 (and e2 = 0): its term is left out, not added as 0.
-                y1[j] = x[j] + hs * if TSIT { b_k + b[1] * k2[j] } else { b_k };
+                let older = if TSIT {
+                    x[j] + b[0] * k1[j] + b[1] * k2[j]
+                } else {
+                    x[j] + b[0] * k1[j]
+                };
+                y1[j] = older + b[2] * k3[j] + b[3] * k4[j] + b[4] * k5[j] + b[5] * k6[j];
             }
             let t_new = if clipped { t1 } else { t + hs };
             if clipped && slope.is_some() {
