@@ -16,7 +16,7 @@
 //! sample interval: it was as fast as this stepper was then (1383x against 1526x real time on
 //! the replay benchmark) and equal to 1e-11 rad, but it cannot carry its step size or its last
 //! stage from one interval to the next, has no fixed-step dense output, and reports steps only
-//! into its own output vectors; with those three this stepper is now 1.6x faster than it
+//! into its own output vectors; with those three this stepper is now 1.7x faster than it
 //! (docs/BENCHMARKS.md).
 
 use serde::{Deserialize, Serialize};
