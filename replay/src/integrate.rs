@@ -499,9 +499,11 @@ impl<const N: usize> Stepper<N> {
             let mut fac = ((0.17 * ln_err - 0.04 * self.ln_errold).exp() / 0.9).clamp(0.1, 5.0);
             if err <= 1.0 {
                 self.ln_errold = ln_err.max(LN_ERR_FLOOR);
-                if DENSE && TSIT {
-                    observe(&hermite(t, hs, x, &y1, &k1, &k7));
-                } else if DENSE {
+                let dense = if !DENSE {
+                    None
+                } else if TSIT {
+                    Some(hermite(t, hs, x, &y1, &k1, &k7))
+                } else {
                     let mut r = [[0.0; N]; 5];
                     for j in 0..N {
                         let dy = y1[j] - x[j];
@@ -513,10 +515,13 @@ impl<const N: usize> Stepper<N> {
                         r[4][j] = hs
                             * (D1 * k1[j] + D3 * k3[j] + D4 * k4[j] + D5 * k5[j] + D6 * k6[j] + D7 * k7[j]);
                     }
-                    observe(&DenseStep { t0: t, h: hs, r });
-                }
+                    Some(DenseStep { t0: t, h: hs, r })
+                };
                 *x = y1;
                 check_finite(t_new, x)?;
+                if let Some(step) = &dense {
+                    observe(step);
+                }
                 k1 = k7;
                 self.stats.steps += 1;
                 steps_here += 1;
