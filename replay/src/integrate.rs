@@ -499,24 +499,16 @@ impl<const N: usize> Stepper<N> {
             let mut fac = ((0.17 * ln_err - 0.04 * self.ln_errold).exp() / 0.9).clamp(0.1, 5.0);
             if err <= 1.0 {
                 self.ln_errold = ln_err.max(LN_ERR_FLOOR);
-                let dense = if !DENSE {
-                    None
-                } else if TSIT {
-                    Some(hermite(t, hs, x, &y1, &k1, &k7))
-                } else {
-                    let mut r = [[0.0; N]; 5];
-                    for j in 0..N {
-                        let dy = y1[j] - x[j];
-                        let bspl = hs * k1[j] - dy;
-                        r[0][j] = x[j];
-                        r[1][j] = dy;
-                        r[2][j] = bspl;
-                        r[3][j] = dy - hs * k7[j] - bspl;
-                        r[4][j] = hs
-                            * (D1 * k1[j] + D3 * k3[j] + D4 * k4[j] + D5 * k5[j] + D6 * k6[j] + D7 * k7[j]);
+                // Both pairs share the cubic Hermite part; Dormand–Prince adds contd5's 4th row.
+                let dense = DENSE.then(|| {
+                    let mut step = hermite(t, hs, x, &y1, &k1, &k7);
+                    if !TSIT {
+                        step.r[4] = std::array::from_fn(|j| {
+                            hs * (D1 * k1[j] + D3 * k3[j] + D4 * k4[j] + D5 * k5[j] + D6 * k6[j] + D7 * k7[j])
+                        });
                     }
-                    Some(DenseStep { t0: t, h: hs, r })
-                };
+                    step
+                });
                 *x = y1;
                 check_finite(t_new, x)?;
                 if let Some(step) = &dense {
