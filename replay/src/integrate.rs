@@ -424,7 +424,13 @@ impl<const N: usize> Stepper<N> {
             // The rows scaled by the step, and each stage's sum ordered oldest slope first: the
             // part from the older slopes is ready while the newest is being evaluated, so only
             // one multiply-add stands between one evaluation and the next.
-            let [a2, a3, a4, a5, a6, b] = pair.a.map(|row| row.map(|v| v * hs));
+            let mut rows = [[0.0; 6]; 6];
+            for (row, src) in rows.iter_mut().zip(&pair.a) {
+                for (v, a) in row.iter_mut().zip(src) {
+                    *v = a * hs;
+                }
+            }
+            let [a2, a3, a4, a5, a6, b] = rows;
             for j in 0..N {
                 tmp[j] = x[j] + a2[0] * k1[j];
             }
@@ -477,7 +483,7 @@ impl<const N: usize> Stepper<N> {
                 let e = hs * if TSIT { e_k + ew[1] * k2[j] } else { e_k };
                 let sc = atol + rtol * x[j].abs().max(y1[j].abs());
                 err += (e / sc) * (e / sc);
-                live += u32::from(!(x[j] == 0.0 && y1[j] == 0.0 && e == 0.0));
+                live += u32::from(!((x[j] == 0.0) & (y1[j] == 0.0) & (e == 0.0)));
             }
             let err = (err / f64::from(live.max(1))).sqrt();
             if !err.is_finite() {
@@ -572,8 +578,10 @@ fn hermite<const N: usize>(
     DenseStep { t0, h, r }
 }
 
+#[inline]
 fn check_finite<const N: usize>(t: f64, x: &[f64; N]) -> Result<()> {
-    if x.iter().all(|v| v.is_finite() && v.abs() < 1e100) {
+    // NaN fails the comparison too; no early exit, so it vectorizes.
+    if x.iter().fold(true, |ok, v| ok & (v.abs() < 1e100)) {
         Ok(())
     } else {
         Err(ReplayError::Diverged {

@@ -162,14 +162,14 @@ impl Tandem {
     }
 
     /// dx/dt for the state `x` under input `u`.
-    #[inline]
+    #[inline(always)]
     pub fn derivatives(&self, x: &[f64; N], u: &TandemInput, dx: &mut [f64; N]) {
         self.eval::<false>(x, u, dx, &mut [0.0; N]);
     }
 
     /// dx/dt and its derivative `g` with respect to the base rate `u.phi0_dot_rad_per_s`, which
     /// dx/dt is affine in (for carrying the last stage of an interval over a sample's kink).
-    #[inline]
+    #[inline(always)]
     pub fn derivatives_and_rate_gain(
         &self,
         x: &[f64; N],
@@ -372,7 +372,7 @@ impl SampledTandem<'_> {
 }
 
 impl Rhs<N> for SampledTandem<'_> {
-    #[inline]
+    #[inline(always)]
     fn rhs(&self, t: f64, x: &[f64; N], dx: &mut [f64; N]) {
         self.model.derivatives(x, &self.input(t), dx);
     }
@@ -381,7 +381,7 @@ impl Rhs<N> for SampledTandem<'_> {
         self.continuous.then_some(self.slope_rad_per_s)
     }
 
-    #[inline]
+    #[inline(always)]
     fn rhs_and_slope_gain(&self, t: f64, x: &[f64; N], dx: &mut [f64; N], g: &mut [f64; N]) {
         self.model.derivatives_and_rate_gain(x, &self.input(t), dx, g);
     }
