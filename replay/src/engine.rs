@@ -14,7 +14,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::{ReplayError, Result};
 use crate::force::{self, DrivenForce, Force, ForceInput};
-use crate::integrate::{Integrator, Stats, Stepper};
+use crate::integrate::{Integrator, Rhs, Stats, Stepper};
 use crate::params::{ForceParams, SpringModel, TandemParams, VerticalSensor};
 use crate::tandem::{self, SampledTandem, Tandem, TandemInput};
 
@@ -191,8 +191,58 @@ pub fn replay_tandem_with_progress(
     params.validate()?;
     let input = Sampled::new(t_s, phi0_rad, "base angle")?;
     let model = Tandem::new(params.clone());
-    let mut stepper = Stepper::new(settings.integrator)?;
-    let mut x = initial_tandem(&model, settings.initial, phi0_rad[0]);
+    match model.state_slots() {
+        6 => replay_slots::<6>(&model, settings, input, progress),
+        7 => replay_slots::<7>(&model, settings, input, progress),
+        _ => replay_slots::<8>(&model, settings, input, progress),
+    }
+}
+
+/// Model A on the first `M` of its 8 state slots: the slots past [`Tandem::state_slots`] are
+/// the air-spring states of variants without them and stay zero, and integrating them cost 15 %
+/// of a linear-spring replay (docs/BENCHMARKS.md). The error norm counts only slots in use, so
+/// the steps and outputs are bit-identical to the 8-slot [`TandemStream`]'s.
+struct Slots<'a, const M: usize>(SampledTandem<'a>);
+
+impl<const M: usize> Slots<'_, M> {
+    #[inline(always)]
+    fn padded(x: &[f64; M]) -> [f64; tandem::N] {
+        std::array::from_fn(|j| if j < M { x[j] } else { 0.0 })
+    }
+}
+
+impl<const M: usize> Rhs<M> for Slots<'_, M> {
+    #[inline(always)]
+    fn rhs(&self, t: f64, x: &[f64; M], dx: &mut [f64; M]) {
+        let mut d = [0.0; tandem::N];
+        self.0.rhs(t, &Self::padded(x), &mut d);
+        dx.copy_from_slice(&d[..M]);
+    }
+
+    fn input_slope(&self) -> Option<f64> {
+        Rhs::<{ tandem::N }>::input_slope(&self.0)
+    }
+
+    #[inline(always)]
+    fn rhs_and_slope_gain(&self, t: f64, x: &[f64; M], dx: &mut [f64; M], g: &mut [f64; M]) {
+        let (mut d, mut gain) = ([0.0; tandem::N], [0.0; tandem::N]);
+        self.0.rhs_and_slope_gain(t, &Self::padded(x), &mut d, &mut gain);
+        dx.copy_from_slice(&d[..M]);
+        g.copy_from_slice(&gain[..M]);
+    }
+}
+
+fn replay_slots<const M: usize>(
+    model: &Tandem,
+    settings: &ReplaySettings,
+    input: Sampled<'_>,
+    progress: &mut dyn FnMut(usize),
+) -> Result<TandemReplay> {
+    debug_assert!(M >= model.state_slots() && M <= tandem::N);
+    let (t_s, phi0_rad) = (input.t_s, input.v);
+    let mut stepper = Stepper::<M>::new(settings.integrator)?;
+    let mut x = initial_tandem(model, settings.initial, phi0_rad[0]);
+    let mut xm: [f64; M] = std::array::from_fn(|j| x[j]);
     let mut out = TandemReplay::default();
     let n = t_s.len();
     for v in [
@@ -212,20 +262,21 @@ pub fn replay_tandem_with_progress(
         phi0_rad: phi0_rad[0],
         ..TandemInput::default()
     };
-    out.push(t_s[0], &model, &x, &u0);
+    out.push(t_s[0], model, &x, &u0);
     let continuous = settings.interpolation == Interpolation::Linear;
     for i in 0..n - 1 {
         let (ta, va, slope) = input.segment(i, settings.interpolation);
         let driven = SampledTandem {
-            model: &model,
+            model,
             t0_s: ta,
             phi0_rad: va,
             slope_rad_per_s: slope,
             continuous,
         };
         let tb = t_s[i + 1];
-        stepper.advance_to(&driven, ta, tb, &mut x)?;
-        out.push(tb, &model, &x, &driven.input(tb));
+        stepper.advance_to(&Slots::<M>(driven), ta, tb, &mut xm)?;
+        x[..M].copy_from_slice(&xm);
+        out.push(tb, model, &x, &driven.input(tb));
         if i % 65_536 == 65_535 {
             progress(i + 1);
         }
@@ -301,6 +352,11 @@ impl TandemStream {
             x,
             last: (t0_s, phi0_rad),
         })
+    }
+
+    /// The integrator's work so far.
+    pub fn stats(&self) -> Stats {
+        self.stepper.stats
     }
 
     /// The outputs at the last pushed sample.
@@ -531,9 +587,26 @@ mod tests {
 
     #[test]
     fn tandem_stream_equals_replay_bit_for_bit() {
+        // The stream integrates all 8 slots, the replay only those the variant moves.
+        for (spring, sensor) in [
+            (SpringModel::Linear, VerticalSensor::Pendulum),
+            (SpringModel::Linear, VerticalSensor::Ideal),
+            (SpringModel::Servo, VerticalSensor::Pendulum),
+            (SpringModel::Pneumatic, VerticalSensor::Pendulum),
+        ] {
+            let p = TandemParams {
+                spring,
+                sensor,
+                ..TandemParams::default()
+            };
+            stream_equals_replay(&p);
+        }
+    }
+
+    fn stream_equals_replay(p: &TandemParams) {
         let (t, v) = noisy_base(1500);
         let settings = ReplaySettings::default();
-        let p = TandemParams::default();
+        let p = p.clone();
         let batch = replay_tandem(&p, &settings, &t, &v).unwrap();
         let mut stream = TandemStream::new(&p, &settings, t[0], v[0]).unwrap();
         assert_eq!(
@@ -552,7 +625,9 @@ mod tests {
                 batch.precession_angle_rad[i].to_bits()
             );
             assert_eq!(o.p1_pa.to_bits(), batch.p1_pa[i].to_bits());
+            assert_eq!(o.air_torque_n_m.to_bits(), batch.air_torque_n_m[i].to_bits());
         }
+        assert_eq!(stream.stats(), batch.stats, "{:?}", p.spring);
         assert!(stream.push(t[t.len() - 1], 0.0).is_err(), "time must advance");
     }
 

@@ -603,12 +603,20 @@ fn initial_step<const N: usize, S: Rhs<N>>(
     span: f64,
     stats: &mut Stats,
 ) -> f64 {
+    // The steps' RMS norm, over the same components: a slot that is zero with a zero slope is
+    // one the system does not use (so padding a state with such slots changes nothing).
+    let live = x
+        .iter()
+        .zip(f0)
+        .filter(|&(&v, &f)| v != 0.0 || f != 0.0)
+        .count()
+        .max(1);
     let norm = |v: &[f64; N]| {
         (v.iter()
             .zip(x)
             .map(|(a, b)| (a / (atol + rtol * b.abs())).powi(2))
             .sum::<f64>()
-            / N as f64)
+            / live as f64)
             .sqrt()
     };
     let d0 = norm(x);

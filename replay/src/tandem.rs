@@ -63,6 +63,16 @@ impl Tandem {
         }
     }
 
+    /// How many of the 8 state slots this variant moves: the air springs' states come last
+    /// (6: linear spring, 7: the servo's torque, 8: both pressures); the rest stay zero.
+    pub fn state_slots(&self) -> usize {
+        match self.p.spring {
+            SpringModel::Linear => 6,
+            SpringModel::Servo => 7,
+            SpringModel::Pneumatic => N,
+        }
+    }
+
     /// A state at rest: angles zero but the frame at the base angle `phi0`, springs filled at p0
     /// with q_r = 0 (so their pressures follow the initial deflection, MODEL.md 2.6).
     pub fn rest_state(&self, phi0_rad: f64) -> [f64; N] {
