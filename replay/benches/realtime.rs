@@ -4,9 +4,12 @@
 //! over the first minute; then SciPy's solve_ivp (RK45 and DOP853, same equations, same tolerances, script
 //! tools/bench/scipy_tandem.py) on the first minute of the same input, side by side.
 //!
+//! Each replay runs `--reps` times (default 5) and is reported as best, median and worst: on a
+//! shared machine a single run of a second can land in a slow minute.
+//!
 //! Run: `cargo bench -p replay --no-default-features --bench realtime`
-//! (`-- --seconds N` for another length, `-- --no-python` to skip SciPy). Results:
-//! docs/BENCHMARKS.md.
+//! (`-- --seconds N` for another length, `-- --reps N`, `-- --no-python` to skip SciPy).
+//! Results: docs/BENCHMARKS.md.
 
 #![allow(clippy::unwrap_used, clippy::expect_used)] // a bench binary: fail loudly
 
@@ -61,6 +64,11 @@ fn main() {
         .and_then(|i| args.get(i + 1))
         .map_or(3600.0, |s| s.parse().unwrap());
     let python = !args.iter().any(|a| a == "--no-python");
+    let reps: usize = args
+        .iter()
+        .position(|a| a == "--reps")
+        .and_then(|i| args.get(i + 1))
+        .map_or(5, |s| s.parse().unwrap());
     let fs = 1000.0;
     let n = (seconds * fs) as usize + 1;
     let t: Vec<f64> = (0..n).map(|i| i as f64 / fs).collect();
@@ -108,15 +116,26 @@ fn main() {
             integrator,
             ..ReplaySettings::default()
         };
-        let start = Instant::now();
-        let sim = engine::replay_tandem(&p, &settings, &t, &phi).unwrap();
-        let wall = start.elapsed().as_secs_f64();
+        let mut walls = Vec::with_capacity(reps);
+        let mut sim = None;
+        for _ in 0..reps.max(1) {
+            let start = Instant::now();
+            let run = engine::replay_tandem(&p, &settings, &t, &phi).unwrap();
+            walls.push(start.elapsed().as_secs_f64());
+            sim = Some(run);
+        }
+        let sim = sim.unwrap();
+        walls.sort_by(f64::total_cmp);
+        let wall = walls[0];
         let rms_in = (phi.iter().map(|v| v * v).sum::<f64>() / n as f64).sqrt();
         let q1 = &sim.frame_angle_rad;
         let rms_out = (q1.iter().map(|v| v * v).sum::<f64>() / n as f64).sqrt();
         println!(
-            "rust {name:<28} {wall:>8.3} s  {:>8.0}x real time  {:>5.2} rhs evals/sample  {} steps, {} rejected  (rms q1/phi0 = {:.5}); first {} s against rtol 1e-13: max |dq1| {:.1e} rad, |dq2| {:.1e} rad",
+            "rust {name:<28} {wall:>8.3} s  {:>8.0}x real time (best of {}; median {:.0}x, worst {:.0}x)  {:>5.2} rhs evals/sample  {} steps, {} rejected  (rms q1/phi0 = {:.5}); first {} s against rtol 1e-13: max |dq1| {:.1e} rad, |dq2| {:.1e} rad",
             seconds / wall,
+            walls.len(),
+            seconds / walls[walls.len() / 2],
+            seconds / walls[walls.len() - 1],
             sim.stats.rhs_evals as f64 / n as f64,
             sim.stats.steps,
             sim.stats.rejected,
@@ -140,11 +159,19 @@ fn main() {
         let input = dir.path().join("phi0.f64");
         let bytes: Vec<u8> = phi[..m].iter().flat_map(|v| v.to_le_bytes()).collect();
         std::fs::write(&input, bytes).unwrap();
-        // Rust on the same slice, for the per-second comparison and the cross-check.
+        // Rust on the same slice, for the per-second comparison and the cross-check: the
+        // median of the repetitions (SciPy runs once; a minute of it is long enough).
         let settings = ReplaySettings::default();
-        let start = Instant::now();
-        let sim = engine::replay_tandem(&p, &settings, &t[..m], &phi[..m]).unwrap();
-        let rust_wall = start.elapsed().as_secs_f64();
+        let mut rust_walls = Vec::new();
+        let mut sim = None;
+        for _ in 0..reps.max(1) {
+            let start = Instant::now();
+            sim = Some(engine::replay_tandem(&p, &settings, &t[..m], &phi[..m]).unwrap());
+            rust_walls.push(start.elapsed().as_secs_f64());
+        }
+        let sim = sim.unwrap();
+        rust_walls.sort_by(f64::total_cmp);
+        let rust_wall = rust_walls[rust_walls.len() / 2];
         let script = concat!(env!("CARGO_MANIFEST_DIR"), "/../tools/bench/scipy_tandem.py");
         let out = std::process::Command::new("python3")
             .arg(script)

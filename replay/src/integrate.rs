@@ -16,14 +16,18 @@
 //! sample interval: it was as fast as this stepper was then (1383x against 1526x real time on
 //! the replay benchmark) and equal to 1e-11 rad, but it cannot carry its step size or its last
 //! stage from one interval to the next, has no fixed-step dense output, and reports steps only
-//! into its own output vectors; with those three this stepper is now 1.7x faster than it
-//! (docs/BENCHMARKS.md).
+//! into its own output vectors; with those three, and the model inlined into the stages, this
+//! stepper is now 2.8x faster than it (docs/BENCHMARKS.md).
 
 use serde::{Deserialize, Serialize};
 
 use crate::error::{ReplayError, Result};
 
 /// A right-hand side dx/dt = f(t, x).
+///
+/// A system on a hot path should mark `rhs` and `rhs_and_slope_gain` `#[inline(always)]`:
+/// an adaptive step calls them six or seven times, and out of line every call sends the
+/// stage arithmetic's live values through memory (a third of a replay's time, measured).
 pub trait Rhs<const N: usize> {
     fn rhs(&self, t: f64, x: &[f64; N], dx: &mut [f64; N]);
 

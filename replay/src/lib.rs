@@ -5,7 +5,8 @@
 //! and air springs) and [`force`] (Model B, the single-axis force stabilizer with its PD
 //! controller variants). Their parameters come from TOML ([`params`]), their linearizations,
 //! modes, transfer functions and Routh–Hurwitz tests from [`linear`], their time integration
-//! from [`integrate`] (RK4 and adaptive Dormand–Prince 5(4)), and [`engine`] replays sampled
+//! from [`integrate`] (RK4 and the adaptive 5(4) pairs of Tsitouras, the default, and
+//! Dormand–Prince), and [`engine`] replays sampled
 //! inputs through them with provenance-ready settings.
 //!
 //! Pure numerics: this library does no file, port or terminal I/O and knows nothing of MCAP,
