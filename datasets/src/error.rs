@@ -151,6 +151,42 @@ pub fn error_line(e: &(dyn std::error::Error + 'static)) -> String {
     line
 }
 
+/// How a binary's `main` ends on an error: `program: <the error's line>` on stderr and exit
+/// code 1, except that a closed stdout (the reader of a pipe went away, as `| head` does) ends
+/// quietly with success, as the coreutils do. For the binaries that print results to stdout
+/// (`datasets`, `replay`, `analyze`); `acquire` reports every error, since a link that breaks
+/// mid-recording must not end as a success.
+pub fn exit_on_error(program: &str, e: &(dyn std::error::Error + 'static)) -> std::process::ExitCode {
+    if is_broken_pipe(e) {
+        return std::process::ExitCode::SUCCESS;
+    }
+    eprintln!("{program}: {}", error_line(e));
+    std::process::ExitCode::FAILURE
+}
+
+/// A BrokenPipe anywhere in the chain, also inside an `io::Error` that wraps another (whose
+/// `source()` skips the wrapped error itself).
+fn is_broken_pipe(e: &(dyn std::error::Error + 'static)) -> bool {
+    if let Some(io) = e.downcast_ref::<std::io::Error>() {
+        if io.kind() == std::io::ErrorKind::BrokenPipe {
+            return true;
+        }
+        if io.get_ref().is_some_and(|inner| is_broken_pipe(inner)) {
+            return true;
+        }
+    }
+    e.source().is_some_and(is_broken_pipe)
+}
+
+/// Writes `text` to stdout and flushes it, as an error (not a panic, as `print!` would) when
+/// stdout is closed.
+pub fn write_stdout(text: &str) -> std::io::Result<()> {
+    use std::io::Write;
+    let mut stdout = std::io::stdout().lock();
+    stdout.write_all(text.as_bytes())?;
+    stdout.flush()
+}
+
 #[cfg(test)]
 mod line_tests {
     use super::*;
@@ -165,5 +201,14 @@ mod line_tests {
         assert_eq!(error_line(&e), "/x.mcap: No such file or directory");
         let outer = std::io::Error::other(e);
         assert_eq!(error_line(&outer), "/x.mcap: No such file or directory");
+    }
+
+    #[test]
+    fn a_closed_pipe_anywhere_in_the_chain_is_success() {
+        let pipe = std::io::Error::new(std::io::ErrorKind::BrokenPipe, "Broken pipe");
+        let wrapped = std::io::Error::other(pipe);
+        assert_eq!(exit_on_error("t", &wrapped), std::process::ExitCode::SUCCESS);
+        let other = std::io::Error::new(std::io::ErrorKind::NotFound, "gone");
+        assert_eq!(exit_on_error("t", &other), std::process::ExitCode::FAILURE);
     }
 }

@@ -44,7 +44,7 @@ pub mod table;
 mod writer;
 
 pub use catalog::{CatalogEntry, RecordingInfo};
-pub use error::{DatasetError, Result, error_line};
+pub use error::{DatasetError, Result, error_line, exit_on_error, write_stdout};
 pub use health::HealthTracker;
 pub use layout::{ChannelLayout, Field, FrameView, MESSAGE_ENCODING, SCHEMA_ENCODING};
 pub use meta::{

@@ -235,6 +235,20 @@ fn modes_report_the_verdict() {
 }
 
 #[test]
+fn a_closed_stdout_ends_quietly_not_with_a_panic() {
+    // `replay modes | head -0`: the reader is gone before the first write.
+    let (reader, writer) = std::io::pipe().unwrap();
+    drop(reader);
+    let o = Command::new(env!("CARGO_BIN_EXE_replay"))
+        .args(["modes"])
+        .stdout(writer)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{:?}", o.status);
+    assert!(o.stderr.is_empty(), "{}", String::from_utf8_lossy(&o.stderr));
+}
+
+#[test]
 fn scenarios_print_results_and_write_series() {
     let o = replay(&["scenario", "force-lock", "--json"]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));

@@ -4,7 +4,6 @@
 //! Exit codes (mapped in `main` only): 0 done; 1 error (one line on stderr); 2 bad usage;
 //! 3 finished, but data was lost (`recover` could not save every frame).
 
-use std::io::Write;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -111,23 +110,12 @@ fn main() -> ExitCode {
     match run(cli) {
         Ok(Outcome::Done) => ExitCode::SUCCESS,
         Ok(Outcome::DataLost) => ExitCode::from(3),
-        Err(e) => {
-            if e.downcast_ref::<std::io::Error>()
-                .is_some_and(|e| e.kind() == std::io::ErrorKind::BrokenPipe)
-            {
-                return ExitCode::SUCCESS;
-            }
-            eprintln!("datasets: {}", datasets::error_line(e.as_ref()));
-            ExitCode::from(1)
-        }
+        Err(e) => datasets::exit_on_error("datasets", e.as_ref()),
     }
 }
 
 fn out(text: &str) -> anyhow::Result<()> {
-    let mut stdout = std::io::stdout().lock();
-    stdout.write_all(text.as_bytes())?;
-    stdout.flush()?;
-    Ok(())
+    Ok(datasets::write_stdout(text)?)
 }
 
 fn run(cli: Cli) -> anyhow::Result<Outcome> {

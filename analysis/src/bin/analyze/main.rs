@@ -3,7 +3,6 @@
 //! Exit codes (mapped in `main` only): 0 done (and every tolerance passed); 1 error (one line on
 //! stderr); 2 bad usage; 4 finished, but a tolerance check failed.
 
-use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
@@ -258,23 +257,12 @@ fn main() -> ExitCode {
     match run(cli) {
         Ok(Outcome::Done) => ExitCode::SUCCESS,
         Ok(Outcome::ChecksFailed) => ExitCode::from(4),
-        Err(e) => {
-            if e.downcast_ref::<std::io::Error>()
-                .is_some_and(|e| e.kind() == std::io::ErrorKind::BrokenPipe)
-            {
-                return ExitCode::SUCCESS;
-            }
-            eprintln!("analyze: {}", datasets::error_line(e.as_ref()));
-            ExitCode::from(1)
-        }
+        Err(e) => datasets::exit_on_error("analyze", e.as_ref()),
     }
 }
 
 fn out(text: &str) -> anyhow::Result<()> {
-    let mut stdout = std::io::stdout().lock();
-    stdout.write_all(text.as_bytes())?;
-    stdout.flush()?;
-    Ok(())
+    Ok(datasets::write_stdout(text)?)
 }
 
 /// A channel's columns with the sampling checked (or resampled), and its rate.

@@ -4,7 +4,7 @@
 //! Exit codes (mapped in `main` only): 0 done; 1 error (one line per failure on stderr; in a
 //! batch the other jobs are still written); 2 bad usage.
 
-use std::io::{IsTerminal, Write};
+use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::time::Instant;
@@ -158,23 +158,12 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     match run(cli) {
         Ok(()) => ExitCode::SUCCESS,
-        Err(e) => {
-            if e.downcast_ref::<std::io::Error>()
-                .is_some_and(|e| e.kind() == std::io::ErrorKind::BrokenPipe)
-            {
-                return ExitCode::SUCCESS;
-            }
-            eprintln!("replay: {}", datasets::error_line(e.as_ref()));
-            ExitCode::from(1)
-        }
+        Err(e) => datasets::exit_on_error("replay", e.as_ref()),
     }
 }
 
 fn out(text: &str) -> anyhow::Result<()> {
-    let mut stdout = std::io::stdout().lock();
-    stdout.write_all(text.as_bytes())?;
-    stdout.flush()?;
-    Ok(())
+    Ok(datasets::write_stdout(text)?)
 }
 
 fn run(cli: Cli) -> anyhow::Result<()> {
