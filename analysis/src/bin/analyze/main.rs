@@ -34,6 +34,21 @@ enum DetrendArg {
     Linear,
 }
 
+/// Which channel of the measured recording, and which of its fields are the transmission's
+/// input and output (shared by `frf`, `metrics`, `report` and `tui`).
+#[derive(Args, Clone)]
+pub struct Transmission {
+    /// Channel of the measured recording.
+    #[arg(long, default_value = "/rig/samples")]
+    pub topic: String,
+    /// Field that excites the platform: the transmission's input.
+    #[arg(long, default_value = "base_angle_rad")]
+    pub input: String,
+    /// Field that responds: the transmission's output.
+    #[arg(long, default_value = "frame_angle_rad")]
+    pub output: String,
+}
+
 #[derive(Args, Clone)]
 struct SpectralArgs {
     /// Segment length [samples] (default: 4096, or the largest power of two giving 8 segments).
@@ -88,12 +103,8 @@ enum Command {
     /// Transmission input -> output: H1, H2, coherence, bands, and the linearized model's FRF.
     Frf {
         file: PathBuf,
-        #[arg(long, default_value = "/rig/samples")]
-        topic: String,
-        #[arg(long, default_value = "base_angle_rad")]
-        input: String,
-        #[arg(long, default_value = "frame_angle_rad")]
-        output: String,
+        #[command(flatten)]
+        io: Transmission,
         /// Band for the summary, LO-HI in Hz.
         #[arg(long, default_value = "5-9")]
         band: String,
@@ -118,14 +129,10 @@ enum Command {
         out: PathBuf,
         #[arg(long)]
         force: bool,
-        #[arg(long, default_value = "/rig/samples")]
-        topic: String,
+        #[command(flatten)]
+        io: Transmission,
         #[arg(long, default_value = "/sim/tandem")]
         sim_topic: String,
-        #[arg(long, default_value = "base_angle_rad")]
-        input: String,
-        #[arg(long, default_value = "frame_angle_rad")]
-        output: String,
         #[command(flatten)]
         spectral: SpectralArgs,
     },
@@ -138,14 +145,10 @@ enum Command {
         sim: PathBuf,
         #[arg(long)]
         tolerances: Option<PathBuf>,
-        #[arg(long, default_value = "/rig/samples")]
-        topic: String,
+        #[command(flatten)]
+        io: Transmission,
         #[arg(long, default_value = "/sim/tandem")]
         sim_topic: String,
-        #[arg(long, default_value = "base_angle_rad")]
-        input: String,
-        #[arg(long, default_value = "frame_angle_rad")]
-        output: String,
         #[command(flatten)]
         spectral: SpectralArgs,
     },
@@ -474,9 +477,7 @@ fn run(cli: Cli) -> anyhow::Result<Outcome> {
         }
         Command::Frf {
             file,
-            topic,
-            input,
-            output,
+            io: Transmission { topic, input, output },
             band,
             params,
             spectral,
@@ -577,10 +578,8 @@ fn run(cli: Cli) -> anyhow::Result<Outcome> {
             file,
             sim,
             tolerances,
-            topic,
+            io: Transmission { topic, input, output },
             sim_topic,
-            input,
-            output,
             spectral,
         } => {
             let tol = read_tolerances(tolerances.as_deref())?;
@@ -624,10 +623,8 @@ fn run(cli: Cli) -> anyhow::Result<Outcome> {
             params,
             out: dir,
             force,
-            topic,
+            io: Transmission { topic, input, output },
             sim_topic,
-            input,
-            output,
             spectral,
         } => {
             let job = ReportJob {

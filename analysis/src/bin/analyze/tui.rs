@@ -17,15 +17,10 @@ pub struct TuiArgs {
     /// The simulated recording to overlay (`replay RUN.mcap --out SIM.mcap`).
     #[arg(long)]
     sim: Option<PathBuf>,
-    #[arg(long, default_value = "/rig/samples")]
-    topic: String,
+    #[command(flatten)]
+    io: super::Transmission,
     #[arg(long, default_value = "/sim/tandem")]
     sim_topic: String,
-    /// Input and output of the transmission estimate.
-    #[arg(long, default_value = "base_angle_rad")]
-    input: String,
-    #[arg(long, default_value = "frame_angle_rad")]
-    output: String,
     /// Playback speed: 1 is the recorded pace, 10 ten times faster.
     #[arg(long, default_value_t = 1.0)]
     rate: f64,
@@ -107,14 +102,14 @@ pub fn run(a: TuiArgs) -> anyhow::Result<()> {
     if !(a.window.is_finite() && a.window > 0.0) {
         bail!("--window {}: expected a length above 0 s", a.window);
     }
-    let (meas, health) = load(&a.file, &a.topic)?;
+    let (meas, health) = load(&a.file, &a.io.topic)?;
     // A force stabilizer's recording: its own names, unless the user gave others.
     let has = |n: &str| meas.channels.iter().any(|c| c.name == n);
     let mut a = a;
-    if a.input == "base_angle_rad" && !has("base_angle_rad") && has("body_angle_rad") {
-        a.input = "body_angle_rad".into();
-        if a.output == "frame_angle_rad" {
-            a.output = "platform_angle_rad".into();
+    if a.io.input == "base_angle_rad" && !has("base_angle_rad") && has("body_angle_rad") {
+        a.io.input = "body_angle_rad".into();
+        if a.io.output == "frame_angle_rad" {
+            a.io.output = "platform_angle_rad".into();
         }
         if a.sim_topic == "/sim/tandem" {
             a.sim_topic = "/sim/force".into();
@@ -152,8 +147,8 @@ pub fn run(a: TuiArgs) -> anyhow::Result<()> {
         .map_or_else(String::new, |s| s.to_string_lossy().into_owned());
     let mut app = Dashboard::new(Settings {
         title: format!("analyze tui · {name}"),
-        excitation: a.input.clone(),
-        response: a.output.clone(),
+        excitation: a.io.input.clone(),
+        response: a.io.output.clone(),
         window_s: a.window,
         // The whole recording (up to ten minutes of it) stays scrollable.
         history_s: (duration + 1.0).min(600.0),
