@@ -8,17 +8,10 @@ use analysis::frf::{Frf, frf_band, psd_band};
 use analysis::spectral::{C64, Welch, WelchSettings};
 
 fn gauss(n: usize, seed: u64) -> Vec<f64> {
-    // Box-Muller on a xorshift stream: seeded, no dependency
-    let mut s = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1;
-    let mut u = move || {
-        s ^= s << 13;
-        s ^= s >> 7;
-        s ^= s << 17;
-        ((s >> 11) as f64 + 0.5) / (1u64 << 53) as f64
-    };
-    (0..n)
-        .map(|_| (-2.0 * u().ln()).sqrt() * (2.0 * std::f64::consts::PI * u()).cos())
-        .collect()
+    use rand::SeedableRng;
+    use rand_distr::{Distribution, StandardNormal};
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    (0..n).map(|_| StandardNormal.sample(&mut rng)).collect()
 }
 
 /// A resonant biquad (f0 = 20 Hz at fs = 500 Hz, zeta 0.1) and its exact response.

@@ -7,16 +7,12 @@ use replay::params::TandemParams;
 
 pub const FS: f64 = 1000.0;
 
-/// Seeded uniform noise with standard deviation `std` (xorshift).
+/// Seeded uniform noise with standard deviation `std`.
 pub fn noise(n: usize, seed: u64, std: f64) -> Vec<f64> {
-    let mut s = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1;
+    use rand::{Rng, SeedableRng};
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
     (0..n)
-        .map(|_| {
-            s ^= s << 13;
-            s ^= s >> 7;
-            s ^= s << 17;
-            ((s >> 11) as f64 / (1u64 << 53) as f64 - 0.5) * std * 12f64.sqrt()
-        })
+        .map(|_| (rng.random::<f64>() - 0.5) * std * 12f64.sqrt())
         .collect()
 }
 
