@@ -199,7 +199,7 @@ pub fn replay_tandem_with_progress(
 }
 
 /// Model A on the first `M` of its 8 state slots: the slots past [`Tandem::state_slots`] are
-/// the air-spring states of variants without them and stay zero, and integrating them cost 15 %
+/// the air-spring states of variants without them and stay zero, and integrating them cost 12 %
 /// of a linear-spring replay (docs/BENCHMARKS.md). The error norm counts only slots in use, so
 /// the steps and outputs are bit-identical to the 8-slot [`TandemStream`]'s.
 struct Slots<'a, const M: usize>(SampledTandem<'a>);

@@ -6,8 +6,8 @@
 //! controller variants). Their parameters come from TOML ([`params`]), their linearizations,
 //! modes, transfer functions and Routh–Hurwitz tests from [`linear`], their time integration
 //! from [`integrate`] (RK4 and the adaptive 5(4) pairs of Tsitouras, the default, and
-//! Dormand–Prince), and [`engine`] replays sampled
-//! inputs through them with provenance-ready settings.
+//! Dormand–Prince), and [`engine`] replays sampled inputs through them with provenance-ready
+//! settings.
 //!
 //! Pure numerics: this library does no file, port or terminal I/O and knows nothing of MCAP,
 //! polars or serial ports. The `replay` binary wires it to recordings through `datasets`.
