@@ -46,6 +46,16 @@ pub struct ChannelLayout {
 }
 
 impl ChannelLayout {
+    /// The layout of one of gyrorig's own channels ([`vocab::layout`]).
+    pub fn from_spec(spec: &vocab::layout::LayoutSpec) -> Result<Self> {
+        let fields = spec
+            .fields
+            .iter()
+            .map(|f| Field::new(f.name, f.unit, f.description))
+            .collect();
+        Self::new(spec.topic, spec.schema, fields)
+    }
+
     /// A layout, with topic and field names checked.
     pub fn new(topic: &str, schema_name: &str, fields: Vec<Field>) -> Result<Self> {
         check_topic(topic)?;
@@ -297,6 +307,16 @@ mod tests {
             ],
         )
         .unwrap()
+    }
+
+    #[test]
+    fn every_vocabulary_layout_is_a_valid_channel() {
+        use vocab::layout::{SIM_FORCE, SIM_TANDEM, SIM_TWO_AXIS};
+        for spec in [SIM_TANDEM, SIM_FORCE, SIM_TWO_AXIS] {
+            let l = ChannelLayout::from_spec(&spec).unwrap();
+            assert_eq!(l.topic, spec.topic);
+            assert_eq!(l.fields.len(), spec.fields.len());
+        }
     }
 
     #[test]

@@ -14,9 +14,6 @@ use crate::layout::{ChannelLayout, Field};
 use crate::meta::{RigInfo, RunInfo, SynthInfo, utc_rfc3339};
 use crate::writer::{Frame, WriteSummary, WriterOptions};
 
-/// The topic of measured rig samples.
-pub const RIG_TOPIC: &str = "/rig/samples";
-
 /// What to synthesize. Defaults: MODEL.md's passive suspension (J = 3.006 kg m^2,
 /// k = 432 N m/rad, b = 3.6 N m s/rad: f0 = 1.908 Hz, zeta = 0.05), base std 0.01 rad.
 #[derive(Debug, Clone, PartialEq)]
@@ -206,8 +203,8 @@ fn now_ns() -> u64 {
 /// The layout of `/rig/samples` in a synthetic recording.
 pub fn synth_layout() -> Result<ChannelLayout> {
     ChannelLayout::new(
-        RIG_TOPIC,
-        "gyrorig/msg/RigSamples",
+        vocab::topic::RIG_SAMPLES,
+        vocab::topic::RIG_SAMPLES_SCHEMA,
         vec![
             Field::new("base_angle_rad", "rad", "base frame angle phi0, absolute"),
             Field::new("frame_angle_rad", "rad", "stabilized frame angle q1, absolute"),

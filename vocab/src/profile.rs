@@ -1,0 +1,172 @@
+//! Rig profiles and the models that simulate them: the one table of which field excites a
+//! profile's rig, which responds, and where its simulation is written.
+
+use std::fmt;
+use std::str::FromStr;
+
+use crate::field;
+use crate::layout::{self, LayoutSpec};
+use crate::value::VocabError;
+
+/// A recorded rig's profile (the `rig` record's `profile`, `acquire --profile`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
+#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
+pub enum Profile {
+    /// The one-axis test rig with a gyroscopic tandem (Model A).
+    #[default]
+    Tandem,
+    /// The single-axis force stabilizer (Model B).
+    Force,
+}
+
+impl Profile {
+    pub const ALL: [Profile; 2] = [Profile::Tandem, Profile::Force];
+
+    /// The name in records and on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            Profile::Tandem => "tandem",
+            Profile::Force => "force",
+        }
+    }
+    /// The field that excites the rig: the transmission's input, the replay's drive.
+    pub fn excitation_field(self) -> &'static str {
+        self.model().excitation_field()
+    }
+    /// The field that responds: the transmission's output.
+    pub fn response_field(self) -> &'static str {
+        self.model().response_field()
+    }
+    /// Where `replay` writes this profile's simulation.
+    pub fn sim_topic(self) -> &'static str {
+        self.model().sim_layout().topic
+    }
+    /// The model that simulates this profile.
+    pub fn model(self) -> Model {
+        match self {
+            Profile::Tandem => Model::Tandem,
+            Profile::Force => Model::Force,
+        }
+    }
+    /// The profile of a recording whose rig channel has these fields: a force stabilizer's
+    /// recording is known by its body angle when it has no base angle.
+    pub fn from_fields<'a>(names: impl Iterator<Item = &'a str> + Clone) -> Profile {
+        let has = |n: &str| names.clone().any(|m| m == n);
+        if !has(field::BASE_ANGLE_RAD) && has(field::BODY_ANGLE_RAD) {
+            Profile::Force
+        } else {
+            Profile::Tandem
+        }
+    }
+}
+
+impl fmt::Display for Profile {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl FromStr for Profile {
+    type Err = VocabError;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        Profile::ALL
+            .into_iter()
+            .find(|p| p.name() == s)
+            .ok_or_else(|| VocabError::UnknownProfile { name: s.to_owned() })
+    }
+}
+
+/// A simulated platform (`replay --model`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
+#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
+pub enum Model {
+    /// Model A: the tandem rig.
+    #[default]
+    Tandem,
+    /// Model B: the force stabilizer.
+    Force,
+    /// Two decoupled tandem axes (fields base_angle_outer_rad and base_angle_inner_rad).
+    TwoAxis,
+}
+
+impl Model {
+    /// The name in provenance records and run ids.
+    pub fn name(self) -> &'static str {
+        match self {
+            Model::Tandem => "tandem",
+            Model::Force => "force",
+            Model::TwoAxis => "two_axis",
+        }
+    }
+    /// The field the model is driven by.
+    pub fn excitation_field(self) -> &'static str {
+        match self {
+            Model::Tandem => field::BASE_ANGLE_RAD,
+            Model::Force => field::BODY_ANGLE_RAD,
+            Model::TwoAxis => field::BASE_ANGLE_OUTER_RAD,
+        }
+    }
+    /// The field compared with the measurement.
+    pub fn response_field(self) -> &'static str {
+        match self {
+            Model::Tandem => field::FRAME_ANGLE_RAD,
+            Model::Force => field::PLATFORM_ANGLE_RAD,
+            Model::TwoAxis => field::FRAME_ANGLE_OUTER_RAD,
+        }
+    }
+    /// The simulated channel it writes.
+    pub fn sim_layout(self) -> LayoutSpec {
+        match self {
+            Model::Tandem => layout::SIM_TANDEM,
+            Model::Force => layout::SIM_FORCE,
+            Model::TwoAxis => layout::SIM_TWO_AXIS,
+        }
+    }
+}
+
+impl fmt::Display for Model {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn profile_names_round_trip() {
+        for p in Profile::ALL {
+            assert_eq!(p.name().parse::<Profile>().unwrap(), p);
+        }
+        let e = "tandm".parse::<Profile>().unwrap_err().to_string();
+        assert_eq!(e, "unknown profile \"tandm\" (expected tandem or force)");
+    }
+
+    #[test]
+    fn the_table() {
+        assert_eq!(Profile::Tandem.excitation_field(), "base_angle_rad");
+        assert_eq!(Profile::Tandem.response_field(), "frame_angle_rad");
+        assert_eq!(Profile::Tandem.sim_topic(), "/sim/tandem");
+        assert_eq!(Profile::Force.excitation_field(), "body_angle_rad");
+        assert_eq!(Profile::Force.response_field(), "platform_angle_rad");
+        assert_eq!(Profile::Force.sim_topic(), "/sim/force");
+        assert_eq!(Model::TwoAxis.sim_layout().topic, "/sim/two_axis");
+        // Every model's response is a field of its simulated channel.
+        for m in [Model::Tandem, Model::Force, Model::TwoAxis] {
+            assert!(
+                m.sim_layout().field_names().any(|n| n == m.response_field()),
+                "{m}"
+            );
+        }
+    }
+
+    #[test]
+    fn profile_from_fields() {
+        let force = ["seq", "body_angle_rad", "platform_angle_rad"];
+        assert_eq!(Profile::from_fields(force.iter().copied()), Profile::Force);
+        let tandem = ["base_angle_rad", "body_angle_rad"];
+        assert_eq!(Profile::from_fields(tandem.iter().copied()), Profile::Tandem);
+        assert_eq!(Profile::from_fields([].iter().copied()), Profile::Tandem);
+    }
+}
