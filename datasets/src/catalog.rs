@@ -117,7 +117,7 @@ impl CatalogEntry {
         };
         let info = match Recording::open(path).and_then(|r| RecordingInfo::of(&r)) {
             Ok(info) => info,
-            Err(e) => return empty(format!("error: {e}")),
+            Err(e) => return empty(format!("error: {}", crate::error_line(&e))),
         };
         let state = match &info.completeness {
             Completeness::Complete => "complete",

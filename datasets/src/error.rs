@@ -1,10 +1,12 @@
 use std::path::PathBuf;
 
 /// Everything that can go wrong with a recording. Each variant names the file (where there is
-/// one) and the problem, so that its `Display` is a complete one-line message.
+/// one) and the problem. A variant that wraps a cause says only its own part: the cause is its
+/// `source()`, and [`error_line`] prints the chain. Messages name no command-line flag: the
+/// binaries add their hints.
 #[derive(Debug, thiserror::Error)]
 pub enum DatasetError {
-    #[error("{path}: {source}")]
+    #[error("{path}")]
     Io {
         path: PathBuf,
         #[source]
@@ -12,7 +14,7 @@ pub enum DatasetError {
     },
     #[error("{path}: not an MCAP file (no MCAP magic at the start)")]
     NotMcap { path: PathBuf },
-    #[error("{path}: MCAP error: {source}")]
+    #[error("{path}: MCAP error")]
     Mcap {
         path: PathBuf,
         #[source]
@@ -49,7 +51,7 @@ pub enum DatasetError {
         expected: usize,
         got: usize,
     },
-    #[error("{path}: already exists (use --force to overwrite)")]
+    #[error("{path}: already exists")]
     OutputExists { path: PathBuf },
     #[error("the recording writer is finished; no more writes")]
     WriterFinished,
@@ -65,8 +67,15 @@ pub enum DatasetError {
     },
     #[error("{path}: metadata record {record:?} is missing")]
     MissingMetadata { path: PathBuf, record: String },
-    #[error("{path}: file is cut off after {valid_bytes} bytes (run `datasets recover`)")]
+    #[error("{path}: file is cut off after {valid_bytes} bytes")]
     Truncated { path: PathBuf, valid_bytes: u64 },
+    #[error("{path}: the summary counts {summary} frames on {topic}, its chunks hold {found}")]
+    CountMismatch {
+        path: PathBuf,
+        topic: String,
+        summary: u64,
+        found: u64,
+    },
     #[error("{path}: unreadable after byte {offset}: {reason}")]
     Damaged {
         path: PathBuf,
@@ -76,7 +85,7 @@ pub enum DatasetError {
     #[error("invalid setting {name}: {reason}")]
     BadSetting { name: &'static str, reason: String },
     #[cfg(feature = "polars")]
-    #[error("{path}: table error: {source}")]
+    #[error("{path}: table error")]
     Table {
         path: PathBuf,
         #[source]
@@ -134,21 +143,33 @@ pub(crate) fn create_output(path: &std::path::Path, overwrite: bool) -> Result<s
     }
 }
 
-/// An error and its causes on one line, each cause once: the errors of this workspace carry
-/// their cause in their own message as well as in `source()` (so that each reads alone), and
-/// a plain walk of the chain would say it twice. For the binaries' one-line error reports.
+/// An error and its causes on one line, joined by ": ". Each error of this workspace says its
+/// own part only and leaves its cause to `source()`, so every cause is said once by
+/// construction. For the binaries' one-line error reports.
 pub fn error_line(e: &(dyn std::error::Error + 'static)) -> String {
     let mut line = e.to_string();
     let mut cause = e.source();
     while let Some(c) = cause {
-        let text = c.to_string();
-        if !line.contains(&text) {
-            line.push_str(": ");
-            line.push_str(&text);
-        }
+        line.push_str(": ");
+        line.push_str(&c.to_string());
         cause = c.source();
     }
     line
+}
+
+/// The first error of type `T` in `e`'s chain (`e` itself included), for a binary that adds a
+/// hint about its own flags to a typed error.
+pub fn find_cause<'a, T: std::error::Error + 'static>(
+    e: &'a (dyn std::error::Error + 'static),
+) -> Option<&'a T> {
+    if let Some(t) = e.downcast_ref::<T>() {
+        return Some(t);
+    }
+    // An `io::Error` that wraps another: its `source()` skips the wrapped error itself.
+    if let Some(inner) = e.downcast_ref::<std::io::Error>().and_then(|io| io.get_ref()) {
+        return find_cause(inner);
+    }
+    e.source().and_then(find_cause)
 }
 
 /// How a binary's `main` ends on an error: `program: <the error's line>` on stderr and exit
@@ -157,10 +178,23 @@ pub fn error_line(e: &(dyn std::error::Error + 'static)) -> String {
 /// (`datasets`, `replay`, `analyze`); `acquire` reports every error, since a link that breaks
 /// mid-recording must not end as a success.
 pub fn exit_on_error(program: &str, e: &(dyn std::error::Error + 'static)) -> std::process::ExitCode {
+    exit_on_error_with(program, e, |_| None)
+}
+
+/// [`exit_on_error`] with a hint that the binary appends to the line in brackets: the binary
+/// knows its flags (`(use --force to overwrite)`), the library that failed does not.
+pub fn exit_on_error_with(
+    program: &str,
+    e: &(dyn std::error::Error + 'static),
+    hint: impl Fn(&(dyn std::error::Error + 'static)) -> Option<String>,
+) -> std::process::ExitCode {
     if is_broken_pipe(e) {
         return std::process::ExitCode::SUCCESS;
     }
-    eprintln!("{program}: {}", error_line(e));
+    match hint(e) {
+        Some(h) => eprintln!("{program}: {} ({h})", error_line(e)),
+        None => eprintln!("{program}: {}", error_line(e)),
+    }
     std::process::ExitCode::FAILURE
 }
 
@@ -201,6 +235,15 @@ mod line_tests {
         assert_eq!(error_line(&e), "/x.mcap: No such file or directory");
         let outer = std::io::Error::other(e);
         assert_eq!(error_line(&outer), "/x.mcap: No such file or directory");
+        let exists = DatasetError::OutputExists {
+            path: "/y.mcap".into(),
+        };
+        let wrapped = std::io::Error::other(exists);
+        assert!(matches!(
+            find_cause::<DatasetError>(&wrapped),
+            Some(DatasetError::OutputExists { .. })
+        ));
+        assert!(find_cause::<std::fmt::Error>(&wrapped).is_none());
     }
 
     #[test]

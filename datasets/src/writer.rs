@@ -215,7 +215,7 @@ impl RecordingWriter {
             Err(e) => {
                 let err = Err::<T, _>(e).at(&self.path);
                 if let Err(e) = &err {
-                    self.failed = Some(e.to_string());
+                    self.failed = Some(crate::error_line(e));
                 }
                 err
             }
@@ -311,7 +311,7 @@ impl RecordingWriter {
                 file.get_ref().sync_data().at(&self.path)
             });
             if let Err(e) = &flushed {
-                self.failed = Some(e.to_string());
+                self.failed = Some(crate::error_line(e));
             }
             flushed?;
         } else if let Some(first_error) = &self.failed {

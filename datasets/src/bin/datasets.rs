@@ -10,7 +10,7 @@ use std::process::ExitCode;
 use anyhow::{Context, bail};
 use clap::{Parser, Subcommand};
 use datasets::table::{TableFormat, write_table};
-use datasets::{Completeness, Recording, RecordingInfo, TimeRange, synth};
+use datasets::{Completeness, DatasetError, Recording, RecordingInfo, TimeRange, synth};
 
 #[derive(Parser)]
 #[command(
@@ -110,7 +110,18 @@ fn main() -> ExitCode {
     match run(cli) {
         Ok(Outcome::Done) => ExitCode::SUCCESS,
         Ok(Outcome::DataLost) => ExitCode::from(3),
-        Err(e) => datasets::exit_on_error("datasets", e.as_ref()),
+        Err(e) => datasets::exit_on_error_with("datasets", e.as_ref(), hint),
+    }
+}
+
+/// What to do about an error, in this binary's flags.
+fn hint(e: &(dyn std::error::Error + 'static)) -> Option<String> {
+    match datasets::find_cause::<DatasetError>(e)? {
+        DatasetError::OutputExists { .. } => Some("use --force to overwrite".into()),
+        DatasetError::Truncated { .. } | DatasetError::CountMismatch { .. } => {
+            Some("run `datasets recover`".into())
+        }
+        _ => None,
     }
 }
 
