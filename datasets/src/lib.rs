@@ -32,6 +32,7 @@
 //! ```
 
 pub mod catalog;
+mod chunk;
 mod error;
 mod health;
 mod layout;
@@ -44,12 +45,14 @@ pub mod table;
 mod writer;
 
 pub use catalog::{CatalogEntry, RecordingInfo};
-pub use error::{DatasetError, Result, error_line, exit_on_error, write_stdout};
+pub use error::{
+    DatasetError, Result, error_line, exit_on_error, exit_on_error_with, find_cause, write_stdout,
+};
 pub use health::HealthTracker;
 pub use layout::{ChannelLayout, Field, FrameView, MESSAGE_ENCODING, SCHEMA_ENCODING};
 pub use meta::{
-    Calibration, Health, MetadataRecord, Provenance, RigInfo, RunInfo, SynthInfo, from_map, to_map,
-    utc_rfc3339,
+    Calibration, EmulatorRecord, Health, Injected, MetadataRecord, Provenance, RigInfo, RunInfo, SynthInfo,
+    from_map, to_map, utc_rfc3339,
 };
 pub use reader::{
     AttachmentData, ChannelInfo, Columns, Completeness, FrameIter, RecordedFrame, Recording, TimeRange,

@@ -162,6 +162,52 @@ impl MetadataRecord for SynthInfo {
     const NAME: &'static str = "synth";
 }
 
+/// The `emulator` record of a recording made with `acquire --emulate`: the emulated rig's
+/// settings, its truth parameters, and the faults it injected (to hold the recorded health to).
+#[derive(Debug, Clone, PartialEq, Serialize, serde::Deserialize)]
+pub struct EmulatorRecord {
+    pub profile: String,
+    pub fs_hz: f64,
+    pub seed: u64,
+    pub band_hz: String,
+    pub base_std_rad: f64,
+    pub angle_noise_rad: f64,
+    pub clock_ppm: f64,
+    /// "nominal" (MODEL.md's PROPOSED set) or the name of the attached truth file.
+    pub truth: String,
+    pub bit_error_rate: f64,
+    pub drop_byte_rate: f64,
+    pub garbage_per_s: f64,
+    /// What was generated and injected (its keys stand in the record as they are).
+    #[serde(flatten)]
+    pub injected: Injected,
+    pub bytes_sent: u64,
+    pub descriptors_sent: u64,
+}
+
+impl MetadataRecord for EmulatorRecord {
+    const NAME: &'static str = "emulator";
+}
+
+/// What the emulator's fault injector did, to hold the decoder's counters to.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, serde::Deserialize)]
+pub struct Injected {
+    /// Sample frames generated (sent or not).
+    pub frames: u64,
+    /// Frames with one flipped bit.
+    pub bit_errors: u64,
+    /// Frames with one byte taken out.
+    pub dropped_bytes: u64,
+    /// Garbage bursts inserted.
+    pub garbage_bursts: u64,
+    /// Cable pulls.
+    pub disconnects: u64,
+    /// Frames generated while the cable was out.
+    pub frames_unsent: u64,
+    /// Bytes the host did not take in time (its buffer full), dropped as a UART would.
+    pub bytes_unheard: u64,
+}
+
 /// Record -> MCAP key/value pairs.
 pub fn to_map<T: MetadataRecord>(record: &T) -> Result<BTreeMap<String, String>> {
     let fail = |key: &str, reason: String| DatasetError::Metadata {

@@ -10,6 +10,7 @@ use std::path::{Path, PathBuf};
 
 use mcap::records::{self, Record};
 
+use crate::chunk::{self, Chunk, Message, OP_MESSAGE};
 use crate::error::{DatasetError, IoContext, Result};
 use crate::layout::{ChannelLayout, MESSAGE_ENCODING};
 use crate::meta::{self, MetadataRecord};
@@ -229,6 +230,7 @@ impl Recording {
         let mut counts: BTreeMap<u16, u64> = BTreeMap::new();
         let mut time_bounds: Option<(u64, u64)> = None;
         let mut completeness = None;
+        let mut scratch = Vec::new();
         let mut add_record = |record: Record<'_>,
                               channels: &mut Vec<ChannelInfo>,
                               counts: &mut BTreeMap<u16, u64>,
@@ -257,12 +259,7 @@ impl Recording {
                     channels.push(channel_info(&channel, 0)?);
                 }
                 Record::Message { header, .. } => {
-                    *counts.entry(header.channel_id).or_default() += 1;
-                    let t = header.log_time;
-                    *time_bounds = Some(match *time_bounds {
-                        None => (t, t),
-                        Some((a, b)) => (a.min(t), b.max(t)),
-                    });
+                    count_message(header.channel_id, header.log_time, counts, time_bounds)
                 }
                 _ => {}
             }
@@ -290,33 +287,39 @@ impl Recording {
                 reason,
             };
             match mcap::parse_record(op, &map[body.clone()]) {
-                Ok(Record::Chunk { header, data }) => {
-                    let (first, last) = (header.message_start_time, header.message_end_time);
-                    let reader = match mcap::read::ChunkReader::new(header, &data) {
-                        Ok(r) => r,
-                        Err(e) => {
-                            completeness = Some(damaged(e.to_string()));
+                Ok(Record::Chunk { .. }) => {
+                    // Only a chunk that decodes to the end (size and CRC checked) counts.
+                    let decoded = Chunk::parse(&map[body.clone()]).and_then(|chunk| {
+                        let out = chunk.decompress(&mut scratch)?;
+                        let mut inner = Vec::new();
+                        for r in chunk::records(&out) {
+                            let (op, rec) = r?;
+                            if op == OP_MESSAGE {
+                                let m = Message::parse(rec)?;
+                                inner.push(Inner::Message(m.channel_id, m.log_time));
+                            } else {
+                                let rec = mcap::parse_record(op, rec).map_err(|e| e.to_string())?;
+                                inner.push(Inner::Other(rec.into_owned()));
+                            }
+                        }
+                        Ok((chunk.message_start_time, chunk.message_end_time, inner))
+                    });
+                    let (first, last, inner) = match decoded {
+                        Ok(d) => d,
+                        Err(reason) => {
+                            completeness = Some(damaged(reason));
                             break;
                         }
                     };
-                    // Only a chunk that decodes to the end (CRC checked) counts.
-                    let mut inner = Vec::new();
-                    let mut failed = None;
-                    for r in reader {
-                        match r {
-                            Ok(rec) => inner.push(rec),
-                            Err(e) => {
-                                failed = Some(e.to_string());
-                                break;
+                    for rec in inner {
+                        match rec {
+                            Inner::Message(channel, t) => {
+                                count_message(channel, t, &mut counts, &mut time_bounds)
+                            }
+                            Inner::Other(rec) => {
+                                add_record(rec, &mut channels, &mut counts, &mut time_bounds)?
                             }
                         }
-                    }
-                    if let Some(reason) = failed {
-                        completeness = Some(damaged(reason));
-                        break;
-                    }
-                    for rec in inner {
-                        add_record(rec, &mut channels, &mut counts, &mut time_bounds)?;
                     }
                     chunks.push(ChunkRef {
                         offset: pos,
@@ -442,23 +445,59 @@ impl Recording {
             range,
             chunks,
             current: None,
+            chunk_offset: 0,
+            scratch: Vec::new(),
+            yielded: 0,
             failed: false,
         })
     }
 
-    /// Reads the frames of `topic` in `range` into columns.
+    /// Reads the frames of `topic` in `range` into columns: the chunks are decompressed and
+    /// decoded in parallel, straight into columns, and joined in file order (the result does
+    /// not depend on the number of threads). The first damaged chunk in file order is the
+    /// error, as [`Recording::frames`] would meet it.
     pub fn read_columns(&self, topic: &str, range: TimeRange) -> Result<Columns> {
+        use rayon::prelude::*;
         let channel = self.channel(topic)?;
+        let chunks: Vec<ChunkRef> = self
+            .chunks
+            .iter()
+            .filter(|c| range.overlaps(c.first_ns, c.last_ns))
+            .copied()
+            .collect();
+        let parts: Vec<Result<Columns>> = chunks
+            .par_iter()
+            .map_init(Vec::new, |scratch, c| {
+                chunk_columns(&self.map, *c, channel, range, scratch, &self.path)
+            })
+            .collect();
         let n = if range == TimeRange::ALL {
             channel.frames as usize
         } else {
-            0
+            parts.iter().map(|p| p.as_ref().map_or(0, Columns::len)).sum()
         };
         let mut cols = Columns::with_capacity(&channel.layout, n);
-        for frame in self.frames(topic, range)? {
-            cols.push(&frame?);
+        for part in parts {
+            cols.append(part?);
+        }
+        if range == TimeRange::ALL {
+            self.check_count(channel, cols.len() as u64)?;
         }
         Ok(cols)
+    }
+
+    /// The frames found on a channel against the count in the summary: a damaged chunk index
+    /// (an index record lost to a flipped opcode, say) must not silently drop frames.
+    fn check_count(&self, channel: &ChannelInfo, found: u64) -> Result<()> {
+        if found == channel.frames {
+            return Ok(());
+        }
+        Err(DatasetError::CountMismatch {
+            path: self.path.clone(),
+            topic: channel.topic.clone(),
+            summary: channel.frames,
+            found,
+        })
     }
 }
 
@@ -486,6 +525,25 @@ fn channel_info(ch: &mcap::Channel<'_>, frames: u64) -> Result<ChannelInfo> {
     })
 }
 
+/// What a chunk held, for the linear scan: messages counted, other records added.
+enum Inner {
+    Message(u16, u64),
+    Other(Record<'static>),
+}
+
+fn count_message(
+    channel: u16,
+    log_time: u64,
+    counts: &mut BTreeMap<u16, u64>,
+    time_bounds: &mut Option<(u64, u64)>,
+) {
+    *counts.entry(channel).or_default() += 1;
+    *time_bounds = Some(match *time_bounds {
+        None => (log_time, log_time),
+        Some((a, b)) => (a.min(log_time), b.max(log_time)),
+    });
+}
+
 /// The top-level record starting at `pos`: opcode, then a u64 length, then the body; `None` if
 /// nothing complete starts there (the end of the valid data).
 pub(crate) fn record_at(buf: &[u8], pos: usize) -> Option<(u8, std::ops::Range<usize>)> {
@@ -501,7 +559,12 @@ pub struct FrameIter<'a> {
     channel: &'a ChannelInfo,
     range: TimeRange,
     chunks: std::vec::IntoIter<ChunkRef>,
-    current: Option<mcap::read::ChunkReader<'a>>,
+    /// The records of the chunk being read, and how far.
+    current: Option<(std::borrow::Cow<'a, [u8]>, usize)>,
+    chunk_offset: usize,
+    scratch: Vec<u8>,
+    /// Frames yielded, to hold against the summary's count at the end of a full read.
+    yielded: u64,
     failed: bool,
 }
 
@@ -534,49 +597,103 @@ impl Iterator for FrameIter<'_> {
             return None;
         }
         loop {
-            if let Some(reader) = &mut self.current {
-                match reader.next() {
-                    Some(Ok(Record::Message { header, data })) => {
-                        if header.channel_id != self.channel.mcap_id || !self.range.contains(header.log_time)
-                        {
+            if let Some((records, pos)) = &mut self.current {
+                let mut walk = chunk::records(&records[*pos..]);
+                match walk.next() {
+                    Some(Ok((op, body))) => {
+                        *pos = records.len() - walk.rest_len();
+                        if op != OP_MESSAGE {
                             continue;
                         }
-                        if let Err(e) = self.channel.layout.view(&data) {
+                        let m = match Message::parse(body) {
+                            Ok(m) => m,
+                            Err(reason) => return self.damaged(self.chunk_offset, reason),
+                        };
+                        if m.channel_id != self.channel.mcap_id || !self.range.contains(m.log_time) {
+                            continue;
+                        }
+                        if let Err(e) = self.channel.layout.view(m.data) {
                             self.failed = true;
                             return Some(Err(e));
                         }
+                        self.yielded += 1;
                         return Some(Ok(RecordedFrame {
-                            log_time_ns: header.log_time,
-                            publish_time_ns: header.publish_time,
-                            data: data.into_owned(),
+                            log_time_ns: m.log_time,
+                            publish_time_ns: m.publish_time,
+                            data: m.data.to_vec(),
                         }));
                     }
-                    Some(Ok(_)) => continue,
-                    Some(Err(e)) => return self.damaged(0, e.to_string()),
-                    None => self.current = None,
-                }
-            }
-            let chunk = self.chunks.next()?;
-            let map = &self.recording.map;
-            let parsed = map
-                .get(chunk.offset + 9..chunk.end)
-                .ok_or(mcap::McapError::BadIndex)
-                .and_then(|body| mcap::parse_record(OP_CHUNK, body));
-            match parsed {
-                Ok(Record::Chunk { header, data }) => {
-                    let std::borrow::Cow::Borrowed(data) = data else {
-                        return self.damaged(chunk.offset, "chunk not borrowed from the file".into());
-                    };
-                    match mcap::read::ChunkReader::new(header, data) {
-                        Ok(r) => self.current = Some(r),
-                        Err(e) => return self.damaged(chunk.offset, e.to_string()),
+                    Some(Err(reason)) => return self.damaged(self.chunk_offset, reason),
+                    None => {
+                        if let Some((done, _)) = self.current.take() {
+                            chunk::recycle(done, &mut self.scratch);
+                        }
                     }
                 }
-                Ok(_) => return self.damaged(chunk.offset, "chunk index points at another record".into()),
-                Err(e) => return self.damaged(chunk.offset, e.to_string()),
+                continue;
+            }
+            let Some(next) = self.chunks.next() else {
+                self.failed = true;
+                if self.range != TimeRange::ALL {
+                    return None;
+                }
+                return self
+                    .recording
+                    .check_count(self.channel, self.yielded)
+                    .err()
+                    .map(Err);
+            };
+            self.chunk_offset = next.offset;
+            match decode_chunk_at(&self.recording.map, next, &mut self.scratch) {
+                Ok(records) => self.current = Some((records, 0)),
+                Err(reason) => return self.damaged(next.offset, reason),
             }
         }
     }
+}
+
+/// The decompressed records of the chunk at `chunk` in the file.
+fn decode_chunk_at<'m>(
+    map: &'m [u8],
+    chunk: ChunkRef,
+    scratch: &mut Vec<u8>,
+) -> std::result::Result<std::borrow::Cow<'m, [u8]>, String> {
+    let body = map
+        .get(chunk.offset + 9..chunk.end)
+        .filter(|_| map.get(chunk.offset) == Some(&OP_CHUNK))
+        .ok_or_else(|| "chunk index points outside the file or at another record".to_owned())?;
+    Chunk::parse(body)?.decompress(scratch)
+}
+
+/// The frames of one channel in one chunk, decoded straight into columns.
+fn chunk_columns(
+    map: &[u8],
+    chunk: ChunkRef,
+    channel: &ChannelInfo,
+    range: TimeRange,
+    scratch: &mut Vec<u8>,
+    path: &Path,
+) -> Result<Columns> {
+    let damaged = |reason: String| DatasetError::Damaged {
+        path: path.to_path_buf(),
+        offset: chunk.offset as u64,
+        reason,
+    };
+    let records = decode_chunk_at(map, chunk, scratch).map_err(damaged)?;
+    let mut cols = Columns::with_capacity(&channel.layout, 0);
+    for r in chunk::records(&records) {
+        let (op, body) = r.map_err(damaged)?;
+        if op != OP_MESSAGE {
+            continue;
+        }
+        let m = Message::parse(body).map_err(damaged)?;
+        if m.channel_id != channel.mcap_id || !range.contains(m.log_time) {
+            continue;
+        }
+        cols.push_view(m.log_time, m.publish_time, channel.layout.view(m.data)?);
+    }
+    chunk::recycle(records, scratch);
+    Ok(cols)
 }
 
 /// Frames of one channel as columns: one `Vec` per field plus the times and counter.
@@ -608,13 +725,27 @@ impl Columns {
     }
 
     pub fn push(&mut self, frame: &RecordedFrame) {
-        let view = frame.view();
-        self.log_time_ns.push(frame.log_time_ns);
-        self.publish_time_ns.push(frame.publish_time_ns);
+        self.push_view(frame.log_time_ns, frame.publish_time_ns, frame.view());
+    }
+
+    fn push_view(&mut self, log_time_ns: u64, publish_time_ns: u64, view: crate::layout::FrameView<'_>) {
+        self.log_time_ns.push(log_time_ns);
+        self.publish_time_ns.push(publish_time_ns);
         self.seq.push(view.seq());
         self.device_time_s.push(view.device_time_s());
         for (i, (_, _, col)) in self.fields.iter_mut().enumerate() {
             col.push(view.value(i));
+        }
+    }
+
+    /// Appends the frames of `other` (the same channel) after these.
+    pub fn append(&mut self, mut other: Columns) {
+        self.log_time_ns.append(&mut other.log_time_ns);
+        self.publish_time_ns.append(&mut other.publish_time_ns);
+        self.seq.append(&mut other.seq);
+        self.device_time_s.append(&mut other.device_time_s);
+        for ((_, _, col), (_, _, more)) in self.fields.iter_mut().zip(&mut other.fields) {
+            col.append(more);
         }
     }
 

@@ -11,6 +11,7 @@ use std::path::{Path, PathBuf};
 
 use mcap::records::Record;
 
+use crate::chunk::{self, Chunk};
 use crate::error::{DatasetError, IoContext, Result, create_output};
 use crate::health::HealthTracker;
 use crate::layout::ChannelLayout;
@@ -159,16 +160,16 @@ impl Rebuilder {
     }
 }
 
-/// Decodes a whole chunk; `None` if any part of it fails (CRC, decompression, records).
+/// Decodes a whole chunk; `None` if any part of it fails (size, decompression, CRC, records).
 fn decode_chunk(body: &[u8]) -> Option<Vec<Record<'static>>> {
-    let Ok(Record::Chunk { header, data }) = mcap::parse_record(OP_CHUNK, body) else {
-        return None;
-    };
-    let reader = mcap::read::ChunkReader::new(header, &data).ok()?;
-    reader
-        .map(|r| r.map(Record::into_owned))
-        .collect::<std::result::Result<Vec<_>, _>>()
-        .ok()
+    let chunk = Chunk::parse(body).ok()?;
+    let records = chunk.decompress(&mut Vec::new()).ok()?;
+    chunk::records(&records)
+        .map(|r| {
+            let (op, body) = r.ok()?;
+            mcap::parse_record(op, body).ok().map(Record::into_owned)
+        })
+        .collect()
 }
 
 /// The next offset after `from` where a complete, decodable chunk starts.
