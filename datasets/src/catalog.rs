@@ -155,8 +155,12 @@ pub fn scan(dir: &Path) -> Result<Vec<CatalogEntry>> {
     let mut stack = vec![dir.to_path_buf()];
     while let Some(d) = stack.pop() {
         for entry in std::fs::read_dir(&d).at(&d)? {
-            let path = entry.at(&d)?.path();
-            if path.is_dir() {
+            let entry = entry.at(&d)?;
+            let path = entry.path();
+            // What the entry is (a link: what it points to); a FIFO, socket or device named
+            // *.mcap is listed as the error it is, never opened.
+            let is_dir = std::fs::metadata(&path).is_ok_and(|m| m.is_dir());
+            if is_dir {
                 stack.push(path);
             } else if path.extension().is_some_and(|e| e.eq_ignore_ascii_case("mcap")) {
                 files.push(path);

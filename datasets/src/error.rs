@@ -12,6 +12,8 @@ pub enum DatasetError {
         #[source]
         source: std::io::Error,
     },
+    #[error("{path}: is a {kind}, not a recording file")]
+    NotAFile { path: PathBuf, kind: &'static str },
     #[error("{path}: not an MCAP file (no MCAP magic at the start)")]
     NotMcap { path: PathBuf },
     #[error("{path}: MCAP error")]
@@ -121,6 +123,32 @@ impl<T> IoContext<T> for std::result::Result<T, mcap::McapError> {
             },
         })
     }
+}
+
+/// Opens an input file for reading, after making sure it is a regular file: opening a FIFO
+/// would block until a writer comes (forever, for a stray FIFO), and a directory or device is
+/// no recording. The one place inputs are opened.
+pub fn open_input(path: &std::path::Path) -> Result<std::fs::File> {
+    use std::os::unix::fs::FileTypeExt;
+    let meta = std::fs::metadata(path).at(path)?;
+    let t = meta.file_type();
+    let kind = if t.is_file() {
+        return std::fs::File::open(path).at(path);
+    } else if t.is_dir() {
+        "directory"
+    } else if t.is_fifo() {
+        "FIFO"
+    } else if t.is_socket() {
+        "socket"
+    } else if t.is_block_device() || t.is_char_device() {
+        "device"
+    } else {
+        "special file"
+    };
+    Err(DatasetError::NotAFile {
+        path: path.to_path_buf(),
+        kind,
+    })
 }
 
 /// Opens `path` for writing: a new file, or (with `overwrite`) a truncated one. An existing file

@@ -46,7 +46,7 @@ mod writer;
 
 pub use catalog::{CatalogEntry, RecordingInfo};
 pub use error::{
-    DatasetError, Result, error_line, exit_on_error, exit_on_error_with, find_cause, write_stdout,
+    DatasetError, Result, error_line, exit_on_error, exit_on_error_with, find_cause, open_input, write_stdout,
 };
 pub use health::HealthTracker;
 pub use layout::{ChannelLayout, Field, FrameView, MESSAGE_ENCODING, SCHEMA_ENCODING};
@@ -64,10 +64,7 @@ pub use writer::{ChannelId, Compression, Frame, RecordingWriter, WriteSummary, W
 pub fn file_sha256(path: &std::path::Path) -> Result<String> {
     use sha2::Digest;
     use std::io::Read;
-    let mut file = std::fs::File::open(path).map_err(|source| DatasetError::Io {
-        path: path.to_path_buf(),
-        source,
-    })?;
+    let mut file = open_input(path)?;
     let mut hasher = sha2::Sha256::new();
     let mut buf = vec![0u8; 1 << 16];
     loop {

@@ -5,7 +5,6 @@
 //! bounded by the chunk size whatever the file size (the mapped pages are the page cache's).
 
 use std::collections::BTreeMap;
-use std::fs::File;
 use std::path::{Path, PathBuf};
 
 use mcap::records::{self, Record};
@@ -145,7 +144,7 @@ impl Recording {
     /// last complete record.
     pub fn open(path: impl AsRef<Path>) -> Result<Self> {
         let path = path.as_ref().to_path_buf();
-        let file = File::open(&path).at(&path)?;
+        let file = crate::error::open_input(&path)?;
         let len = file.metadata().at(&path)?.len();
         if len < MAGIC.len() as u64 {
             return Err(DatasetError::NotMcap { path });

@@ -181,7 +181,7 @@ fn resync(buf: &[u8], from: usize) -> Option<usize> {
 
 /// Rebuilds `input` into a new indexed file at `output`.
 pub fn recover(input: &Path, output: &Path, overwrite: bool) -> Result<RecoveryReport> {
-    let file = File::open(input).at(input)?;
+    let file = crate::error::open_input(input)?;
     // SAFETY: read-only private map of a file this process does not modify; see reader.rs.
     #[allow(unsafe_code)]
     let map = unsafe { memmap2::Mmap::map(&file) }.at(input)?;

@@ -1,13 +1,12 @@
 //! polars DataFrames of recordings and the catalog, and their Parquet/CSV files
 //! (only with the `polars` feature).
 
-use std::fs::File;
 use std::path::Path;
 
 use polars::prelude::*;
 
 use crate::catalog::CatalogEntry;
-use crate::error::{DatasetError, IoContext, Result, create_output};
+use crate::error::{DatasetError, Result, create_output};
 use crate::reader::Columns;
 
 fn table_err(path: &Path) -> impl Fn(PolarsError) -> DatasetError + '_ {
@@ -90,7 +89,7 @@ pub fn write_table(df: &mut DataFrame, path: &Path, format: TableFormat, overwri
 
 /// Reads a Parquet file back (for checks and for tools that take tables).
 pub fn read_parquet(path: &Path) -> Result<DataFrame> {
-    let file = File::open(path).at(path)?;
+    let file = crate::open_input(path)?;
     ParquetReader::new(file).finish().map_err(table_err(path))
 }
 

@@ -275,3 +275,37 @@ fn kill_9_during_a_live_recording_loses_at_most_the_flush_interval() {
         "no gap inside what was saved"
     );
 }
+
+#[test]
+fn a_fifo_or_a_directory_is_refused_at_once_never_opened() {
+    let dir = tempfile::tempdir().unwrap();
+    let fifo = dir.path().join("stray.mcap");
+    let made = std::process::Command::new("mkfifo").arg(&fifo).status().unwrap();
+    assert!(made.success());
+    // Reading a FIFO would block until a writer comes: the command must answer at once.
+    assert_fails(
+        &datasets(&["info", p(&fifo)]),
+        1,
+        "is a FIFO, not a recording file",
+    );
+    assert_fails(
+        &datasets(&["info", p(dir.path())]),
+        1,
+        "is a directory, not a recording file",
+    );
+    // The catalog lists the FIFO as an error and goes on.
+    let good = dir.path().join("good.mcap");
+    let out = datasets(&["synth", "--out", p(&good), "--seconds", "1"]);
+    assert!(out.status.success());
+    let listed = datasets(&["list", p(dir.path())]);
+    assert!(
+        listed.status.success(),
+        "{}",
+        String::from_utf8_lossy(&listed.stderr)
+    );
+    let text = String::from_utf8_lossy(&listed.stdout);
+    assert!(
+        text.contains("good.mcap") && text.contains("stray.mcap"),
+        "{text}"
+    );
+}
