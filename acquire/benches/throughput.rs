@@ -18,8 +18,8 @@ use std::time::{Duration, Instant};
 
 use acquire::emulator::Pty;
 use acquire::logger::{LogOptions, Logger, Output};
-use acquire::protocol::{ChannelSpec, Descriptor, Encoder, Encoding, cobs_frame};
 use acquire::wire::Format;
+use acquire::wire::binary::{ChannelSpec, Descriptor, Encoder, Encoding, cobs_frame};
 use serialport::SerialPort;
 
 fn raw_pty_bytes_per_s() -> f64 {

@@ -19,32 +19,10 @@ use rand_distr::{Distribution, StandardNormal};
 use replay::engine::{ForceStream, ReplaySettings, TandemStream};
 use replay::params::{ForceParams, SpringModel, TandemParams};
 use serialport::{SerialPort, TTYPort};
+use vocab::{Profile, field};
 
 use crate::error::{AcquireError, Result};
-use crate::protocol::{self, ChannelSpec, Descriptor, Encoder, Encoding};
-
-/// Which platform the emulator simulates.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Profile {
-    Tandem,
-    Force,
-}
-
-impl Profile {
-    pub fn parse(s: &str) -> Option<Self> {
-        match s {
-            "tandem" => Some(Profile::Tandem),
-            "force" => Some(Profile::Force),
-            _ => None,
-        }
-    }
-    pub fn name(self) -> &'static str {
-        match self {
-            Profile::Tandem => "tandem",
-            Profile::Force => "force",
-        }
-    }
-}
+use crate::wire::binary::{self, ChannelSpec, Descriptor, Encoder, Encoding};
 
 /// Fault injection for tests, all deterministic from the seed.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
@@ -110,12 +88,12 @@ impl EmulatorConfig {
     pub fn validate(&self) -> Result<()> {
         let bad = |name: &'static str, reason: String| Err(AcquireError::Setting { name, reason });
         if !(self.fs_hz.is_finite() && self.fs_hz >= 1.0 && self.fs_hz <= 200_000.0) {
-            return bad("--fs", format!("{} Hz (1 Hz to 200 kHz)", self.fs_hz));
+            return bad("fs_hz", format!("{} Hz (1 Hz to 200 kHz)", self.fs_hz));
         }
         let (lo, hi) = self.band_hz;
         if !(lo > 0.0 && hi > lo && hi < 0.45 * self.fs_hz) {
             return bad(
-                "--band",
+                "band_hz",
                 format!(
                     "{lo}-{hi} Hz (need 0 < low < high < 0.45 fs = {} Hz)",
                     0.45 * self.fs_hz
@@ -123,42 +101,39 @@ impl EmulatorConfig {
             );
         }
         for (name, v) in [
-            ("--base-std", self.base_std_rad),
-            ("--angle-noise", self.angle_noise_rad),
-            ("--pressure-noise", self.pressure_noise_pa),
+            ("base_std_rad", self.base_std_rad),
+            ("angle_noise_rad", self.angle_noise_rad),
+            ("pressure_noise_pa", self.pressure_noise_pa),
         ] {
             if !(v.is_finite() && v >= 0.0) {
                 return bad(name, format!("{v} (a finite value >= 0)"));
             }
         }
         if !(self.clock_ppm.is_finite() && self.clock_ppm.abs() < 10_000.0) {
-            return bad("--clock-ppm", format!("{} (|ppm| < 10000)", self.clock_ppm));
+            return bad("clock_ppm", format!("{} (|ppm| < 10000)", self.clock_ppm));
         }
         let f = &self.faults;
         for (name, p) in [
-            ("--bit-error-rate", f.bit_error_rate),
-            ("--drop-byte-rate", f.drop_byte_rate),
+            ("bit_error_rate", f.bit_error_rate),
+            ("drop_byte_rate", f.drop_byte_rate),
         ] {
             if !(0.0..=0.5).contains(&p) {
                 return bad(name, format!("{p} (a probability per frame, 0 to 0.5)"));
             }
         }
         if !(f.garbage_per_s >= 0.0 && f.garbage_per_s.is_finite()) {
-            return bad("--garbage-per-s", format!("{}", f.garbage_per_s));
+            return bad("garbage_per_s", format!("{}", f.garbage_per_s));
         }
         if let Some(every) = f.disconnect_every_s
             && !(every > f.disconnect_for_s && f.disconnect_for_s >= 0.0)
         {
             return bad(
-                "--disconnect-every",
-                format!("{every} s must exceed --disconnect-for {} s", f.disconnect_for_s),
+                "disconnect_every_s",
+                format!("{every} s must exceed the {} s a pull lasts", f.disconnect_for_s),
             );
         }
         if self.extra_channels > 32 {
-            return bad(
-                "--extra-channels",
-                format!("{} (at most 32)", self.extra_channels),
-            );
+            return bad("extra_channels", format!("{} (at most 32)", self.extra_channels));
         }
         match self.profile {
             Profile::Tandem => self.tandem.validate()?,
@@ -301,17 +276,13 @@ impl Rig {
             offset: 0.0,
         };
         // The excitation channel is named as `replay` looks for it.
-        let base = match cfg.profile {
-            Profile::Tandem => "base_angle_rad",
-            Profile::Force => "body_angle_rad",
-        };
-        let mut channels = vec![angle(base, Encoding::I16, 2e-5)];
+        let mut channels = vec![angle(cfg.profile.excitation_field(), Encoding::I16, 2e-5)];
         match cfg.profile {
             Profile::Tandem => {
-                channels.push(angle("frame_angle_rad", Encoding::I16, 2e-5));
-                channels.push(angle("precession_angle_rad", Encoding::I32, 1e-6));
+                channels.push(angle(field::FRAME_ANGLE_RAD, Encoding::I16, 2e-5));
+                channels.push(angle(field::PRECESSION_ANGLE_RAD, Encoding::I32, 1e-6));
                 if cfg.tandem.spring == SpringModel::Pneumatic {
-                    for name in ["p1_pa", "p2_pa"] {
+                    for name in [field::P1_PA, field::P2_PA] {
                         channels.push(ChannelSpec {
                             name: name.into(),
                             unit: "Pa".into(),
@@ -323,10 +294,10 @@ impl Rig {
                 }
             }
             Profile::Force => {
-                channels.push(angle("platform_angle_rad", Encoding::I16, 2e-5));
-                channels.push(angle("precession_angle_rad", Encoding::I32, 1e-6));
+                channels.push(angle(field::PLATFORM_ANGLE_RAD, Encoding::I16, 2e-5));
+                channels.push(angle(field::PRECESSION_ANGLE_RAD, Encoding::I32, 1e-6));
                 channels.push(ChannelSpec {
-                    name: "motor_torque_n_m".into(),
+                    name: field::MOTOR_TORQUE_N_M.into(),
                     unit: "N m".into(),
                     encoding: Encoding::I32,
                     scale: 1e-5,
@@ -417,24 +388,7 @@ impl Rig {
     }
 }
 
-/// What the fault injector did, to hold the decoder's counters to.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
-pub struct Injected {
-    /// Sample frames generated (sent or not).
-    pub frames: u64,
-    /// Frames with one flipped bit.
-    pub bit_errors: u64,
-    /// Frames with one byte taken out.
-    pub dropped_bytes: u64,
-    /// Garbage bursts inserted.
-    pub garbage_bursts: u64,
-    /// Cable pulls.
-    pub disconnects: u64,
-    /// Frames generated while the cable was out.
-    pub frames_unsent: u64,
-    /// Bytes the host did not take in time (its buffer full), dropped as a UART would.
-    pub bytes_unheard: u64,
-}
+pub use datasets::{EmulatorRecord, Injected};
 
 /// Corrupts frames at the configured rates, deterministically from its seed.
 pub struct FaultInjector {
@@ -479,16 +433,16 @@ impl FaultInjector {
             let bit = self.rng.random_range(0..raw.len() * 8);
             raw[bit / 8] ^= 1 << (bit % 8);
             self.injected.bit_errors += 1;
-            protocol::cobs_frame(raw, out);
+            binary::cobs_frame(raw, out);
         } else if u < f.bit_error_rate + f.drop_byte_rate {
             let start = out.len();
-            protocol::cobs_frame(raw, out);
+            binary::cobs_frame(raw, out);
             // Any byte but the delimiter, so the loss stays inside this one frame.
             let at = start + self.rng.random_range(0..out.len() - start - 1);
             out.remove(at);
             self.injected.dropped_bytes += 1;
         } else {
-            protocol::cobs_frame(raw, out);
+            binary::cobs_frame(raw, out);
         }
     }
 }
@@ -507,16 +461,19 @@ pub struct Pty {
 impl Pty {
     pub fn open(link: Option<&Path>) -> Result<Self> {
         let (mut master, keep) = TTYPort::pair().map_err(|e| AcquireError::Pty {
-            reason: format!("cannot open a pseudo-terminal pair: {e}"),
+            what: "cannot open a pseudo-terminal pair",
+            source: Some(e),
         })?;
         // No lock on either end: the host takes its exclusive lock on the slave when it opens it.
         master
             .set_timeout(Duration::from_millis(0))
             .map_err(|e| AcquireError::Pty {
-                reason: e.to_string(),
+                what: "cannot set its timeout",
+                source: Some(e),
             })?;
-        let slave_path = PathBuf::from(keep.name().ok_or_else(|| AcquireError::Pty {
-            reason: "the pseudo-terminal has no slave name".into(),
+        let slave_path = PathBuf::from(keep.name().ok_or(AcquireError::Pty {
+            what: "the pseudo-terminal has no slave name",
+            source: None,
         })?);
         if let Some(link) = link {
             let tmp = link.with_extension("link-tmp");
@@ -586,31 +543,6 @@ impl Drop for Pty {
     }
 }
 
-/// The `emulator` record of a recording made with `--emulate`.
-#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
-pub struct EmulatorRecord {
-    pub profile: String,
-    pub fs_hz: f64,
-    pub seed: u64,
-    pub band_hz: String,
-    pub base_std_rad: f64,
-    pub angle_noise_rad: f64,
-    pub clock_ppm: f64,
-    pub truth: String,
-    pub bit_error_rate: f64,
-    pub drop_byte_rate: f64,
-    pub garbage_per_s: f64,
-    /// What was generated and injected (its keys stand in the record as they are).
-    #[serde(flatten)]
-    pub injected: Injected,
-    pub bytes_sent: u64,
-    pub descriptors_sent: u64,
-}
-
-impl datasets::MetadataRecord for EmulatorRecord {
-    const NAME: &'static str = "emulator";
-}
-
 /// What a run of [`serve`] did.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct EmulatorReport {
@@ -620,6 +552,36 @@ pub struct EmulatorReport {
     pub elapsed_s: f64,
     /// Per cable pull: (first sample counter not sent, samples not sent).
     pub outages: Vec<(u64, u64)>,
+}
+
+impl EmulatorReport {
+    /// One line for a person: what was sent and what was injected.
+    pub fn summary(&self) -> String {
+        let i = self.injected;
+        format!(
+            "sent {} frames ({} bytes) in {:.1} s; injected {} bit errors, {} dropped bytes, {} garbage bursts, {} disconnects ({} frames unsent); {} bytes not taken by the host",
+            i.frames - i.frames_unsent,
+            self.bytes_sent,
+            self.elapsed_s,
+            i.bit_errors,
+            i.dropped_bytes,
+            i.garbage_bursts,
+            i.disconnects,
+            i.frames_unsent,
+            i.bytes_unheard
+        )
+    }
+
+    /// The report for programs (`acquire emulate --report`).
+    pub fn to_json(&self) -> serde_json::Value {
+        serde_json::json!({
+            "injected": serde_json::to_value(self.injected).unwrap_or_default(),
+            "bytes_sent": self.bytes_sent,
+            "descriptors_sent": self.descriptors_sent,
+            "elapsed_s": self.elapsed_s,
+            "outages": self.outages,
+        })
+    }
 }
 
 /// Streams the rig over `pty` in real time until `stop` is set (or `duration_s` of device
@@ -653,7 +615,7 @@ pub fn serve(
     let mut back_at: Option<f64> = None;
     // A leading delimiter ends whatever the host had before, then the descriptor.
     wire.push(0);
-    protocol::cobs_frame(enc.descriptor_frame(&descriptor)?, &mut wire);
+    binary::cobs_frame(enc.descriptor_frame(&descriptor)?, &mut wire);
     report.descriptors_sent += 1;
     loop {
         if stop.load(Ordering::Relaxed) || total.is_some_and(|n| rig.samples() >= n) {
@@ -679,15 +641,15 @@ pub fn serve(
             pty = Some(p);
             back_at = None;
             wire.push(0);
-            protocol::cobs_frame(enc.descriptor_frame(&descriptor)?, &mut wire);
+            binary::cobs_frame(enc.descriptor_frame(&descriptor)?, &mut wire);
             report.descriptors_sent += 1;
         }
         // Host requests.
         if let Some(p) = pty.as_mut() {
             from_host.clear();
             p.receive(&mut from_host);
-            if from_host.split(|&b| b == 0).any(protocol::is_descriptor_request) {
-                protocol::cobs_frame(enc.descriptor_frame(&descriptor)?, &mut wire);
+            if from_host.split(|&b| b == 0).any(binary::is_descriptor_request) {
+                binary::cobs_frame(enc.descriptor_frame(&descriptor)?, &mut wire);
                 report.descriptors_sent += 1;
             }
         }

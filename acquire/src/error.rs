@@ -1,8 +1,6 @@
 //! What can go wrong in acquisition. Wire faults ([`Fault`]) are counted and the stream goes
 //! on; [`AcquireError`] ends a run (or keeps it from starting) with a one-line message.
 
-use std::path::PathBuf;
-
 /// Why a segment of bytes was no frame.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum FramingReason {
@@ -55,17 +53,23 @@ pub enum ProtocolError {
     ValueCount { expected: usize, got: usize },
 }
 
-/// What ends an acquisition run or keeps it from starting.
+/// What ends an acquisition run or keeps it from starting. Each variant says its own part;
+/// a cause is its `source()` (`datasets::error_line` prints the chain). No message names a
+/// command-line flag: the binary adds its hints.
 #[derive(Debug, thiserror::Error)]
 pub enum AcquireError {
     #[error("port {port}: not found (is the rig plugged in? `acquire ports` lists ports)")]
     PortMissing { port: String },
     #[error("port {port}: busy (another program has it open)")]
     PortBusy { port: String },
-    #[error("port {port}: {reason}")]
-    Port { port: String, reason: String },
+    #[error("port {port}")]
+    Port {
+        port: String,
+        #[source]
+        source: serialport::Error,
+    },
     #[error(
-        "no descriptor from the rig on {port} within {waited_s:.1} s ({bytes} bytes, {framing} framing errors, {crc} CRC failures); wrong --baud, or a text rig (--format text)?"
+        "no descriptor from the rig on {port} within {waited_s:.1} s ({bytes} bytes, {framing} framing errors, {crc} CRC failures)"
     )]
     NoDescriptor {
         port: String,
@@ -76,23 +80,25 @@ pub enum AcquireError {
     },
     #[error("no data from the rig on {port} within {waited_s:.1} s")]
     Silent { port: String, waited_s: f64 },
-    #[error("recording {path}: {source}")]
-    Recording {
-        path: PathBuf,
-        #[source]
-        source: datasets::DatasetError,
-    },
+    /// The recording could not be written; the dataset error names the file.
+    #[error(transparent)]
+    Recording(#[from] datasets::DatasetError),
     #[error("emulator: {reason}")]
     Emulator { reason: String },
-    #[error("pseudo-terminal: {reason}")]
-    Pty { reason: String },
-    #[error("{0}")]
+    #[error("pseudo-terminal: {what}")]
+    Pty {
+        what: &'static str,
+        #[source]
+        source: Option<serialport::Error>,
+    },
+    #[error(transparent)]
     Protocol(#[from] ProtocolError),
-    #[error("model: {0}")]
+    #[error("model")]
     Model(#[from] replay::ReplayError),
+    /// A setting out of range: `name` is the setting's field (`fs_hz`, `band_hz`, ...).
     #[error("invalid setting {name}: {reason}")]
     Setting { name: &'static str, reason: String },
-    #[error("{what}: {source}")]
+    #[error("{what}")]
     Io {
         what: String,
         #[source]

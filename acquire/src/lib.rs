@@ -1,18 +1,23 @@
-//! gyrorig acquisition: the wire protocol, serial logging and the rig emulator.
+//! gyrorig acquisition: the wire protocol, serial logging, the rig emulator, and one recording
+//! run as a library function.
 //!
-//! - [`protocol`] and [`text`]: the two wire forms, each a decoder that does no I/O (bytes in,
-//!   [`wire::Event`]s out, exact [`wire::WireCounters`]); [`protocol::Encoder`] builds frames.
+//! - [`wire`]: what every decoder shares (events, counters, the wire-neutral descriptor) at its
+//!   root, and the two wire forms as leaves: [`wire::binary`] (with the [`wire::binary::Encoder`]
+//!   that builds frames) and [`wire::text`]; [`wire::detect`] picks one. Decoders do no I/O
+//!   (bytes in, [`wire::Event`]s out, exact [`wire::WireCounters`]).
 //! - [`clock`]: maps the device clock onto the host clock (offset and drift).
 //! - [`emulator`]: a simulated rig (Model A or B from `replay`, stochastic base excitation,
 //!   sensor noise, ADC quantization, a drifting clock, injected faults) behind a real
 //!   pseudo-terminal.
-//! - [`logger`]: reads a port on a named thread, stamps frames at the driver boundary, and
+//! - [`logger`]: reads a link on a named thread, stamps frames at the driver boundary, and
 //!   records them through `datasets` with their `run`, `rig` and `health` metadata.
+//! - [`session`]: one recording run, of a real rig or the emulated one, from typed settings to
+//!   a typed outcome; [`dashboard`] feeds the live terminal view of such a run.
 //!
-//! Only this crate opens a serial port. It never depends on polars or a terminal UI.
+//! Only this crate opens a serial port. It never depends on polars.
 //!
 //! ```
-//! use acquire::protocol::{ChannelSpec, Decoder, Descriptor, Encoder, Encoding, cobs_frame};
+//! use acquire::wire::binary::{ChannelSpec, Decoder, Descriptor, Encoder, Encoding, cobs_frame};
 //! use acquire::wire::{Event, WireDecoder};
 //! let d = Descriptor {
 //!     profile: "demo".into(),
@@ -31,12 +36,12 @@
 //! ```
 
 pub mod clock;
+pub mod dashboard;
 pub mod emulator;
 pub mod error;
 pub mod logger;
 pub mod port;
-pub mod protocol;
-pub mod text;
+pub mod session;
 pub mod wire;
 
 pub use error::{AcquireError, Fault, Result};

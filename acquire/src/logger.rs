@@ -4,6 +4,9 @@
 //! never waits for the disk, and a frame it could not hand over is counted as dropped
 //! (`queue_full`), never silently lost.
 //!
+//! The reader is generic over the link ([`Logger::run_on`]: anything that reads and writes),
+//! so that the logger runs on a serial port ([`Logger::run`]) or, in tests, on bytes in memory.
+//!
 //! Faults: a read error or hang-up (cable pulled) closes the port; the reader reopens the
 //! path every [`REOPEN_EVERY`] and logging resumes, the gap counted by the device counter.
 //! Stopping (Ctrl-C, SIGTERM, the duration, the source ending) drains what the port still
@@ -11,7 +14,7 @@
 //! flush interval.
 
 use std::collections::BTreeMap;
-use std::io::Write;
+use std::io::{Read, Write};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::mpsc::{Receiver, RecvTimeoutError, SyncSender, TrySendError, sync_channel};
@@ -23,15 +26,13 @@ use datasets::{
     WriterOptions,
 };
 
+use vocab::Profile;
+use vocab::topic::{RIG_SAMPLES, RIG_SAMPLES_SCHEMA};
+
 use crate::clock::ClockMap;
 use crate::error::{AcquireError, Result};
-use crate::protocol::{self, Descriptor};
-use crate::wire::{self, Event, Format, WireCounters};
+use crate::wire::{self, Descriptor, Event, Format, WireCounters, binary};
 
-/// Topic of the recorded samples (as `replay` and `analyze` read them).
-pub const RIG_TOPIC: &str = "/rig/samples";
-/// Schema of the recorded samples.
-pub const RIG_SCHEMA: &str = "gyrorig/msg/RigSamples";
 /// How often a closed port is tried again.
 pub const REOPEN_EVERY: Duration = Duration::from_millis(100);
 /// Batches the queue holds (each one read of the port).
@@ -72,7 +73,7 @@ pub struct LogOptions {
     pub note: String,
     pub operator: String,
     /// Rig profile recorded in `rig` (default: the descriptor's).
-    pub profile: Option<String>,
+    pub profile: Option<Profile>,
     /// Start a new numbered file after this long...
     pub split_every: Option<Duration>,
     /// ...or after this many bytes of frames.
@@ -123,12 +124,46 @@ pub struct Live {
     pub drift_ppm: f64,
     /// The last fault seen, with its host time [s since start].
     pub last_fault: Option<(f64, String)>,
-    /// The last sample's values, with the channel names.
+    /// The channel names, in descriptor order (empty before the descriptor).
     pub channels: Vec<String>,
-    /// Their units, and the descriptor's nominal sample rate [Hz] (0 before the descriptor).
+    /// Their units.
     pub units: Vec<String>,
+    /// The descriptor's nominal sample rate [Hz] (0 before the descriptor).
     pub nominal_rate_hz: f64,
+    /// The last sample's values, in channel order.
     pub last_values: Vec<f64>,
+}
+
+impl Live {
+    /// The one-line progress report: counts, rate, losses and the file size, with the port's
+    /// state and a fault of the last three seconds.
+    pub fn line(&self) -> String {
+        let h = &self.health;
+        let mut s = format!(
+            "{:7.1} s  {} frames  {:.2} Hz  gaps {}  crc {}  resyncs {}  drops {}  {:.1} MB",
+            self.elapsed_s,
+            h.frames,
+            h.fs_device_hz,
+            h.gaps,
+            h.crc_failures,
+            h.resyncs,
+            h.drops,
+            mb(self.file_bytes)
+        );
+        if !self.connected {
+            s.push_str("  PORT LOST, reconnecting");
+        }
+        if let Some((t, f)) = &self.last_fault
+            && self.elapsed_s - t < 3.0
+        {
+            s.push_str(&format!("  last fault: {f}"));
+        }
+        s
+    }
+}
+
+fn mb(bytes: u64) -> f64 {
+    bytes as f64 / 1e6
 }
 
 /// What a finished run did.
@@ -158,6 +193,52 @@ impl LogReport {
             || self.health.crc_failures > 0
             || self.health.resyncs > 0
             || self.disconnects > 0
+    }
+
+    /// The run's summary for a person: each file with its size, the rate, the losses by kind
+    /// and the CPU time.
+    pub fn summary(&self) -> String {
+        let h = &self.health;
+        let mut s = String::new();
+        for f in &self.files {
+            let size = std::fs::metadata(f).map_or(0, |m| m.len());
+            s.push_str(&format!("recorded {} ({:.2} MB)\n", f.display(), mb(size)));
+        }
+        s.push_str(&format!(
+            "  {} frames over {:.2} s at {:.3} Hz (device counter), jitter {:.1} us rms, clock drift {:+.1} ppm\n",
+            h.frames,
+            h.duration_s,
+            h.fs_device_hz,
+            h.jitter_rms_s * 1e6,
+            self.drift_ppm
+        ));
+        s.push_str(&format!(
+            "  lost {} samples: {} gaps, {} CRC failures, {} resyncs, {} dropped ({}), {} disconnects\n",
+            self.samples_lost(),
+            h.gaps,
+            h.crc_failures,
+            h.resyncs,
+            h.drops,
+            if h.drop_reasons.is_empty() {
+                "none".to_string()
+            } else {
+                h.drop_reasons
+                    .iter()
+                    .map(|(k, v)| format!("{k} {v}"))
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            },
+            self.disconnects
+        ));
+        if self.elapsed_s > 0.0 && self.cpu_s > 0.0 {
+            s.push_str(&format!(
+                "  cpu {:.2} s in {:.1} s ({:.2} % of a core)\n",
+                self.cpu_s,
+                self.elapsed_s,
+                100.0 * self.cpu_s / self.elapsed_s
+            ));
+        }
+        s
     }
 }
 
@@ -217,16 +298,20 @@ struct ReaderControl {
     abort: AtomicBool,
 }
 
-struct Reader {
+/// Opens (and after a loss, reopens) the link the reader reads.
+type Opener<P> = Box<dyn FnMut() -> Result<P> + Send>;
+
+struct Reader<P> {
     opts: LogOptions,
     clock: HostClock,
     tx: SyncSender<Msg>,
     control: Arc<ReaderControl>,
     queue_full: Arc<Mutex<u64>>,
+    open: Opener<P>,
 }
 
-impl Reader {
-    fn run(self, mut port: serialport::TTYPort) {
+impl<P: Read + Write> Reader<P> {
+    fn run(mut self, mut port: P) {
         let mut decoder = wire::decoder(self.opts.format);
         let mut buf = vec![0u8; 1 << 16];
         let mut pending: Vec<Msg> = Vec::new();
@@ -249,10 +334,10 @@ impl Reader {
                 }
             }
             if wants_descriptor && decoder.descriptor().is_none() && last_request.elapsed() >= REQUEST_EVERY {
-                let _ = port.write_all(&protocol::request_descriptor());
+                let _ = port.write_all(&binary::request_descriptor());
                 last_request = Instant::now();
             }
-            let n = match std::io::Read::read(&mut port, &mut buf) {
+            let n = match port.read(&mut buf) {
                 Ok(0) => Err("end of file on the port".to_string()),
                 Ok(n) => Ok(n),
                 Err(e) if e.kind() == std::io::ErrorKind::TimedOut => {
@@ -345,13 +430,13 @@ impl Reader {
         }
     }
 
-    fn reopen(&self) -> Option<serialport::TTYPort> {
+    fn reopen(&mut self) -> Option<P> {
         loop {
             if self.control.abort.load(Ordering::Relaxed) || self.control.drain.load(Ordering::Relaxed) {
                 return None;
             }
             std::thread::sleep(REOPEN_EVERY);
-            if let Ok(p) = crate::port::open(&self.opts.port, self.opts.baud) {
+            if let Ok(p) = (self.open)() {
                 return Some(p);
             }
         }
@@ -445,10 +530,7 @@ impl<'a> Logger<'a> {
             && f.exists()
             && !opts.overwrite
         {
-            return Err(AcquireError::Recording {
-                path: f.clone(),
-                source: datasets::DatasetError::OutputExists { path: f.clone() },
-            });
+            return Err(datasets::DatasetError::OutputExists { path: f.clone() }.into());
         }
         let clock = HostClock::new();
         let run = RunInfo {
@@ -500,29 +582,27 @@ impl<'a> Logger<'a> {
     fn open_file(&mut self) -> Result<()> {
         let Some(d) = &self.descriptor else { return Ok(()) };
         let path = self.path_of_part();
-        let rec = |source| AcquireError::Recording {
-            path: path.clone(),
-            source,
-        };
         let fields = d
             .channels
             .iter()
             .map(|c| Field::new(&c.name, &c.unit, &format!("{} from the rig", c.name)))
             .collect();
-        let layout = ChannelLayout::new(RIG_TOPIC, RIG_SCHEMA, fields).map_err(rec)?;
+        let layout = ChannelLayout::new(RIG_SAMPLES, RIG_SAMPLES_SCHEMA, fields)?;
         let mut writer = WriterOptions::new()
             .overwrite(self.opts.overwrite)
             .flush_interval(Some(self.opts.flush_interval))
-            .create(&path)
-            .map_err(rec)?;
-        let channel = writer.add_channel(&layout).map_err(rec)?;
+            .create(&path)?;
+        let channel = writer.add_channel(&layout)?;
         let mut run = self.run.clone();
         if self.part > 0 || self.opts.split_every.is_some() || self.opts.split_bytes.is_some() {
             run.note = format!("{} (part {})", run.note, self.part).trim().to_string();
         }
-        writer.write_metadata(&run).map_err(rec)?;
+        writer.write_metadata(&run)?;
         let rig = RigInfo {
-            profile: self.opts.profile.clone().unwrap_or_else(|| d.profile.clone()),
+            profile: self
+                .opts
+                .profile
+                .map_or_else(|| d.profile.clone(), |p| p.name().to_string()),
             source: self.opts.port.clone(),
             baud: Some(self.opts.baud),
             sample_rate_hz: d.sample_rate_hz,
@@ -530,7 +610,7 @@ impl<'a> Logger<'a> {
                 .channels
                 .iter()
                 .enumerate()
-                .map(|(i, c)| (c.name.clone(), format!("channel {i} ({})", c.encoding.name())))
+                .map(|(i, c)| (c.name.clone(), format!("channel {i} ({})", c.encoding)))
                 .collect(),
             calibration: d
                 .channels
@@ -547,8 +627,8 @@ impl<'a> Logger<'a> {
                 })
                 .collect(),
         };
-        writer.write_metadata(&rig).map_err(rec)?;
-        writer.flush().map_err(rec)?;
+        writer.write_metadata(&rig)?;
+        writer.flush()?;
         self.files.push(path);
         self.file = Some(OpenFile {
             writer,
@@ -594,15 +674,10 @@ impl<'a> Logger<'a> {
         let Some(mut f) = self.file.take() else {
             return Ok(());
         };
-        let path = f.writer.path().to_path_buf();
         let health = self.health_of(&f.health, (f.first_counters, f.first_drops, f.first_disconnects));
-        let rec = |source| AcquireError::Recording {
-            path: path.clone(),
-            source,
-        };
         let result = hook(&mut f.writer, last);
-        f.writer.write_metadata(&health).map_err(rec)?;
-        f.writer.finish().map_err(rec)?;
+        f.writer.write_metadata(&health)?;
+        f.writer.finish()?;
         result
     }
 
@@ -662,25 +737,24 @@ impl<'a> Logger<'a> {
             let device_time_s = if dev.is_nan() { host_s } else { dev };
             self.map.observe(device_time_s, host_s);
             let publish_s = self.map.map(device_time_s).max(0.0);
-            let publish_time_ns = self.clock.epoch_ns + (publish_s * 1e9) as u64;
+            // The device time on the host clock says when the sample was taken, so it cannot be
+            // later than when its bytes were received; where the clock map runs ahead of that
+            // (its fit still settling, a read stamped early), it is held at the receive time,
+            // as MCAP requires publish_time <= log_time.
+            let publish_time_ns = (self.clock.epoch_ns + (publish_s * 1e9) as u64).min(b.host_ns);
             f.health.observe(seq, device_time_s, b.host_ns);
             self.health_all.observe(seq, device_time_s, b.host_ns);
             let values = &b.values[i * n_ch..(i + 1) * n_ch];
-            f.writer
-                .write_frame(
-                    f.channel,
-                    &Frame {
-                        seq,
-                        device_time_s,
-                        log_time_ns: b.host_ns,
-                        publish_time_ns,
-                        values,
-                    },
-                )
-                .map_err(|source| AcquireError::Recording {
-                    path: f.writer.path().to_path_buf(),
-                    source,
-                })?;
+            f.writer.write_frame(
+                f.channel,
+                &Frame {
+                    seq,
+                    device_time_s,
+                    log_time_ns: b.host_ns,
+                    publish_time_ns,
+                    values,
+                },
+            )?;
         }
         self.last_values.clear();
         self.last_values
@@ -709,16 +783,34 @@ impl<'a> Logger<'a> {
                 .is_some_and(|b| std::fs::metadata(f.writer.path()).is_ok_and(|m| m.len() >= b))
     }
 
-    /// Runs until stopped; `on_live` gets a snapshot about four times a second; `hook` runs
-    /// before each file is finished. Returns what was recorded where.
     /// Hands every written batch to `tap` as well (the live dashboard).
     pub fn with_tap(mut self, tap: Box<SampleTap<'a>>) -> Self {
         self.tap = Some(tap);
         self
     }
 
-    pub fn run(mut self, on_live: &mut dyn FnMut(&Live), hook: &mut FinishHook<'_>) -> Result<LogReport> {
-        let port = crate::port::open(&self.opts.port, self.opts.baud)?;
+    /// Runs on the serial port of the options until stopped; `on_live` gets a snapshot about
+    /// four times a second; `hook` runs before each file is finished. Returns what was recorded
+    /// where.
+    pub fn run(self, on_live: &mut dyn FnMut(&Live), hook: &mut FinishHook<'_>) -> Result<LogReport> {
+        let (port, baud) = (self.opts.port.clone(), self.opts.baud);
+        self.run_on(move || crate::port::open(&port, baud), on_live, hook)
+    }
+
+    /// [`Logger::run`] on any link: `open` opens it at the start and again after it was lost
+    /// (a read error, or a read of 0 bytes). A read that finds nothing within its timeout must
+    /// return `ErrorKind::TimedOut`, as a serial port's does.
+    pub fn run_on<P, O>(
+        mut self,
+        mut open: O,
+        on_live: &mut dyn FnMut(&Live),
+        hook: &mut FinishHook<'_>,
+    ) -> Result<LogReport>
+    where
+        P: Read + Write + Send + 'static,
+        O: FnMut() -> Result<P> + Send + 'static,
+    {
+        let port = open()?;
         let (tx, rx) = sync_channel(QUEUE_BATCHES);
         let control = Arc::new(ReaderControl::default());
         let queue_full = Arc::new(Mutex::new(0u64));
@@ -728,6 +820,7 @@ impl<'a> Logger<'a> {
             tx,
             control: Arc::clone(&control),
             queue_full: Arc::clone(&queue_full),
+            open: Box::new(open),
         };
         let handle = std::thread::Builder::new()
             .name("acquire-reader".into())
@@ -839,10 +932,7 @@ impl<'a> Logger<'a> {
                 Err(RecvTimeoutError::Disconnected) => return Ok(()),
             }
             if let Some(f) = self.file.as_mut() {
-                f.writer.tick().map_err(|source| AcquireError::Recording {
-                    path: f.writer.path().to_path_buf(),
-                    source,
-                })?;
+                f.writer.tick()?;
             }
             if self.wants_split() {
                 let mut no_hook = |_: &mut RecordingWriter, _: bool| Ok(());
@@ -891,4 +981,126 @@ pub fn cpu_seconds() -> f64 {
     let ticks = |i: usize| f.get(i).and_then(|v| v.parse::<f64>().ok()).unwrap_or(0.0);
     // USER_HZ is 100 on every Linux.
     (ticks(11) + ticks(12)) / 100.0
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used, clippy::expect_used)]
+    use std::collections::VecDeque;
+
+    use datasets::{Recording, TimeRange};
+
+    use super::*;
+    use crate::wire::binary::{self, ChannelSpec, Encoder, Encoding, cobs_frame};
+
+    /// A link in memory: reads hand out the rig's bytes a chunk at a time, then time out as a
+    /// quiet port does; what the host writes is kept.
+    struct Duplex {
+        from_rig: VecDeque<u8>,
+        chunk: usize,
+        to_rig: Arc<Mutex<Vec<u8>>>,
+    }
+
+    impl Read for Duplex {
+        fn read(&mut self, buf: &mut [u8]) -> std::io::Result<usize> {
+            if self.from_rig.is_empty() {
+                std::thread::sleep(Duration::from_millis(5));
+                return Err(std::io::ErrorKind::TimedOut.into());
+            }
+            let n = buf.len().min(self.chunk).min(self.from_rig.len());
+            for (b, x) in buf.iter_mut().zip(self.from_rig.drain(..n)) {
+                *b = x;
+            }
+            Ok(n)
+        }
+    }
+
+    impl Write for Duplex {
+        fn write(&mut self, bytes: &[u8]) -> std::io::Result<usize> {
+            self.to_rig.lock().unwrap().extend_from_slice(bytes);
+            Ok(bytes.len())
+        }
+        fn flush(&mut self) -> std::io::Result<()> {
+            Ok(())
+        }
+    }
+
+    #[test]
+    fn an_encoded_run_through_an_in_memory_link_is_recorded_whole() {
+        let ch = |name: &str, encoding, scale| ChannelSpec {
+            name: name.into(),
+            unit: "rad".into(),
+            encoding,
+            scale,
+            offset: 0.0,
+        };
+        let d = binary::Descriptor {
+            profile: "tandem".into(),
+            tick_hz: 1_000_000,
+            sample_rate_hz: 1000.0,
+            channels: vec![
+                ch(vocab::field::BASE_ANGLE_RAD, Encoding::I16, 2e-5),
+                ch(vocab::field::FRAME_ANGLE_RAD, Encoding::I32, 1e-6),
+            ],
+        };
+        let raw = |s: u32| [(s % 100) as f64, -(s as f64)];
+        let mut enc = Encoder::new();
+        let mut bytes = vec![0u8];
+        cobs_frame(enc.descriptor_frame(&d).unwrap(), &mut bytes);
+        for s in 0..2000u32 {
+            cobs_frame(
+                enc.sample_frame(&d, s, s as u64 * 1000, &raw(s)).unwrap(),
+                &mut bytes,
+            );
+        }
+        let to_rig = Arc::new(Mutex::new(Vec::new()));
+        let mut link = Some(Duplex {
+            from_rig: bytes.into(),
+            chunk: 777,
+            to_rig: Arc::clone(&to_rig),
+        });
+
+        let dir = tempfile::tempdir().unwrap();
+        let out = dir.path().join("memory.mcap");
+        let mut opts = LogOptions::new("memory", Output::File(out.clone()));
+        opts.format = Format::Binary;
+        let stop = AtomicBool::new(false);
+        // The source has sent all it will: the logger drains the link and finishes.
+        let done = AtomicBool::new(true);
+        let report = Logger::new(opts, &stop, Some(&done))
+            .unwrap()
+            .run_on(
+                move || {
+                    link.take().ok_or(AcquireError::PortMissing {
+                        port: "memory".into(),
+                    })
+                },
+                &mut |_| {},
+                &mut |_, _| Ok(()),
+            )
+            .unwrap();
+
+        assert_eq!(report.files, vec![out.clone()]);
+        assert!(!report.lossy(), "{report:?}");
+        assert_eq!((report.wire.frames, report.wire.descriptors), (2000, 1));
+        assert!(
+            to_rig.lock().unwrap().is_empty(),
+            "the descriptor came: none asked for"
+        );
+        let rec = Recording::open(&out).unwrap();
+        let cols = rec.read_columns(RIG_SAMPLES, TimeRange::ALL).unwrap();
+        assert_eq!(cols.seq, (0..2000).collect::<Vec<u64>>());
+        assert_eq!(cols.device_time_s[1234], 1.234);
+        for (i, s) in (0..2000u32).enumerate() {
+            let [a, b] = raw(s);
+            assert_eq!(cols.fields[0].2[i], 2e-5 * a, "sample {s}");
+            assert_eq!(cols.fields[1].2[i], 1e-6 * b, "sample {s}");
+            assert!(cols.publish_time_ns[i] <= cols.log_time_ns[i], "sample {s}");
+        }
+        let rig: RigInfo = rec.metadata().unwrap().unwrap();
+        assert_eq!((rig.profile.as_str(), rig.source.as_str()), ("tandem", "memory"));
+        assert_eq!(rig.channel_map["base_angle_rad"], "channel 0 (i16)");
+        let health: Health = rec.metadata().unwrap().unwrap();
+        assert_eq!((health.frames, health.gaps), (2000, 0));
+    }
 }

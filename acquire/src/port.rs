@@ -32,7 +32,7 @@ pub fn open(path: &str, baud: u32) -> Result<TTYPort> {
             match e.kind() {
                 _ if busy.iter().any(|b| text.contains(b)) => AcquireError::PortBusy { port },
                 serialport::ErrorKind::Io(std::io::ErrorKind::NotFound) => AcquireError::PortMissing { port },
-                _ => AcquireError::Port { port, reason: text },
+                _ => AcquireError::Port { port, source: e },
             }
         })
 }
@@ -46,9 +46,9 @@ pub struct PortEntry {
 
 /// The serial ports of this machine (without libudev: no USB vendor details).
 pub fn list() -> Result<Vec<PortEntry>> {
-    let ports = serialport::available_ports().map_err(|e| AcquireError::Port {
+    let ports = serialport::available_ports().map_err(|source| AcquireError::Port {
         port: "(listing)".into(),
-        reason: e.to_string(),
+        source,
     })?;
     Ok(ports
         .into_iter()

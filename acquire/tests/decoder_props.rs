@@ -3,7 +3,7 @@
 //! work, counters that add up, and results that do not depend on how the bytes were chunked.
 //! (The coverage-guided fuzz target in `fuzz/` runs the same decoders far longer.)
 
-use acquire::protocol::{ChannelSpec, Decoder, Descriptor, Encoder, Encoding, cobs_frame};
+use acquire::wire::binary::{ChannelSpec, Decoder, Descriptor, Encoder, Encoding, cobs_frame};
 use acquire::wire::{self, Event, Format, WireCounters, WireDecoder};
 use proptest::prelude::*;
 

@@ -11,7 +11,7 @@ use std::process::{Command, Output, Stdio};
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
 use acquire::emulator::EmulatorRecord;
-use acquire::protocol::Decoder;
+use acquire::wire::binary::Decoder;
 use acquire::wire::{Event, WireDecoder};
 use datasets::{Health, Recording, TimeRange};
 
@@ -138,6 +138,11 @@ fn emulator_to_mcap_accounts_for_every_frame_and_records_what_was_sent() {
             "frame {i}: log - publish = {lag} ns"
         );
     }
+
+    // The binary rig's record says how each channel came.
+    let rig: datasets::RigInfo = rec.metadata().unwrap().unwrap();
+    assert_eq!(rig.channel_map["base_angle_rad"], "channel 0 (i16)");
+    assert_eq!(rig.channel_map["precession_angle_rad"], "channel 2 (i32)");
 
     // The independent reader, where the python packages are installed (CI installs them).
     let script = concat!(env!("CARGO_MANIFEST_DIR"), "/../tools/pycheck/mcap_dump.py");
@@ -310,21 +315,36 @@ fn bad_inputs_give_one_line_and_a_nonzero_exit() {
         "not a duration",
         1,
     );
+    // Once a panic in Duration::from_secs_f64.
+    one_line(
+        &run(acquire().args(["--emulate", "--split-every", "99999999999999999999h"])),
+        "--split-every",
+        1,
+    );
     one_line(&run(acquire().args(["--emulate", "--band", "9-5"])), "--band", 1);
     one_line(
-        &run(acquire().args(["--emulate", "--format", "morse"])),
-        "--format",
+        &run(acquire().args(["--emulate", "--fs", "0"])),
+        "invalid setting --fs",
         1,
     );
+    // Enumerated values are clap's: a usage error naming the flag and the values it takes.
+    for (flag, bad) in [("--format", "morse"), ("--profile", "tandm")] {
+        let o = run(acquire().args(["--emulate", flag, bad]));
+        assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+        assert!(
+            stderr(&o).contains(flag) && stderr(&o).contains(bad),
+            "{}",
+            stderr(&o)
+        );
+    }
     assert_eq!(run(acquire().args(["--bogus"])).status.code(), Some(2));
 
-    // An existing output file is left as it was.
+    // An existing output file is left as it was, and the message names it once, with the flag
+    // that would replace it.
     std::fs::write(&out, b"precious").unwrap();
-    one_line(
-        &run(acquire().args(["--emulate", "--duration", "1s", "--out", p(&out)])),
-        "exists",
-        1,
-    );
+    let o = run(acquire().args(["--emulate", "--duration", "1s", "--out", p(&out)]));
+    one_line(&o, "already exists (use --force to overwrite)", 1);
+    assert_eq!(stderr(&o).matches(p(&out)).count(), 1, "{}", stderr(&o));
     assert_eq!(std::fs::read(&out).unwrap(), b"precious");
 
     // A rig that sends only garbage, and one that sends nothing.
@@ -354,6 +374,11 @@ fn bad_inputs_give_one_line_and_a_nonzero_exit() {
     ]));
     one_line(&o, "no descriptor", 1);
     assert!(stderr(&o).contains("framing errors"), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("wrong --baud"),
+        "the binary's hint: {}",
+        stderr(&o)
+    );
     let _master = writer.join().unwrap();
     let (_m2, quiet) = serialport::TTYPort::pair().unwrap();
     let o = run(acquire().args([
@@ -455,6 +480,9 @@ fn a_text_rig_is_recorded_with_its_header_counter_and_clock() {
         ("tandem", path.as_str())
     );
     assert_eq!(rig.calibration["frame_angle_rad"].unit, "rad");
+    // A text rig's values came as text, not as some binary encoding.
+    assert_eq!(rig.channel_map["base_angle_rad"], "channel 0 (text)");
+    assert_eq!(rig.channel_map["frame_angle_rad"], "channel 1 (text)");
 }
 
 #[test]
@@ -556,4 +584,65 @@ fn sigterm_finishes_the_file_and_split_files_hold_every_frame_between_them() {
         seqs.extend(rec.read_columns("/rig/samples", TimeRange::ALL).unwrap().seq);
     }
     assert_eq!(seqs, (0..3500).collect::<Vec<u64>>());
+}
+
+/// `pymcap-cli doctor` (a separate implementation of the MCAP tooling) finds neither error nor
+/// warning in an emulated recording: publish time (the device clock on the host's) is never
+/// after log time (when the bytes were received).
+#[test]
+fn an_emulated_recording_passes_the_mcap_doctor_without_a_warning() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("doctor.mcap");
+    // Before publish time was held at log time, a 6 s run had about one
+    // MESSAGE_PUBLISH_TIME_AFTER_LOG_TIME (a 60 s run 90): the clock map ran ahead.
+    let o = run(acquire().args(["--emulate", "--duration", "6s", "--out", p(&out)]));
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let cols = Recording::open(&out)
+        .unwrap()
+        .read_columns("/rig/samples", TimeRange::ALL)
+        .unwrap();
+    for (i, (publish, log)) in cols.publish_time_ns.iter().zip(&cols.log_time_ns).enumerate() {
+        assert!(publish <= log, "frame {i}: publish {publish} > log {log}");
+    }
+    match Command::new("pymcap-cli").arg("doctor").arg(&out).output() {
+        Ok(doc) => {
+            let text = format!(
+                "{}{}",
+                String::from_utf8_lossy(&doc.stdout),
+                String::from_utf8_lossy(&doc.stderr)
+            );
+            assert!(doc.status.success(), "pymcap-cli doctor: {text}");
+            assert!(
+                !text.contains("PUBLISH_TIME_AFTER_LOG_TIME") && !text.to_lowercase().contains("warning"),
+                "pymcap-cli doctor: {text}"
+            );
+        }
+        Err(_) if std::env::var_os("CI").is_none() => {}
+        Err(e) => panic!("pymcap-cli missing in CI: {e}"),
+    }
+}
+
+/// A reader of stdout that goes away (`acquire --json | head -c 5`, `acquire ports | true`)
+/// ends the output, not the run: no panic, and the run's own exit code.
+#[test]
+fn a_closed_stdout_is_no_panic_and_no_failure() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("pipe.mcap");
+    for args in [
+        vec!["--emulate", "--duration", "1s", "--json", "--out", p(&out)],
+        vec!["ports"],
+    ] {
+        let mut child = acquire()
+            .args(&args)
+            .stdin(Stdio::null())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap();
+        drop(child.stdout.take()); // the reader is gone before anything is written
+        let o = child.wait_with_output().unwrap();
+        let e = stderr(&o);
+        assert_eq!(o.status.code(), Some(0), "{args:?}: {e}");
+        assert!(!e.contains("panicked"), "{args:?}: {e}");
+    }
 }

@@ -1,4 +1,4 @@
-//! The binary wire protocol (docs/PROTOCOL.md): COBS-delimited frames, each ending in a
+//! The binary wire form (docs/PROTOCOL.md): COBS-delimited frames, each ending in a
 //! CRC-32 of its bytes; a descriptor frame names the channels, their units and scales; sample
 //! frames carry a sequence counter, a device time stamp and the raw channel values.
 //!
@@ -6,8 +6,8 @@
 //! target all push bytes into the same code. It keeps at most one frame's bytes
 //! ([`MAX_ENCODED_BYTES`]) and a bounded backlog, whatever it is fed.
 
+use super::{Channel, Event, Sample, SeqTracker, WireCounters, WireDecoder};
 use crate::error::{Fault, FramingReason, ProtocolError};
-use crate::wire::{Event, Sample, SeqTracker, WireCounters, WireDecoder};
 
 /// The protocol version this crate speaks (byte 1 of the descriptor).
 pub const PROTOCOL_VERSION: u8 = 1;
@@ -31,7 +31,7 @@ pub const BACKLOG_FRAMES: usize = 4096;
 const CRC_BYTES: usize = 4;
 const SAMPLE_HEADER_BYTES: usize = 1 + 4 + 8;
 
-/// How a channel's raw value is sent.
+/// How a channel's raw value is sent in a binary frame.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Encoding {
     I16,
@@ -70,7 +70,7 @@ impl Encoding {
     }
 }
 
-/// One channel as the descriptor announces it: SI value = offset + scale * raw.
+/// One channel as a binary descriptor announces it: SI value = offset + scale * raw.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ChannelSpec {
     pub name: String,
@@ -98,7 +98,8 @@ impl ChannelSpec {
     }
 }
 
-/// What the device announces about itself: sent at start and on request.
+/// What a binary device announces about itself: sent at start and on request. Decoders hand
+/// on its wire-neutral form ([`Descriptor::to_wire`]).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Descriptor {
     /// Rig profile (`tandem`, `force`, or the firmware's own name).
@@ -111,6 +112,26 @@ pub struct Descriptor {
 }
 
 impl Descriptor {
+    /// The wire-neutral form: what the logger records.
+    pub fn to_wire(&self) -> super::Descriptor {
+        super::Descriptor {
+            profile: self.profile.clone(),
+            tick_hz: self.tick_hz,
+            sample_rate_hz: self.sample_rate_hz,
+            channels: self
+                .channels
+                .iter()
+                .map(|c| Channel {
+                    name: c.name.clone(),
+                    unit: c.unit.clone(),
+                    encoding: c.encoding.name(),
+                    scale: c.scale,
+                    offset: c.offset,
+                })
+                .collect(),
+        }
+    }
+
     /// Bytes of a decoded sample frame under this descriptor, CRC included.
     pub fn sample_frame_bytes(&self) -> usize {
         SAMPLE_HEADER_BYTES + self.channels.iter().map(|c| c.encoding.bytes()).sum::<usize>() + CRC_BYTES
@@ -382,6 +403,8 @@ pub struct Decoder {
     frame: Vec<u8>,
     values: Vec<f64>,
     descriptor: Option<Descriptor>,
+    /// The descriptor in force, in its wire-neutral form.
+    announced: Option<super::Descriptor>,
     backlog: Vec<Vec<u8>>,
     seq: SeqTracker,
     counters: WireCounters,
@@ -404,6 +427,7 @@ impl Decoder {
             frame: vec![0; MAX_FRAME_BYTES + 8],
             values: Vec::with_capacity(MAX_CHANNELS),
             descriptor: None,
+            announced: None,
             backlog: Vec::new(),
             seq: SeqTracker::default(),
             counters: WireCounters::default(),
@@ -487,8 +511,9 @@ impl Decoder {
             FRAME_DESCRIPTOR => match Descriptor::parse(body) {
                 Ok(d) => {
                     self.counters.descriptors += 1;
-                    let d = self.descriptor.insert(d).clone();
-                    sink(Event::Descriptor(&d));
+                    let announced = d.to_wire();
+                    self.descriptor = Some(d);
+                    sink(Event::Descriptor(self.announced.insert(announced)));
                     for f in std::mem::take(&mut self.backlog) {
                         self.sample(&f, sink);
                     }
@@ -600,8 +625,8 @@ impl WireDecoder for Decoder {
         self.in_error_run = false;
     }
 
-    fn descriptor(&self) -> Option<&Descriptor> {
-        self.descriptor.as_ref()
+    fn descriptor(&self) -> Option<&super::Descriptor> {
+        self.announced.as_ref()
     }
 }
 

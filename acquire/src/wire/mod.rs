@@ -1,9 +1,49 @@
-//! What every wire decoder shares: the events it yields, the counters it keeps, the sequence
-//! tracking, and the choice between the binary and the text protocol.
+//! The wire: what every decoder shares, at the root of this module, and the wire forms as
+//! leaves on top of it. The root holds the events a decoder yields, the counters it keeps, the
+//! sequence tracking, the decoder trait and the wire-neutral channel [`Descriptor`]; it uses no
+//! leaf. The leaves use the root and never each other, except [`detect`], which picks one:
+//!
+//! - [`binary`]: COBS-delimited, CRC-checked frames with i16/i32/f32 values and a scale and
+//!   offset per channel (docs/PROTOCOL.md), and the [`binary::Encoder`] a device (or the
+//!   emulator) uses;
+//! - [`text`]: one sample a line, CSV or `name:value` pairs;
+//! - [`detect`]: format auto-detection, and [`decoder`] for a [`Format`].
+//!
+//! [`decoder`] and [`AUTO_DETECT_BYTES`] are re-exported from [`detect`] for callers (the fuzz
+//! target among them); nothing in the root uses them.
+
+pub mod binary;
+pub mod detect;
+pub mod text;
+
+pub use detect::{AUTO_DETECT_BYTES, decoder};
 
 use crate::error::Fault;
-use crate::protocol::{self, Descriptor};
-use crate::text::TextDecoder;
+
+/// One channel as a rig announces it, whatever the wire form: SI value = offset + scale * raw.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Channel {
+    pub name: String,
+    pub unit: String,
+    /// How the values came over the wire, as the `rig` record names it: `i16`, `i32` or `f32`
+    /// (binary), `text` (decimal numbers on a line).
+    pub encoding: &'static str,
+    pub scale: f64,
+    pub offset: f64,
+}
+
+/// What a rig announces about itself, whatever the wire form: a binary rig's descriptor frame,
+/// a text rig's header line.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Descriptor {
+    /// Rig profile (`tandem`, `force`, or the firmware's own name; empty when not announced).
+    pub profile: String,
+    /// Ticks per second of the device clock that stamps the samples (0: not announced).
+    pub tick_hz: u32,
+    /// The nominal sample rate (0: not announced).
+    pub sample_rate_hz: f64,
+    pub channels: Vec<Channel>,
+}
 
 /// One sample as decoded: values in SI units, in descriptor order.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -124,98 +164,13 @@ pub trait WireDecoder: Send {
     fn descriptor(&self) -> Option<&Descriptor>;
 }
 
-/// Which wire form a port speaks.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+/// Which wire form a port speaks (`acquire --format`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum Format {
+    /// COBS frames with a CRC (docs/PROTOCOL.md).
     Binary,
+    /// CSV or `name:value` lines.
     Text,
     /// Binary if a zero byte comes first, text if printable lines do.
     Auto,
-}
-
-impl Format {
-    pub fn parse(s: &str) -> Option<Self> {
-        match s {
-            "binary" => Some(Format::Binary),
-            "text" => Some(Format::Text),
-            "auto" => Some(Format::Auto),
-            _ => None,
-        }
-    }
-}
-
-/// Bytes an auto-detecting decoder looks at before it decides for binary.
-pub const AUTO_DETECT_BYTES: usize = 8192;
-
-/// The decoder for a format.
-pub fn decoder(format: Format) -> Box<dyn WireDecoder> {
-    match format {
-        Format::Binary => Box::new(protocol::Decoder::new()),
-        Format::Text => Box::new(TextDecoder::new()),
-        Format::Auto => Box::new(AutoDecoder::default()),
-    }
-}
-
-/// Holds the first bytes until the form is clear, then hands everything to that decoder.
-#[derive(Default)]
-struct AutoDecoder {
-    held: Vec<u8>,
-    inner: Option<Box<dyn WireDecoder>>,
-    /// The counters while undecided: only the bytes held.
-    empty: WireCounters,
-}
-
-impl AutoDecoder {
-    /// Decided by the first decisive byte of the first [`AUTO_DETECT_BYTES`], in order, so
-    /// that the choice never depends on how the bytes were chunked: a zero byte means binary;
-    /// a second newline with only printable text before it means text.
-    fn decide(held: &[u8]) -> Option<Format> {
-        let mut newlines = 0;
-        let mut printable = true;
-        for &b in held.iter().take(AUTO_DETECT_BYTES) {
-            match b {
-                0 => return Some(Format::Binary),
-                b'\n' => {
-                    newlines += 1;
-                    if newlines == 2 && printable {
-                        return Some(Format::Text);
-                    }
-                }
-                b'\r' | b'\t' | 0x20..0x7f => {}
-                _ => printable = false,
-            }
-        }
-        (held.len() >= AUTO_DETECT_BYTES).then_some(Format::Binary)
-    }
-}
-
-impl WireDecoder for AutoDecoder {
-    fn push(&mut self, bytes: &[u8], sink: &mut dyn FnMut(Event<'_>)) {
-        if let Some(inner) = &mut self.inner {
-            inner.push(bytes, sink);
-            return;
-        }
-        self.held.extend_from_slice(bytes);
-        self.empty.bytes = self.held.len() as u64;
-        if let Some(format) = Self::decide(&self.held) {
-            let mut inner = decoder(format);
-            inner.push(&std::mem::take(&mut self.held), sink);
-            self.inner = Some(inner);
-        }
-    }
-    fn counters(&self) -> &WireCounters {
-        self.inner.as_ref().map_or(&self.empty, |d| d.counters())
-    }
-    fn reset_link(&mut self) {
-        match &mut self.inner {
-            Some(d) => d.reset_link(),
-            None => {
-                self.held.clear();
-                self.empty = WireCounters::default();
-            }
-        }
-    }
-    fn descriptor(&self) -> Option<&Descriptor> {
-        self.inner.as_ref().and_then(|d| d.descriptor())
-    }
 }

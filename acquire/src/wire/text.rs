@@ -3,9 +3,8 @@
 //! `seq`, `t_s`, `t_ms` or `t_us` carry the device counter and clock; `name[unit]` gives a
 //! unit, else the unit suffix of the name does (`_rad`, `_pa`, ...).
 
+use super::{Channel, Descriptor, Event, Sample, SeqTracker, WireCounters, WireDecoder};
 use crate::error::{Fault, FramingReason};
-use crate::protocol::{ChannelSpec, Descriptor, Encoding};
-use crate::wire::{Event, Sample, SeqTracker, WireCounters, WireDecoder};
 
 /// Longest line kept; a longer one is a framing error.
 pub const MAX_LINE_BYTES: usize = 2048;
@@ -88,10 +87,10 @@ impl TextDecoder {
             let (name, unit) = unit_of(raw);
             let col = column_of(&name);
             if col == Column::Value {
-                channels.push(ChannelSpec {
+                channels.push(Channel {
                     name,
                     unit,
-                    encoding: Encoding::F32,
+                    encoding: "text",
                     scale: 1.0,
                     offset: 0.0,
                 });
