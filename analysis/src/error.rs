@@ -1,5 +1,13 @@
-/// What can go wrong in the analysis; each message names the setting, signal or sample.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+use std::path::PathBuf;
+
+/// What can go wrong in the analysis; each message names the setting, signal or sample, and
+/// says its own part only: the cause, where there is one, is the error's `source()`.
+///
+/// The variants after [`AnalysisError::Plot`] come from the I/O shell (`analysis::recording`,
+/// `commands` and the report's files: recordings, parameter and tolerance files, the files a
+/// report writes); `Dataset` and `Params`, which wrap the other crates' errors, exist with the
+/// `cli` feature only.
+#[derive(Debug, thiserror::Error)]
 pub enum AnalysisError {
     #[error("unknown window {name:?} (hann, hamming, blackman, flattop, boxcar, tukey[:alpha])")]
     UnknownWindow { name: String },
@@ -11,6 +19,13 @@ pub enum AnalysisError {
     BadNfft { nfft: usize, nperseg: usize },
     #[error("invalid setting {name}: {reason}")]
     BadSetting { name: &'static str, reason: String },
+    /// A value given as text (a band, say) that does not parse.
+    #[error("invalid setting {name}")]
+    BadValue {
+        name: &'static str,
+        #[source]
+        source: vocab::VocabError,
+    },
     #[error("signals differ in length: {x} and {y} samples")]
     LengthMismatch { x: usize, y: usize },
     #[error("sample {index} of {channel} is {value} (not a finite number)")]
@@ -21,8 +36,76 @@ pub enum AnalysisError {
     },
     #[error("{channel} is all zero: no spectrum to estimate")]
     AllZero { channel: String },
-    #[error("sampling is not uniform: {reason} (pass --resample to resample onto a uniform grid)")]
+    #[error("sampling is not uniform: {reason}")]
     NonUniform { reason: String },
+    /// The plotting backend failed (its errors are text only).
+    #[error("drawing the plots: {reason}")]
+    Plot { reason: String },
+    #[cfg(feature = "cli")]
+    #[error(transparent)]
+    Dataset(#[from] datasets::DatasetError),
+    #[cfg(feature = "cli")]
+    #[error(transparent)]
+    Params(#[from] replay::ReplayError),
+    #[error("{}: {topic} has {frames} frames, too few to {purpose}", path.display())]
+    TooFewFrames {
+        path: PathBuf,
+        topic: String,
+        frames: usize,
+        /// What the frames were for: "analyze", "show".
+        purpose: &'static str,
+    },
+    #[error("{}: {topic} has no field {field:?} (fields: {})", path.display(), fields.join(", "))]
+    NoField {
+        path: PathBuf,
+        topic: String,
+        field: String,
+        fields: Vec<String>,
+    },
+    #[error("{}: {topic}: the device times are not increasing", path.display())]
+    NotIncreasing { path: PathBuf, topic: String },
+    #[error(
+        "{} and {}: the simulated frames are not the measured ones (device counters differ); replay this recording",
+        measured.display(),
+        simulated.display()
+    )]
+    FramesDiffer { measured: PathBuf, simulated: PathBuf },
+    /// A problem with one channel of a recording.
+    #[error("{}: {topic}", path.display())]
+    InChannel {
+        path: PathBuf,
+        topic: String,
+        #[source]
+        source: Box<AnalysisError>,
+    },
+    /// A problem with the content of a file (a tolerance file, say).
+    #[error("{}", path.display())]
+    InFile {
+        path: PathBuf,
+        #[source]
+        source: Box<AnalysisError>,
+    },
+    /// Reading or writing a file (or making a directory).
+    #[error("{}", path.display())]
+    Io {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("{}: already exists", path.display())]
+    OutputExists { path: PathBuf },
+}
+
+impl AnalysisError {
+    /// The sampling check failed (possibly inside [`AnalysisError::InChannel`]): a binary may
+    /// offer resampling.
+    pub fn is_non_uniform(&self) -> bool {
+        match self {
+            AnalysisError::NonUniform { .. } => true,
+            AnalysisError::InChannel { source, .. } => source.is_non_uniform(),
+            _ => false,
+        }
+    }
 }
 
 pub type Result<T, E = AnalysisError> = std::result::Result<T, E>;

@@ -6,9 +6,16 @@
 //! with FFT plans and scratch made once, segments spread over all cores, and a streaming form in
 //! bounded memory; [`frf`] turns cross spectra into H1, H2, Hv with coherence, equivalent degrees
 //! of freedom and confidence bands; [`sampling`] checks that the sampling is uniform (device
-//! counter and time stamps) before any FFT; [`window`] makes SciPy's windows.
+//! counter and time stamps) before any FFT and resamples a record onto a uniform grid;
+//! [`window`] makes SciPy's windows; [`metrics`] and [`validation`] hold the fit metrics and
+//! the measured-against-simulated comparison with its tolerance checks; [`report`] renders
+//! the validation report.
 //!
-//! The numeric core knows no terminal and no file: slices in, vectors out.
+//! The numeric core knows no terminal and no file: slices in, vectors out. Around it, with the
+//! `cli` feature, an I/O shell: [`recording`] reads a channel of a recording and checks its
+//! sampling, [`commands`] computes what each `analyze` subcommand prints, and
+//! [`report::gather`], [`report::build`] and [`report::write`] make the report's files. The
+//! terminal dashboard is [`tui`] (feature `tui`).
 //!
 //! ```
 //! use analysis::spectral::{Welch, WelchSettings};
@@ -18,14 +25,19 @@
 //! assert_eq!((f.len(), segments), (129, 31));
 //! ```
 
+#[cfg(feature = "cli")]
+pub mod commands;
 mod error;
 pub mod frf;
 pub mod metrics;
+#[cfg(feature = "cli")]
+pub mod recording;
 pub mod report;
 pub mod sampling;
 pub mod spectral;
 #[cfg(feature = "tui")]
 pub mod tui;
+pub mod validation;
 pub mod window;
 
 pub use error::{AnalysisError, Result};

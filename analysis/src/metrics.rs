@@ -61,34 +61,12 @@ pub fn rms_attenuation(input: &[f64], output: &[f64]) -> Result<f64> {
     Ok(centred(output) / i)
 }
 
-/// A frequency band [lo, hi] in Hz.
-#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
-pub struct Band {
-    pub lo_hz: f64,
-    pub hi_hz: f64,
-}
+/// A frequency band [lo, hi] in Hz: the shared vocabulary's.
+pub use vocab::Band;
 
-impl Band {
-    /// Parses "5-9" or "5-9Hz".
-    pub fn parse(text: &str) -> Result<Self> {
-        let t = text.trim().trim_end_matches("Hz").trim_end_matches("hz");
-        let bad = || AnalysisError::BadSetting {
-            name: "band",
-            reason: format!("{text:?} is not LO-HI in Hz"),
-        };
-        let (a, b) = t.split_once('-').ok_or_else(bad)?;
-        let (lo, hi) = (
-            a.trim().parse::<f64>().map_err(|_| bad())?,
-            b.trim().parse::<f64>().map_err(|_| bad())?,
-        );
-        if !(lo.is_finite() && hi.is_finite() && 0.0 <= lo && lo < hi) {
-            return Err(bad());
-        }
-        Ok(Band { lo_hz: lo, hi_hz: hi })
-    }
-    pub fn contains(&self, f: f64) -> bool {
-        self.lo_hz <= f && f <= self.hi_hz
-    }
+/// Parses "5-9" or "5-9Hz" as the `band` setting.
+pub fn parse_band(text: &str) -> Result<Band> {
+    Band::parse(text).map_err(|source| AnalysisError::BadValue { name: "band", source })
 }
 
 /// Mean and max |H| over the band, and the number of bins used.
@@ -174,12 +152,13 @@ impl Tolerances {
             reason: e.message().to_owned(),
         })?;
         if let Some(b) = &f.tolerances.band_hz {
-            Band::parse(b)?;
+            parse_band(b)?;
         }
         Ok(f.tolerances)
     }
+    /// The band of the band checks (default 5-9 Hz).
     pub fn band(&self) -> Result<Band> {
-        Band::parse(self.band_hz.as_deref().unwrap_or("5-9"))
+        parse_band(self.band_hz.as_deref().unwrap_or("5-9"))
     }
 }
 
@@ -254,6 +233,11 @@ mod tests {
         assert!((mean - 3.1 / 3.0).abs() < 1e-12);
         assert!(weighted_frf_error(&f, &meas, &model, &coh, Band::parse("20-30").unwrap(), 0.5).is_err());
         assert!(Band::parse("9-5").is_err() && Band::parse("five").is_err());
+        let e = parse_band("five").unwrap_err();
+        assert_eq!(
+            datasets::error_line(&e),
+            "invalid setting band: \"five\" is not LO-HI in Hz"
+        );
     }
 
     #[test]

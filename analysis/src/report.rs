@@ -1,8 +1,17 @@
 //! The validation report: HTML (self-contained, inline SVG plots drawn with plotters) and
-//! Markdown (the same tables, plots as SVG files beside it). Pure: data in, strings out; the
-//! `analyze report` command gathers the data and writes the files.
+//! Markdown (the same tables, plots as SVG files beside it). [`render`] is pure: data in,
+//! strings out. With the `cli` feature, [`gather`] reads and computes what the report needs,
+//! [`build`] turns that into the report's content (sections, plots, verdicts, tables) and
+//! [`write`] writes the files; `analyze report` only calls them.
 
 use plotters::prelude::*;
+
+use crate::error::{AnalysisError, Result};
+
+#[cfg(feature = "cli")]
+mod build;
+#[cfg(feature = "cli")]
+pub use build::{Report, ReportData, ReportJob, SimulationData, Table, build, gather, write};
 
 /// A curve on a plot.
 #[derive(Debug, Clone)]
@@ -103,7 +112,10 @@ fn tick(v: f64) -> String {
     }
 }
 
-fn draw<DB: DrawingBackend>(root: DrawingArea<DB, plotters::coord::Shift>, p: &Plot) -> Result<(), String>
+fn draw<DB: DrawingBackend>(
+    root: DrawingArea<DB, plotters::coord::Shift>,
+    p: &Plot,
+) -> std::result::Result<(), String>
 where
     DB::ErrorType: 'static,
 {
@@ -208,11 +220,11 @@ where
 }
 
 /// One plot as SVG text.
-pub fn svg(p: &Plot) -> Result<String, String> {
+pub fn svg(p: &Plot) -> Result<String> {
     let mut s = String::new();
     {
         let root = SVGBackend::with_string(&mut s, (900, 420)).into_drawing_area();
-        draw(root, p)?;
+        draw(root, p).map_err(|reason| AnalysisError::Plot { reason })?;
     }
     Ok(s)
 }
@@ -229,7 +241,7 @@ fn md_cell(s: &str) -> String {
 }
 
 /// Renders the report.
-pub fn render(input: &ReportInput) -> Result<Rendered, String> {
+pub fn render(input: &ReportInput) -> Result<Rendered> {
     let mut svgs = Vec::new();
     for p in &input.plots {
         svgs.push((format!("{}.svg", p.name), svg(p)?));

@@ -134,6 +134,24 @@ pub fn resample_uniform(t_s: &[f64], x: &[f64], fs_hz: f64) -> Vec<f64> {
         .collect()
 }
 
+/// A whole record resampled onto one uniform grid.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Resampled {
+    /// The grid t0 + i / fs [s].
+    pub t_s: Vec<f64>,
+    /// Each column interpolated onto the grid, in the given order.
+    pub columns: Vec<Vec<f64>>,
+}
+
+/// Every column of a record sampled at `t_s`, linearly interpolated onto the uniform grid
+/// t0 + i / fs ([`resample_uniform`]); the grid as long as the columns (empty without columns).
+pub fn resample_record(t_s: &[f64], columns: &[&[f64]], fs_hz: f64) -> Resampled {
+    let columns: Vec<Vec<f64>> = columns.iter().map(|x| resample_uniform(t_s, x, fs_hz)).collect();
+    let n = columns.first().map_or(0, Vec::len);
+    let t_s = (0..n).map(|i| t_s[0] + i as f64 / fs_hz).collect();
+    Resampled { t_s, columns }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -171,5 +189,35 @@ mod tests {
         for (i, v) in r.iter().enumerate() {
             assert!((v - i as f64 * 0.5).abs() < 1e-12, "{r:?}");
         }
+    }
+
+    #[test]
+    fn a_record_is_resampled_column_by_column_onto_one_grid() {
+        let t = [1.0, 1.1, 1.25, 1.3];
+        let x = [0.0, 1.0, 2.5, 3.0];
+        let y = [3.0, 2.0, 0.5, 0.0];
+        let r = resample_record(&t, &[&x, &y], 20.0);
+        assert_eq!(r.t_s.len(), 7);
+        assert_eq!(r.columns.len(), 2);
+        for i in 0..7 {
+            assert!((r.t_s[i] - (1.0 + i as f64 / 20.0)).abs() < 1e-12, "{:?}", r.t_s);
+            assert!((r.columns[0][i] - i as f64 * 0.5).abs() < 1e-9, "{:?}", r.columns);
+            assert!(
+                (r.columns[0][i] + r.columns[1][i] - 3.0).abs() < 1e-9,
+                "{:?}",
+                r.columns
+            );
+        }
+        let none = resample_record(&t, &[], 20.0);
+        assert!(none.t_s.is_empty() && none.columns.is_empty());
+    }
+
+    #[test]
+    fn the_sampling_error_names_no_flag() {
+        let seq: Vec<u64> = (0..10).chain(12..20).collect();
+        let t: Vec<f64> = seq.iter().map(|&s| s as f64 * 1e-3).collect();
+        let e = check(&seq, &t, 0.05).unwrap().require_uniform().unwrap_err();
+        assert!(e.is_non_uniform());
+        assert!(!e.to_string().contains("--"), "{e}");
     }
 }

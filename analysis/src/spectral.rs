@@ -83,6 +83,15 @@ impl WelchSettings {
             average: Average::Mean,
         }
     }
+    /// The segment length for `n` samples when none is given: 4096, halved while that leaves
+    /// fewer than 8 segments' worth of samples (`n < 8 nperseg`), down to 16 at the least.
+    pub fn default_nperseg(n: usize) -> usize {
+        let mut p = 4096usize;
+        while p > 16 && n < 8 * p {
+            p /= 2;
+        }
+        p
+    }
     pub fn noverlap(&self) -> usize {
         self.noverlap.unwrap_or(self.nperseg / 2)
     }
@@ -128,6 +137,57 @@ impl WelchSettings {
             });
         }
         Ok(())
+    }
+}
+
+/// The spectral options a user chooses (a command line's, say), before the record is known: with
+/// the record's rate and length they become [`WelchSettings`] ([`SpectralOptions::settings`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct SpectralOptions {
+    /// Segment length [samples]; `None`: [`WelchSettings::default_nperseg`] of the record.
+    pub nperseg: Option<usize>,
+    pub noverlap: Option<usize>,
+    pub nfft: Option<usize>,
+    /// Window name, parsed by [`WindowKind::parse`] (`hann`, `tukey:0.25`, ...).
+    pub window: String,
+    pub detrend: Detrend,
+    pub scaling: Scaling,
+    pub average: Average,
+    /// Confidence level of the bands (0.95).
+    pub level: f64,
+}
+
+impl Default for SpectralOptions {
+    fn default() -> Self {
+        Self {
+            nperseg: None,
+            noverlap: None,
+            nfft: None,
+            window: "hann".into(),
+            detrend: Detrend::Constant,
+            scaling: Scaling::Density,
+            average: Average::Mean,
+            level: 0.95,
+        }
+    }
+}
+
+impl SpectralOptions {
+    /// The settings for a record of `n` samples at `fs_hz` (periodic window, one-sided); the
+    /// window name is checked here. [`Welch::new`] validates the rest.
+    pub fn settings(&self, fs_hz: f64, n: usize) -> Result<WelchSettings> {
+        Ok(WelchSettings {
+            fs_hz,
+            window: WindowKind::parse(&self.window)?,
+            symmetric_window: false,
+            nperseg: self.nperseg.unwrap_or_else(|| WelchSettings::default_nperseg(n)),
+            noverlap: self.noverlap,
+            nfft: self.nfft,
+            detrend: self.detrend,
+            scaling: self.scaling,
+            onesided: true,
+            average: self.average,
+        })
     }
 }
 
@@ -651,6 +711,36 @@ mod tests {
         for (a, b) in stream.pxy.iter().zip(&batch.pxy) {
             assert!((a - b).norm() <= 1e-12 * b.norm().max(1e-300), "{a} {b}");
         }
+    }
+
+    #[test]
+    fn default_nperseg_halves_to_eight_segments_down_to_16() {
+        assert_eq!(WelchSettings::default_nperseg(1_000_000), 4096);
+        assert_eq!(WelchSettings::default_nperseg(8 * 4096), 4096);
+        assert_eq!(WelchSettings::default_nperseg(8 * 4096 - 1), 2048);
+        assert_eq!(WelchSettings::default_nperseg(2000), 128);
+        assert_eq!(WelchSettings::default_nperseg(8 * 16), 16);
+        assert_eq!(WelchSettings::default_nperseg(3), 16);
+        let o = SpectralOptions {
+            window: "tukey:0.5".into(),
+            average: Average::Median,
+            ..SpectralOptions::default()
+        };
+        let s = o.settings(1000.0, 2000).unwrap();
+        assert_eq!((s.nperseg, s.average, s.onesided), (128, Average::Median, true));
+        let given = SpectralOptions {
+            nperseg: Some(300),
+            ..o.clone()
+        };
+        assert_eq!(given.settings(1000.0, 2000).unwrap().nperseg, 300);
+        let bad = SpectralOptions {
+            window: "kaiser".into(),
+            ..o
+        };
+        assert!(matches!(
+            bad.settings(1000.0, 2000),
+            Err(AnalysisError::UnknownWindow { .. })
+        ));
     }
 
     #[test]

@@ -82,10 +82,10 @@ fn known_filter_is_recovered_with_unit_coherence() {
         }
         let h = response(&b, &a, *f, fs);
         let err = (frf.h1[j] - h).norm() / h.norm();
-        // window leakage at the 20 Hz resonance (zeta 0.1, 0.24 Hz bins) is the only error
-        // The filter's memory carries input from before each segment into it (about tau/T): the
-        // only error there is without noise.
-        // Near the resonance, the resolution bias (see below) too.
+        // Without noise two errors remain. Everywhere, the filter's memory: input from before
+        // each segment carried into it (tau/T = 2 % unwindowed, far less under the Hann taper:
+        // below 1e-3 here). Within a few Hz of the 20 Hz resonance, also the resolution bias
+        // (see below), up to about 1 %: hence the wider tolerance there.
         let tol = if (*f - 20.0).abs() > 8.0 { 3e-3 } else { 2e-2 };
         assert!(err < tol, "f {f}: H1 {} vs {h} ({err:e})", frf.h1[j]);
         // Not exactly 1: the filter's memory carries input from before each segment into it, and

@@ -107,8 +107,39 @@ fn health(elapsed: f64, crc: u64, gaps: u64) -> HealthView {
     }
 }
 
+/// What the screen must show: the "too small" notice below 40x10 (as far as it fits), else the
+/// title line (the dashboard's title and its state) on top and the keys at the bottom.
+#[track_caller]
+fn assert_frame(s: &str, title: &str, w: u16, h: u16) {
+    let lines: Vec<&str> = s.lines().collect();
+    assert_eq!(lines.len(), usize::from(h), "{s}");
+    assert!(lines.iter().all(|l| l.chars().count() == usize::from(w)), "{s}");
+    let flat: String = lines.concat();
+    if w < 40 || h < 10 {
+        // The notice, wrapped into the area: its words in order, cut where the area ends.
+        let notice = format!("{title}: terminal too small ({w}x{h}, needs 40x10); q quits");
+        let shown: String = flat.split_whitespace().collect();
+        let want: String = notice.split_whitespace().collect();
+        assert!(
+            !shown.is_empty() && want.starts_with(&shown),
+            "{shown:?} not a start of {want:?}"
+        );
+        if w >= 18 {
+            // wide enough for the title and the word on the first line
+            assert!(lines[0].starts_with(&format!("{title}: terminal")), "{s}");
+        }
+    } else {
+        assert!(lines[0].starts_with(&format!(" {title} ")), "{s}");
+        assert!(
+            lines[0].contains(" LIVE ") || lines[0].contains(" PAUSED "),
+            "{s}"
+        );
+        assert!(lines[lines.len() - 1].starts_with("q quit"), "{s}");
+    }
+}
+
 #[test]
-fn every_panel_renders_at_every_size_without_panic() {
+fn every_panel_renders_at_every_size_and_shows_what_it_must() {
     let mut states = vec![
         Dashboard::new(Settings::default()),
         fed(0.05, 0.0),
@@ -117,7 +148,12 @@ fn every_panel_renders_at_every_size_without_panic() {
     let mut full = fed(12.0, 0.1);
     full.handle(Event::Health(health(12.0, 3, 1)));
     states.push(full);
-    for d in &mut states {
+    for (k, d) in states.iter_mut().enumerate() {
+        let title = if k == 0 {
+            Settings::default().title
+        } else {
+            "test".to_string()
+        };
         for mode in 0..7 {
             match mode {
                 1 => {
@@ -147,12 +183,39 @@ fn every_panel_renders_at_every_size_without_panic() {
                 (2, 60),
                 (200, 2),
             ] {
-                screen(d, w, h);
+                assert_frame(&screen(d, w, h), &title, w, h);
             }
             for w in (1..=120).step_by(17) {
                 for h in (1..=50).step_by(7) {
-                    screen(d, w, h);
+                    assert_frame(&screen(d, w, h), &title, w, h);
                 }
+            }
+            // At 80x24: the panels the mode shows, by their titles.
+            let s = screen(d, 80, 24);
+            // (the FRF panel names its fields once it knows them: "|H1| base_angle→frame_angle")
+            let panels = ["traces", "PSD", "|H1|", "acquisition health"];
+            match mode {
+                0 | 4..=6 => {
+                    // all four (4 to 6: back from the expanded panel, the focus moved on)
+                    for p in panels {
+                        assert!(s.contains(p), "mode {mode}: {p:?} in\n{s}");
+                    }
+                    let focus = if mode == 0 {
+                        Panel::Traces
+                    } else {
+                        Panel::ALL[mode - 3]
+                    };
+                    assert_eq!(d.focus(), focus);
+                    assert!(!d.expanded());
+                }
+                1 => assert!(s.contains(" keys ") && s.contains("this help"), "{s}"),
+                3 => {
+                    // expanded: the traces alone
+                    let shown: Vec<&str> = panels.iter().copied().filter(|p| s.contains(p)).collect();
+                    assert_eq!(shown, ["traces"], "mode {mode}:\n{s}");
+                    assert!(d.expanded());
+                }
+                _ => {}
             }
         }
     }
@@ -162,7 +225,53 @@ fn every_panel_renders_at_every_size_without_panic() {
 fn tiny_terminal_says_so() {
     let s = screen(&fed(1.0, 0.0), 30, 6);
     assert!(s.contains("terminal too small"), "{s}");
-    assert_eq!(screen(&fed(1.0, 0.0), 1, 1).chars().count(), 2);
+    assert!(s.contains("(30x6, needs 40x10)"), "{s}");
+    // 1x1: one cell, the notice's first letter (the title "test"), and no panic.
+    assert_eq!(screen(&fed(1.0, 0.0), 1, 1), "t\n");
+    assert_eq!(
+        screen(&Dashboard::new(Settings::default()), 1, 1).chars().count(),
+        2
+    );
+}
+
+#[test]
+fn health_view_converts_from_the_recorded_health() {
+    // The recorded counters of the view `health` shows; the rest is the producer's to set.
+    let want = health(12.0, 3, 1);
+    let h = datasets::Health {
+        frames: want.frames,
+        fs_device_hz: want.fs_device_hz,
+        jitter_rms_s: want.jitter_rms_s,
+        jitter_max_s: want.jitter_max_s,
+        gaps: want.gaps,
+        frames_missing: want.frames_missing,
+        crc_failures: want.crc_failures,
+        framing_errors: want.framing_errors,
+        resyncs: want.resyncs,
+        drops: want.drops,
+        disconnects: want.disconnects,
+        ..datasets::Health::default()
+    };
+    let view = HealthView::from(&h);
+    assert_eq!(
+        (
+            view.elapsed_s,
+            view.connected,
+            view.file.as_deref(),
+            view.last_fault.as_ref()
+        ),
+        (0.0, false, None, None)
+    );
+    let set = HealthView {
+        elapsed_s: want.elapsed_s,
+        connected: want.connected,
+        drift_ppm: want.drift_ppm,
+        file: want.file.clone(),
+        file_bytes: want.file_bytes,
+        last_fault: want.last_fault.clone(),
+        ..view
+    };
+    assert_eq!(set, want);
 }
 
 #[test]

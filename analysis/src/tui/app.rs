@@ -58,6 +58,29 @@ pub struct HealthView {
     pub last_fault: Option<(f64, String)>,
 }
 
+impl From<&datasets::Health> for HealthView {
+    /// The recorded counters (frames, rate, jitter, gaps, CRC and framing errors, resyncs,
+    /// drops, disconnects); what only the producer knows (elapsed time, link state, drift, the
+    /// file, the last fault) is left at its default for it to set:
+    /// `HealthView { elapsed_s, connected, ..HealthView::from(&health) }`.
+    fn from(h: &datasets::Health) -> Self {
+        HealthView {
+            frames: h.frames,
+            fs_device_hz: h.fs_device_hz,
+            jitter_rms_s: h.jitter_rms_s,
+            jitter_max_s: h.jitter_max_s,
+            gaps: h.gaps,
+            frames_missing: h.frames_missing,
+            crc_failures: h.crc_failures,
+            framing_errors: h.framing_errors,
+            resyncs: h.resyncs,
+            drops: h.drops,
+            disconnects: h.disconnects,
+            ..HealthView::default()
+        }
+    }
+}
+
 /// Everything the loop reacts to: one closed set.
 #[derive(Debug, Clone)]
 pub enum Event {

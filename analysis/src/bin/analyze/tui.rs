@@ -7,9 +7,11 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
+use analysis::AnalysisError;
 use analysis::tui::{self, ChannelInfo, Dashboard, Event, EventSender, HealthView, Settings, Source};
 use anyhow::{Context, bail};
-use datasets::{Columns, Health, Recording, TimeRange};
+use datasets::{Columns, Health};
+use vocab::Profile;
 
 #[derive(clap::Args)]
 pub struct TuiArgs {
@@ -19,7 +21,7 @@ pub struct TuiArgs {
     sim: Option<PathBuf>,
     #[command(flatten)]
     io: super::Transmission,
-    #[arg(long, default_value = "/sim/tandem")]
+    #[arg(long, default_value = vocab::topic::SIM_TANDEM)]
     sim_topic: String,
     /// Playback speed: 1 is the recorded pace, 10 ten times faster.
     #[arg(long, default_value_t = 1.0)]
@@ -69,26 +71,12 @@ impl Rows {
 }
 
 fn load(path: &Path, topic: &str) -> anyhow::Result<(Rows, Option<Health>)> {
-    let rec = Recording::open(path)?;
-    let cols = rec.read_columns(topic, TimeRange::ALL)?;
-    if cols.len() < 2 {
-        bail!(
-            "{}: {topic} has {} frames, too few to show",
-            path.display(),
-            cols.len()
-        );
-    }
-    if cols
-        .device_time_s
-        .windows(2)
-        .any(|w| w[1].partial_cmp(&w[0]) != Some(std::cmp::Ordering::Greater))
-    {
-        bail!(
-            "{}: {topic}: the device times are not increasing; `analyze spectra --resample` tells where",
-            path.display()
-        );
-    }
-    let health = rec.metadata::<Health>()?;
+    let (cols, health) = analysis::recording::load_playback(path, topic).map_err(|e| match e {
+        AnalysisError::NotIncreasing { .. } => {
+            anyhow::anyhow!("{e}; `analyze spectra --resample` tells where")
+        }
+        e => e.into(),
+    })?;
     Ok((Rows::from_columns(&cols), health))
 }
 
@@ -104,26 +92,28 @@ pub fn run(a: TuiArgs) -> anyhow::Result<()> {
     }
     let (meas, health) = load(&a.file, &a.io.topic)?;
     // A force stabilizer's recording: its own names, unless the user gave others.
-    let has = |n: &str| meas.channels.iter().any(|c| c.name == n);
+    let (tandem, force) = (Profile::Tandem, Profile::Force);
     let mut a = a;
-    if a.io.input == "base_angle_rad" && !has("base_angle_rad") && has("body_angle_rad") {
-        a.io.input = "body_angle_rad".into();
-        if a.io.output == "frame_angle_rad" {
-            a.io.output = "platform_angle_rad".into();
+    if Profile::from_fields(meas.channels.iter().map(|c| c.name.as_str())) == force
+        && a.io.input == tandem.excitation_field()
+    {
+        a.io.input = force.excitation_field().into();
+        if a.io.output == tandem.response_field() {
+            a.io.output = force.response_field().into();
         }
-        if a.sim_topic == "/sim/tandem" {
-            a.sim_topic = "/sim/force".into();
+        if a.sim_topic == tandem.sim_topic() {
+            a.sim_topic = force.sim_topic().into();
         }
     }
     let sim = match &a.sim {
         Some(p) => {
             let (s, _) = load(p, &a.sim_topic)?;
             if s.seq != meas.seq {
-                bail!(
-                    "{} and {}: the simulated frames are not the measured ones (device counters differ); replay this recording",
-                    a.file.display(),
-                    p.display()
-                );
+                return Err(AnalysisError::FramesDiffer {
+                    measured: a.file.clone(),
+                    simulated: p.clone(),
+                }
+                .into());
             }
             Some(s)
         }
@@ -278,7 +268,7 @@ fn play(
         }
         if last_health.elapsed() >= Duration::from_millis(250) {
             last_health = Instant::now();
-            let h = health.cloned().unwrap_or_default();
+            let h = health.map(HealthView::from).unwrap_or_default();
             tx.data(Event::Health(HealthView {
                 elapsed_s: offset + m.t[i.min(n - 1)],
                 frames: i as u64,
@@ -287,20 +277,14 @@ fn play(
                 } else {
                     m.fs_hz
                 },
-                jitter_rms_s: h.jitter_rms_s,
-                jitter_max_s: h.jitter_max_s,
                 gaps,
                 frames_missing: missing,
-                crc_failures: h.crc_failures,
-                framing_errors: h.framing_errors,
-                resyncs: h.resyncs,
-                drops: h.drops,
-                disconnects: h.disconnects,
                 connected: true,
                 drift_ppm: f64::NAN,
                 file: Some(file.0.clone()),
                 file_bytes: file.1,
                 last_fault: None,
+                ..h
             }));
         }
         if i >= n {

@@ -1,0 +1,275 @@
+//! What `analyze spectra`, `frf` and `metrics` compute (feature `cli`): from loaded channels to
+//! the text, the JSON value and the table each prints or writes. The binary parses the
+//! arguments, calls one of these and prints.
+
+use std::path::Path;
+
+use rayon::prelude::*;
+
+use crate::error::Result;
+use crate::frf::{Frf, frf_band, psd_band};
+use crate::metrics::{self, Band, Tolerances};
+use crate::recording::{Signals, not_all_zero};
+use crate::spectral::{C64, SpectralOptions, Welch, WelchSettings};
+use crate::validation::{Comparison, compare};
+
+/// A command's result in its two printed forms and as a table.
+#[derive(Debug, Clone)]
+pub struct Output {
+    pub text: String,
+    pub json: serde_json::Value,
+    /// (column, values) for `--parquet`.
+    pub table: Vec<(String, Vec<f64>)>,
+}
+
+/// The Welch PSD of each of `fields` (all of them when empty) with its confidence band.
+pub fn spectra(s: &Signals, fields: &[String], opts: &SpectralOptions) -> Result<Output> {
+    let names: Vec<String> = if fields.is_empty() {
+        s.field_names()
+    } else {
+        fields.to_vec()
+    };
+    let ws = opts.settings(s.fs_hz, s.columns.len())?;
+    let welch = Welch::new(ws)?;
+    let mut text = format!(
+        "{}\n{}\nwelch: {} window, nperseg {}, noverlap {}, nfft {}, resolution {:.4} Hz\n",
+        s.path.display(),
+        s.note,
+        ws.window.scipy_name(),
+        ws.nperseg,
+        ws.noverlap(),
+        ws.nfft(),
+        ws.resolution_hz()
+    );
+    text += &format!(
+        "  {:<26} {:>9} {:>8} {:>12} {:>12} {:>10}\n",
+        "field", "segments", "edof", "rms", "peak [Hz]", "unit"
+    );
+    struct One {
+        line: String,
+        json: serde_json::Value,
+        f_hz: Vec<f64>,
+        psd: Vec<f64>,
+        lo: Vec<f64>,
+        hi: Vec<f64>,
+    }
+    // Channels are independent: estimate them in parallel, report them in order.
+    let results: Vec<Result<One>> = names
+        .par_iter()
+        .map(|name| {
+            let x = s.field(name)?;
+            not_all_zero(x, name)?;
+            let c = welch.cross(x, x)?;
+            let frf = Frf::from_cross(&c, welch.window());
+            let (lo, hi) = psd_band(&c.pxx, frf.edof, opts.level)?;
+            let peak = c
+                .pxx
+                .iter()
+                .enumerate()
+                .skip(1)
+                .fold((0, 0.0), |m, (i, &v)| if v > m.1 { (i, v) } else { m });
+            let unit = s.unit(name);
+            let line = format!(
+                "  {:<26} {:>9} {:>8.1} {:>12.4e} {:>12.4} {:>10}\n",
+                name,
+                c.segments,
+                frf.edof,
+                metrics::rms(x),
+                c.f_hz[peak.0],
+                format!("{unit}^2/Hz")
+            );
+            let json = serde_json::json!({"f_hz": c.f_hz, "psd": c.pxx, "lo": lo, "hi": hi, "segments": c.segments, "edof": frf.edof, "unit": unit});
+            Ok(One {
+                line,
+                json,
+                f_hz: c.f_hz,
+                psd: c.pxx,
+                lo,
+                hi,
+            })
+        })
+        .collect();
+    let mut json = serde_json::Map::new();
+    let mut table = Vec::new();
+    for (i, (name, r)) in names.iter().zip(results).enumerate() {
+        let one = r?;
+        text += &one.line;
+        json.insert(name.clone(), one.json);
+        if i == 0 {
+            table.push(("f_hz".to_owned(), one.f_hz));
+        }
+        table.push((format!("psd_{name}"), one.psd));
+        table.push((format!("psd_{name}_lo"), one.lo));
+        table.push((format!("psd_{name}_hi"), one.hi));
+    }
+    json.insert("settings".into(), serde_json::json!(ws));
+    Ok(Output {
+        text,
+        json: serde_json::Value::Object(json),
+        table,
+    })
+}
+
+/// The linearized tandem model's transmissibility at each frequency.
+pub fn analytic_frf(p: &replay::params::TandemParams, f_hz: &[f64]) -> Vec<C64> {
+    f_hz.iter()
+        .map(|f| {
+            let t = replay::linear::tandem_transmissibility(p, *f);
+            C64::new(t.re, t.im)
+        })
+        .collect()
+}
+
+/// The transmission `input -> output` of one channel: H1, H2, coherence and their bands, the
+/// band summary, and the linearized model's FRF with the tandem parameters of the file
+/// `params` (MODEL.md's without one).
+pub fn frf(
+    s: &Signals,
+    input: &str,
+    output: &str,
+    band: Band,
+    params: Option<&Path>,
+    opts: &SpectralOptions,
+) -> Result<Output> {
+    let (x, y) = (s.field(input)?, s.field(output)?);
+    not_all_zero(x, input)?;
+    not_all_zero(y, output)?;
+    let ws = opts.settings(s.fs_hz, s.columns.len())?;
+    let welch = Welch::new(ws)?;
+    let frf = Frf::from_cross(&welch.cross(x, y)?, welch.window());
+    let (lo, hi, phase_hw) = frf_band(&frf.h1, &frf.coherence, frf.edof, opts.level)?;
+    let analytic = analytic_frf(&crate::recording::tandem_params(params)?, &frf.f_hz);
+    let (mean, max, bins) = metrics::band_transmissibility(&frf.f_hz, &frf.h1, band)?;
+    let (amean, amax, _) = metrics::band_transmissibility(&frf.f_hz, &analytic, band)?;
+    let abs = |h: &[C64]| h.iter().map(|h| h.norm()).collect::<Vec<f64>>();
+    let (db, phase) = (frf.h1_db(), frf.h1_phase_unwrapped());
+    let table = vec![
+        ("f_hz".to_owned(), frf.f_hz.clone()),
+        ("h1_abs".to_owned(), abs(&frf.h1)),
+        ("h1_db".to_owned(), db.clone()),
+        ("h1_phase_rad".to_owned(), phase.clone()),
+        ("h2_abs".to_owned(), abs(&frf.h2)),
+        ("coherence".to_owned(), frf.coherence.clone()),
+        ("h1_abs_lo".to_owned(), lo.clone()),
+        ("h1_abs_hi".to_owned(), hi.clone()),
+        ("model_abs".to_owned(), abs(&analytic)),
+    ];
+    let json = serde_json::json!({
+        "f_hz": frf.f_hz,
+        "h1_re": frf.h1.iter().map(|h| h.re).collect::<Vec<_>>(),
+        "h1_im": frf.h1.iter().map(|h| h.im).collect::<Vec<_>>(),
+        "h1_abs": abs(&frf.h1),
+        "h1_db": db,
+        "h1_phase_rad": phase,
+        "h2_abs": abs(&frf.h2),
+        "coherence": frf.coherence,
+        "h1_abs_lo": lo, "h1_abs_hi": hi, "phase_halfwidth_rad": phase_hw,
+        "analytic_abs": abs(&analytic),
+        "segments": frf.segments, "edof": frf.edof, "level": opts.level,
+        "band": band, "band_mean_h1": mean, "band_max_h1": max,
+        "settings": ws,
+    });
+    let mut t = format!(
+        "{}\n{}\n{input} -> {output}: {} segments, edof {:.1}, resolution {:.4} Hz, {} window\n",
+        s.path.display(),
+        s.note,
+        frf.segments,
+        frf.edof,
+        ws.resolution_hz(),
+        ws.window.scipy_name()
+    );
+    t += &format!(
+        "band {}-{} Hz ({bins} bins): |H1| mean {mean:.5} max {max:.5}; linearized model mean {amean:.5} max {amax:.5}\n",
+        band.lo_hz, band.hi_hz
+    );
+    t += &format!(
+        "  {:>9} {:>10} {:>10} {:>10} {:>9} {:>10} {:>10}\n",
+        "f [Hz]", "|H1|", "|H2|", "phase[deg]", "coh", "band lo", "model |T|"
+    );
+    for j in 0..frf.f_hz.len() {
+        if band.contains(frf.f_hz[j]) {
+            t += &format!(
+                "  {:>9.4} {:>10.5} {:>10.5} {:>10.2} {:>9.4} {:>10.5} {:>10.5}\n",
+                frf.f_hz[j],
+                frf.h1[j].norm(),
+                frf.h2[j].norm(),
+                phase[j].to_degrees(),
+                frf.coherence[j],
+                lo[j],
+                analytic[j].norm()
+            );
+        }
+    }
+    Ok(Output { text: t, json, table })
+}
+
+/// The measured transmission `input -> output` of `m` and the Welch estimator it was
+/// estimated with.
+pub fn measured_frf(
+    m: &Signals,
+    input: &str,
+    output: &str,
+    opts: &SpectralOptions,
+) -> Result<(WelchSettings, Welch, Frf)> {
+    let (x, y) = (m.field(input)?, m.field(output)?);
+    not_all_zero(x, input)?;
+    let ws = opts.settings(m.fs_hz, m.columns.len())?;
+    let welch = Welch::new(ws)?;
+    let meas = Frf::from_cross(&welch.cross(x, y)?, welch.window());
+    Ok((ws, welch, meas))
+}
+
+/// The measured recording `m` against the simulated `s` (same frames), field `output` of
+/// both, against the tolerances.
+pub fn compare_recordings(
+    m: &Signals,
+    s: &Signals,
+    input: &str,
+    output: &str,
+    welch: &Welch,
+    meas: &Frf,
+    tol: &Tolerances,
+) -> Result<Comparison> {
+    let (x, y) = (m.field(input)?, m.field(output)?);
+    let ys = s.field(output)?;
+    m.same_frames(s)?;
+    compare(x, y, ys, welch, meas, tol)
+}
+
+/// `analyze metrics`: the comparison, with the header lines of its text.
+pub fn metrics(
+    m: &Signals,
+    s: &Signals,
+    input: &str,
+    output: &str,
+    tol: &Tolerances,
+    opts: &SpectralOptions,
+) -> Result<(Comparison, Output)> {
+    let (_, welch, meas) = measured_frf(m, input, output, opts)?;
+    let c = compare_recordings(m, s, input, output, &welch, &meas, tol)?;
+    let text = format!(
+        "{} against {}\n{}\n{}",
+        m.path.display(),
+        s.path.display(),
+        m.note,
+        c.text(input, output)
+    );
+    let out = Output {
+        text,
+        json: c.json(),
+        table: c
+            .table()
+            .into_iter()
+            .map(|(n, v)| (n.to_owned(), vec![v]))
+            .collect(),
+    };
+    Ok((c, out))
+}
+
+/// Writes `table` as Parquet to `path` if given (an existing file is an error).
+pub fn write_parquet(table: &[(String, Vec<f64>)], path: Option<&Path>) -> Result<()> {
+    match path {
+        Some(p) => crate::recording::write_table(table, p, datasets::table::TableFormat::Parquet, false),
+        None => Ok(()),
+    }
+}

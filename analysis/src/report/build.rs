@@ -1,0 +1,525 @@
+//! The report's content (feature `cli`): [`gather`] reads the recordings and computes,
+//! [`build`] makes the sections, plots, verdicts and tables from that, [`write`] writes the
+//! rendered report and the tables.
+
+use std::path::{Path, PathBuf};
+
+use datasets::table::TableFormat;
+use datasets::{Provenance, Recording, RecordingInfo};
+
+use super::{Curve, Plot, Rendered, ReportInput, Section, Verdict};
+use crate::commands::{analytic_frf, compare_recordings};
+use crate::error::{AnalysisError, Result};
+use crate::frf::{Frf, frf_band, psd_band};
+use crate::metrics::{self, Band};
+use crate::recording::{self, Signals, not_all_zero};
+use crate::spectral::{C64, CrossSpectra, SpectralOptions, Welch, WelchSettings};
+use crate::validation::Comparison;
+
+/// What a report is of: the files, the channel and fields, where it goes.
+#[derive(Debug, Clone)]
+pub struct ReportJob {
+    pub file: PathBuf,
+    pub sim: Option<PathBuf>,
+    pub tolerances: Option<PathBuf>,
+    /// Tandem parameter file of the analytic FRF (default: the simulation's, else MODEL.md's).
+    pub params: Option<PathBuf>,
+    pub dir: PathBuf,
+    /// Overwrite an existing report.
+    pub force: bool,
+    pub topic: String,
+    pub sim_topic: String,
+    pub input: String,
+    pub output: String,
+}
+
+/// The simulation's side of a report.
+#[derive(Debug, Clone)]
+pub struct SimulationData {
+    pub path: PathBuf,
+    pub signals: Signals,
+    pub comparison: Comparison,
+    pub provenance: Option<Provenance>,
+}
+
+/// Everything the report shows, read and computed.
+#[derive(Debug, Clone)]
+pub struct ReportData {
+    pub job: ReportJob,
+    pub level: f64,
+    pub band: Band,
+    pub measured: Signals,
+    pub info: RecordingInfo,
+    pub settings: WelchSettings,
+    pub cross: CrossSpectra,
+    pub frf: Frf,
+    /// PSD bands of input and output, and |H1|'s band (lo, hi).
+    pub psd_input_band: (Vec<f64>, Vec<f64>),
+    pub psd_output_band: (Vec<f64>, Vec<f64>),
+    pub h1_band: (Vec<f64>, Vec<f64>),
+    pub sim: Option<SimulationData>,
+    /// The linearized model's FRF on the measured bins, and where its parameters came from.
+    pub analytic: Vec<C64>,
+    pub params_source: String,
+    pub recording_sha256: String,
+}
+
+/// A table the report writes as `STEM.parquet` and `STEM.csv`.
+#[derive(Debug, Clone)]
+pub struct Table {
+    pub stem: &'static str,
+    pub columns: Vec<(String, Vec<f64>)>,
+}
+
+/// The report's content, ready to render.
+#[derive(Debug, Clone)]
+pub struct Report {
+    pub input: ReportInput,
+    pub tables: Vec<Table>,
+    /// Every tolerance check passed (true without a simulation or tolerances).
+    pub pass: bool,
+    pub simulated: bool,
+}
+
+/// Reads the recordings (and the simulation's provenance) and computes what the report shows.
+/// An existing report in the job's directory is an error first, unless `force`.
+pub fn gather(job: &ReportJob, opts: &SpectralOptions, resample: bool) -> Result<ReportData> {
+    let html_path = job.dir.join("report.html");
+    if html_path.exists() && !job.force {
+        return Err(AnalysisError::OutputExists { path: html_path });
+    }
+    let tol = recording::read_tolerances(job.tolerances.as_deref())?;
+    let band = tol.band()?;
+    let m = recording::load(&job.file, &job.topic, resample)?;
+    let (x, y) = (m.field(&job.input)?, m.field(&job.output)?);
+    not_all_zero(x, &job.input)?;
+    not_all_zero(y, &job.output)?;
+    let ws = opts.settings(m.fs_hz, m.columns.len())?;
+    let welch = Welch::new(ws)?;
+    let cross = welch.cross(x, y)?;
+    let meas = Frf::from_cross(&cross, welch.window());
+    let psd_input_band = psd_band(&cross.pxx, meas.edof, opts.level)?;
+    let psd_output_band = psd_band(&cross.pyy, meas.edof, opts.level)?;
+    let (h_lo, h_hi, _) = frf_band(&meas.h1, &meas.coherence, meas.edof, opts.level)?;
+    let info = RecordingInfo::of(&Recording::open(&job.file)?)?;
+
+    // The simulation, its provenance, and the parameters of the analytic FRF.
+    let mut sim = None;
+    let mut params_source = "MODEL.md defaults".to_owned();
+    let mut p = replay::params::TandemParams::default();
+    if let Some(path) = &job.sim {
+        let s = recording::load(path, &job.sim_topic, resample)?;
+        let comparison = compare_recordings(&m, &s, &job.input, &job.output, &welch, &meas, &tol)?;
+        let provenance = Recording::open(path)?.metadata::<Provenance>()?;
+        if let Some(t) = provenance
+            .as_ref()
+            .and_then(|pr| replay::params::ParamFile::parse(&pr.parameters).ok())
+            .and_then(|f| f.tandem)
+        {
+            p = t;
+            params_source = format!("the simulation's ({})", path.display());
+        }
+        sim = Some(SimulationData {
+            path: path.clone(),
+            signals: s,
+            comparison,
+            provenance,
+        });
+    }
+    if let Some(path) = &job.params {
+        p = recording::tandem_params(Some(path))?;
+        params_source = path.display().to_string();
+    }
+    let analytic = analytic_frf(&p, &meas.f_hz);
+    Ok(ReportData {
+        job: job.clone(),
+        level: opts.level,
+        band,
+        measured: m,
+        info,
+        settings: ws,
+        cross,
+        frf: meas,
+        psd_input_band,
+        psd_output_band,
+        h1_band: (h_lo, h_hi),
+        sim,
+        analytic,
+        params_source,
+        recording_sha256: datasets::file_sha256(&job.file)?,
+    })
+}
+
+fn kv(k: &str, v: impl std::fmt::Display) -> (String, String) {
+    (k.to_owned(), v.to_string())
+}
+
+fn curve(label: impl Into<String>, x: &[f64], y: Vec<f64>, band: Option<(Vec<f64>, Vec<f64>)>) -> Curve {
+    Curve {
+        label: label.into(),
+        x: x.to_vec(),
+        y,
+        band,
+    }
+}
+
+/// The report's sections (run, health, settings, fit metrics, provenance, this report), its
+/// verdicts, plots and tables.
+pub fn build(d: &ReportData) -> Result<Report> {
+    let job = &d.job;
+    let (m, info, ws, meas) = (&d.measured, &d.info, &d.settings, &d.frf);
+    let (x, y) = (m.field(&job.input)?, m.field(&job.output)?);
+    let band = d.band;
+
+    // Sections.
+    let mut sections = Vec::new();
+    let mut run = Section {
+        title: "Run".into(),
+        rows: vec![kv("file", job.file.display())],
+    };
+    if let Some(r) = &info.run {
+        run.rows.extend([
+            kv("run id", &r.run_id),
+            kv("start (UTC)", &r.start_time_utc),
+            kv("operator", &r.operator),
+            kv("note", &r.note),
+            kv("recorded with", format!("{} {}", r.tool, r.tool_version)),
+        ]);
+    }
+    if let Some(rig) = &info.rig {
+        run.rows.extend([
+            kv("rig profile", &rig.profile),
+            kv("source", &rig.source),
+            kv("nominal rate [Hz]", rig.sample_rate_hz),
+        ]);
+    }
+    sections.push(run);
+    let mut health = Section {
+        title: "Acquisition health".into(),
+        rows: vec![kv("sampling check", &m.note)],
+    };
+    match &info.health {
+        Some(h) => health.rows.extend([
+            kv("frames", h.frames),
+            kv(
+                "rate from the device counter [Hz]",
+                format!("{:.4}", h.fs_device_hz),
+            ),
+            kv(
+                "jitter rms / max [s]",
+                format!("{:.3e} / {:.3e}", h.jitter_rms_s, h.jitter_max_s),
+            ),
+            kv(
+                "gaps (frames missing)",
+                format!("{} ({})", h.gaps, h.frames_missing),
+            ),
+            kv("CRC failures", h.crc_failures),
+            kv("resyncs", h.resyncs),
+            kv("drops", h.drops),
+            kv("rebuilt by recover", h.recovered),
+        ]),
+        None => health.rows.push(kv("health record", "none in the recording")),
+    }
+    sections.push(health);
+    sections.push(Section {
+        title: "Analysis settings".into(),
+        rows: vec![
+            kv("input -> output", format!("{} -> {}", job.input, job.output)),
+            kv("window", ws.window.scipy_name()),
+            kv(
+                "nperseg / noverlap / nfft",
+                format!("{} / {} / {}", ws.nperseg, ws.noverlap(), ws.nfft()),
+            ),
+            kv("resolution [Hz]", format!("{:.4}", ws.resolution_hz())),
+            kv("averages (segments)", meas.segments),
+            kv("equivalent degrees of freedom", format!("{:.1}", meas.edof)),
+            kv("confidence level", d.level),
+            kv("band [Hz]", format!("{}-{}", band.lo_hz, band.hi_hz)),
+            kv("analytic FRF parameters", &d.params_source),
+        ],
+    });
+    let (bmean, bmax, _) = metrics::band_transmissibility(&meas.f_hz, &meas.h1, band)?;
+    let (amean, amax, _) = metrics::band_transmissibility(&meas.f_hz, &d.analytic, band)?;
+    let mut fit = Section {
+        title: "Fit metrics".into(),
+        rows: vec![
+            kv(
+                "|H1| measured in band, mean / max",
+                format!("{bmean:.5} / {bmax:.5}"),
+            ),
+            kv(
+                "|T| linearized model in band, mean / max",
+                format!("{amean:.5} / {amax:.5}"),
+            ),
+            kv(
+                "RMS attenuation measured",
+                format!("{:.5}", metrics::rms_attenuation(x, y)?),
+            ),
+        ],
+    };
+    let mut verdicts = Vec::new();
+    if let Some(sim) = &d.sim {
+        let c = &sim.comparison;
+        fit.rows.extend([
+            kv("fit (NRMSE, whole record) [%]", format!("{:.2}", c.fit_percent)),
+            kv(
+                "RMS attenuation simulated",
+                format!("{:.5}", c.rms_attenuation_simulated),
+            ),
+            kv(
+                "peak output, measured / simulated",
+                format!("{:.4e} / {:.4e}", c.peak_measured, c.peak_simulated),
+            ),
+            kv(
+                "|H1| simulated in band, mean / max",
+                format!("{:.5} / {:.5}", c.band_mean_h1_simulated, c.band_max_h1_simulated),
+            ),
+            kv(
+                &format!(
+                    "FRF error weighted by coherence ({} bins, coherence >= {})",
+                    c.frf_error_bins, c.min_coherence
+                ),
+                format!("{:.4}", c.frf_error),
+            ),
+        ]);
+        verdicts.extend(c.checks.iter().map(|ch| Verdict {
+            name: ch.name.clone(),
+            value: format!("{:.5}", ch.value),
+            limit: format!("{} {}", ch.relation, ch.limit),
+            pass: ch.pass,
+        }));
+        if let Some(pr) = &sim.provenance {
+            let mut rows = vec![
+                kv("simulation file", sim.path.display()),
+                kv("input file", &pr.input_file),
+                kv("input sha256", &pr.input_sha256),
+                kv("model", &pr.model),
+                kv("solver", &pr.solver),
+                kv("parameters", pr.parameters.replace('\n', "; ")),
+                kv("output sha256", &pr.output_sha256),
+                kv("replay version", &pr.tool_version),
+            ];
+            rows.extend(pr.settings.iter().map(|(k, v)| kv(k, v)));
+            sections.push(Section {
+                title: "Provenance of the simulation".into(),
+                rows,
+            });
+        }
+    }
+    let pass = d.sim.as_ref().is_none_or(|s| s.comparison.pass());
+    sections.insert(2, fit);
+    sections.push(Section {
+        title: "This report".into(),
+        rows: vec![
+            kv("analyze version", env!("CARGO_PKG_VERSION")),
+            kv("recording sha256", &d.recording_sha256),
+        ],
+    });
+
+    let plots = plots(d, x, y)?;
+    let title = format!(
+        "Validation report: {}",
+        info.run
+            .as_ref()
+            .map_or_else(|| job.file.display().to_string(), |r| r.run_id.clone())
+    );
+    Ok(Report {
+        input: ReportInput {
+            title,
+            sections,
+            verdicts,
+            plots,
+        },
+        tables: tables(d),
+        pass,
+        simulated: d.sim.is_some(),
+    })
+}
+
+/// The plots: input and output traces (the first 10 s), PSDs with bands, FRF magnitude and
+/// phase, coherence.
+fn plots(d: &ReportData, x: &[f64], y: &[f64]) -> Result<Vec<Plot>> {
+    let (job, m, meas, cross) = (&d.job, &d.measured, &d.frf, &d.cross);
+    let deg = |v: &[f64]| v.iter().map(|r| r.to_degrees()).collect::<Vec<_>>();
+    let t0 = m.columns.device_time_s[0];
+    let n_show = ((10.0 * m.fs_hz) as usize).min(m.columns.len());
+    let stride = (n_show / 3000).max(1);
+    let idx: Vec<usize> = (0..n_show).step_by(stride).collect();
+    let t: Vec<f64> = idx.iter().map(|&i| m.columns.device_time_s[i] - t0).collect();
+    let pick = |v: &[f64]| idx.iter().map(|&i| v[i].to_degrees()).collect::<Vec<_>>();
+    let mut trace = vec![curve(format!("{} measured", job.output), &t, pick(y), None)];
+    if let Some(sim) = &d.sim {
+        let ys = sim.signals.field(&job.output)?;
+        trace.push(curve(format!("{} simulated", job.output), &t, pick(ys), None));
+    }
+    let f = &meas.f_hz;
+    let pos: Vec<usize> = (1..f.len()).collect();
+    let sel = |v: &[f64]| pos.iter().map(|&i| v[i]).collect::<Vec<_>>();
+    let norm = |h: &[C64]| sel(&h.iter().map(|h| h.norm()).collect::<Vec<_>>());
+    let fx = sel(f);
+    let (h_lo, h_hi) = &d.h1_band;
+    let mut mag = vec![
+        curve("H1 measured", &fx, norm(&meas.h1), Some((sel(h_lo), sel(h_hi)))),
+        curve("linearized model", &fx, norm(&d.analytic), None),
+    ];
+    let analytic_phase = crate::frf::unwrap(&d.analytic.iter().map(|h| h.arg()).collect::<Vec<_>>());
+    let mut phase = vec![
+        curve("H1 measured", &fx, sel(&deg(&meas.h1_phase_unwrapped())), None),
+        curve("linearized model", &fx, sel(&deg(&analytic_phase)), None),
+    ];
+    let mut coh = vec![curve("measured", &fx, sel(&meas.coherence), None)];
+    if let Some(sim) = &d.sim {
+        let simf = &sim.comparison.simulated;
+        mag.insert(1, curve("H1 simulated", &fx, norm(&simf.h1), None));
+        phase.insert(
+            1,
+            curve("H1 simulated", &fx, sel(&deg(&simf.h1_phase_unwrapped())), None),
+        );
+        coh.push(curve("simulated", &fx, sel(&simf.coherence), None));
+    }
+    let (px, py) = (&d.psd_input_band, &d.psd_output_band);
+    let plot = |name: &str, title: String, x_label: &str, y_label: String, log: (bool, bool), curves| Plot {
+        name: name.into(),
+        title,
+        x_label: x_label.into(),
+        y_label,
+        log_x: log.0,
+        log_y: log.1,
+        curves,
+    };
+    Ok(vec![
+        plot(
+            "base",
+            format!("{} (first {:.0} s)", job.input, t.last().copied().unwrap_or(0.0)),
+            "t [s]",
+            "[deg]".into(),
+            (false, false),
+            vec![curve(format!("{} measured", job.input), &t, pick(x), None)],
+        ),
+        plot(
+            "traces",
+            format!("{} measured and simulated", job.output),
+            "t [s]",
+            "[deg]".into(),
+            (false, false),
+            trace,
+        ),
+        plot(
+            "psd",
+            format!("PSD with {:.0} % confidence bands", 100.0 * d.level),
+            "f [Hz]",
+            format!("[{}^2/Hz]", m.unit(&job.input)),
+            (true, true),
+            vec![
+                curve(
+                    job.input.clone(),
+                    &fx,
+                    sel(&cross.pxx),
+                    Some((sel(&px.0), sel(&px.1))),
+                ),
+                curve(
+                    job.output.clone(),
+                    &fx,
+                    sel(&cross.pyy),
+                    Some((sel(&py.0), sel(&py.1))),
+                ),
+            ],
+        ),
+        plot(
+            "frf_magnitude",
+            format!("|H| {} -> {}", job.input, job.output),
+            "f [Hz]",
+            "|H| [1]".into(),
+            (true, true),
+            mag,
+        ),
+        plot(
+            "frf_phase",
+            "phase".into(),
+            "f [Hz]",
+            "[deg]".into(),
+            (true, false),
+            phase,
+        ),
+        plot(
+            "coherence",
+            "coherence".into(),
+            "f [Hz]",
+            "gamma^2".into(),
+            (true, false),
+            coh,
+        ),
+    ])
+}
+
+/// The frf and spectra tables, and with a simulation the one-row metrics table.
+fn tables(d: &ReportData) -> Vec<Table> {
+    let (meas, cross) = (&d.frf, &d.cross);
+    let col = |n: &str, v: &[f64]| (n.to_owned(), v.to_vec());
+    let mut tables = vec![
+        Table {
+            stem: "frf",
+            columns: vec![
+                col("f_hz", &meas.f_hz),
+                col("h1_abs", &meas.h1.iter().map(|h| h.norm()).collect::<Vec<_>>()),
+                col("h1_abs_lo", &d.h1_band.0),
+                col("h1_abs_hi", &d.h1_band.1),
+                col("h1_phase_rad", &meas.h1_phase_unwrapped()),
+                col("coherence", &meas.coherence),
+                col(
+                    "model_abs",
+                    &d.analytic.iter().map(|h| h.norm()).collect::<Vec<_>>(),
+                ),
+            ],
+        },
+        Table {
+            stem: "spectra",
+            columns: vec![
+                col("f_hz", &meas.f_hz),
+                col("psd_input", &cross.pxx),
+                col("psd_input_lo", &d.psd_input_band.0),
+                col("psd_input_hi", &d.psd_input_band.1),
+                col("psd_output", &cross.pyy),
+                col("psd_output_lo", &d.psd_output_band.0),
+                col("psd_output_hi", &d.psd_output_band.1),
+            ],
+        },
+    ];
+    if let Some(sim) = &d.sim {
+        tables.push(Table {
+            stem: "metrics",
+            columns: sim
+                .comparison
+                .table()
+                .into_iter()
+                .map(|(n, v)| (n.to_owned(), vec![v]))
+                .collect(),
+        });
+    }
+    tables
+}
+
+/// Writes the rendered report (`report.html`, `report.md`, the SVG plots) and each table as
+/// Parquet and CSV into `dir` (made if missing), overwriting.
+pub fn write(dir: &Path, rendered: &Rendered, tables: &[Table]) -> Result<()> {
+    let io = |path: &Path| {
+        let path = path.to_path_buf();
+        move |source| AnalysisError::Io { path, source }
+    };
+    std::fs::create_dir_all(dir).map_err(io(dir))?;
+    let text = |name: &str, text: &str| -> Result<()> {
+        let path = dir.join(name);
+        std::fs::write(&path, text).map_err(io(&path))
+    };
+    text("report.html", &rendered.html)?;
+    text("report.md", &rendered.markdown)?;
+    for (name, svg) in &rendered.svgs {
+        text(name, svg)?;
+    }
+    for t in tables {
+        for (ext, format) in [("parquet", TableFormat::Parquet), ("csv", TableFormat::Csv)] {
+            recording::write_table(&t.columns, &dir.join(format!("{}.{ext}", t.stem)), format, true)?;
+        }
+    }
+    Ok(())
+}
