@@ -53,6 +53,15 @@ pub enum DatasetError {
         expected: usize,
         got: usize,
     },
+    #[error("channel {topic:?}: CDR header {got}, not the little-endian encapsulation 00 01 00 00")]
+    MessageHeader { topic: String, got: String },
+    #[error("{path}: chunk at byte {offset}")]
+    InChunk {
+        path: PathBuf,
+        offset: u64,
+        #[source]
+        source: Box<DatasetError>,
+    },
     #[error("{path}: already exists")]
     OutputExists { path: PathBuf },
     #[error("the recording writer is finished; no more writes")]

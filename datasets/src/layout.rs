@@ -209,11 +209,17 @@ impl ChannelLayout {
 
     /// Checks a message's size and header; then [`FrameView`] reads its values.
     pub fn view<'a>(&self, data: &'a [u8]) -> Result<FrameView<'a>> {
-        if data.len() != self.message_len() || data[..4] != CDR_LE_HEADER {
+        if data.len() != self.message_len() {
             return Err(DatasetError::MessageSize {
                 topic: self.topic.clone(),
                 expected: self.message_len(),
                 got: data.len(),
+            });
+        }
+        if data[..4] != CDR_LE_HEADER {
+            return Err(DatasetError::MessageHeader {
+                topic: self.topic.clone(),
+                got: format!("{:02x} {:02x} {:02x} {:02x}", data[0], data[1], data[2], data[3]),
             });
         }
         Ok(FrameView { data })
@@ -356,6 +362,10 @@ mod tests {
             l.view(&[0u8; 10]),
             Err(DatasetError::MessageSize { .. })
         ));
+        // A right-sized message with a wrong encapsulation header says so (it once read
+        // "message of 44 bytes, the schema needs 44").
+        let e = l.view(&vec![0u8; l.message_len()]).unwrap_err().to_string();
+        assert!(e.contains("CDR header 00 00 00 00"), "{e}");
         let mut buf = Vec::new();
         assert!(matches!(
             l.encode(0, 0.0, &[1.0], &mut buf),

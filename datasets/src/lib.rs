@@ -55,7 +55,8 @@ pub use meta::{
     from_map, to_map, utc_rfc3339,
 };
 pub use reader::{
-    AttachmentData, ChannelInfo, Columns, Completeness, FrameIter, RecordedFrame, Recording, TimeRange,
+    AttachmentData, ChannelInfo, ColumnBatches, Columns, Completeness, FrameIter, RecordedFrame, Recording,
+    TimeRange,
 };
 pub use recover::{RecoveryReport, recover};
 pub use writer::{ChannelId, Compression, Frame, RecordingWriter, WriteSummary, WriterOptions};

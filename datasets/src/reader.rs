@@ -371,6 +371,28 @@ impl Recording {
         &self.completeness
     }
 
+    /// One line that a command reading this recording must show when the file is not whole:
+    /// cut off, damaged, or rebuilt by `recover` (whose `health` record says so). `None` for
+    /// a complete recording that was never recovered.
+    pub fn integrity_note(&self) -> Option<String> {
+        let path = self.path.display();
+        match &self.completeness {
+            Completeness::Truncated { valid_bytes } => Some(format!(
+                "{path}: TRUNCATED after {valid_bytes} bytes: only the frames up to its last complete chunk are read"
+            )),
+            Completeness::Damaged { offset, reason } => Some(format!(
+                "{path}: DAMAGED at byte {offset} ({reason}): only the frames before it are read"
+            )),
+            Completeness::Complete => match self.metadata::<crate::meta::Health>() {
+                Ok(Some(h)) if h.recovered => Some(format!(
+                    "{path}: RECOVERED by `datasets recover`: {} frames known missing",
+                    h.frames_missing
+                )),
+                _ => None,
+            },
+        }
+    }
+
     pub fn channels(&self) -> &[ChannelInfo] {
         &self.channels
     }
@@ -456,33 +478,41 @@ impl Recording {
     /// not depend on the number of threads). The first damaged chunk in file order is the
     /// error, as [`Recording::frames`] would meet it.
     pub fn read_columns(&self, topic: &str, range: TimeRange) -> Result<Columns> {
-        use rayon::prelude::*;
         let channel = self.channel(topic)?;
-        let chunks: Vec<ChunkRef> = self
+        let n = if range == TimeRange::ALL {
+            channel.frames as usize
+        } else {
+            0
+        };
+        let mut cols = Columns::with_capacity(&channel.layout, n);
+        for batch in self.column_batches(topic, range)? {
+            cols.append(batch?);
+        }
+        Ok(cols)
+    }
+
+    /// The frames of `topic` in `range` as a stream of column batches, a few chunks each
+    /// (decoded in parallel, in file order): for a consumer that goes through a long recording
+    /// in bounded memory. Concatenated, the batches are [`Recording::read_columns`]; a full
+    /// read ends with the same check of the summary's frame count.
+    pub fn column_batches(&self, topic: &str, range: TimeRange) -> Result<ColumnBatches<'_>> {
+        let channel = self.channel(topic)?;
+        let chunks = self
             .chunks
             .iter()
             .filter(|c| range.overlaps(c.first_ns, c.last_ns))
             .copied()
             .collect();
-        let parts: Vec<Result<Columns>> = chunks
-            .par_iter()
-            .map_init(Vec::new, |scratch, c| {
-                chunk_columns(&self.map, *c, channel, range, scratch, &self.path)
-            })
-            .collect();
-        let n = if range == TimeRange::ALL {
-            channel.frames as usize
-        } else {
-            parts.iter().map(|p| p.as_ref().map_or(0, Columns::len)).sum()
-        };
-        let mut cols = Columns::with_capacity(&channel.layout, n);
-        for part in parts {
-            cols.append(part?);
-        }
-        if range == TimeRange::ALL {
-            self.check_count(channel, cols.len() as u64)?;
-        }
-        Ok(cols)
+        Ok(ColumnBatches {
+            recording: self,
+            channel,
+            range,
+            chunks,
+            next: 0,
+            per_batch: 2 * rayon::current_num_threads().max(1),
+            found: 0,
+            done: false,
+        })
     }
 
     /// The frames found on a channel against the count in the summary: a damaged chunk index
@@ -613,7 +643,11 @@ impl Iterator for FrameIter<'_> {
                         }
                         if let Err(e) = self.channel.layout.view(m.data) {
                             self.failed = true;
-                            return Some(Err(e));
+                            return Some(Err(DatasetError::InChunk {
+                                path: self.recording.path.clone(),
+                                offset: self.chunk_offset as u64,
+                                source: Box::new(e),
+                            }));
                         }
                         self.yielded += 1;
                         return Some(Ok(RecordedFrame {
@@ -651,6 +685,67 @@ impl Iterator for FrameIter<'_> {
     }
 }
 
+/// Column batches of one channel; see [`Recording::column_batches`].
+pub struct ColumnBatches<'a> {
+    recording: &'a Recording,
+    channel: &'a ChannelInfo,
+    range: TimeRange,
+    chunks: Vec<ChunkRef>,
+    next: usize,
+    per_batch: usize,
+    found: u64,
+    done: bool,
+}
+
+impl std::fmt::Debug for ColumnBatches<'_> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("ColumnBatches")
+            .field("topic", &self.channel.topic)
+            .field("chunks_left", &(self.chunks.len() - self.next))
+            .finish_non_exhaustive()
+    }
+}
+
+impl Iterator for ColumnBatches<'_> {
+    type Item = Result<Columns>;
+
+    fn next(&mut self) -> Option<Self::Item> {
+        use rayon::prelude::*;
+        if self.done {
+            return None;
+        }
+        let rec = self.recording;
+        if self.next == self.chunks.len() {
+            self.done = true;
+            if self.range != TimeRange::ALL {
+                return None;
+            }
+            return rec.check_count(self.channel, self.found).err().map(Err);
+        }
+        let end = (self.next + self.per_batch).min(self.chunks.len());
+        let parts: Vec<Result<Columns>> = self.chunks[self.next..end]
+            .par_iter()
+            .map_init(Vec::new, |scratch, c| {
+                chunk_columns(&rec.map, *c, self.channel, self.range, scratch, &rec.path)
+            })
+            .collect();
+        self.next = end;
+        let total = parts.iter().map(|p| p.as_ref().map_or(0, Columns::len)).sum();
+        let mut cols = Columns::with_capacity(&self.channel.layout, total);
+        for part in parts {
+            match part {
+                Ok(p) => cols.append(p),
+                Err(e) => {
+                    self.done = true;
+                    return Some(Err(e));
+                }
+            }
+        }
+        self.found += cols.len() as u64;
+        Some(Ok(cols))
+    }
+}
+
 /// The decompressed records of the chunk at `chunk` in the file.
 fn decode_chunk_at<'m>(
     map: &'m [u8],
@@ -679,7 +774,10 @@ fn chunk_columns(
         reason,
     };
     let records = decode_chunk_at(map, chunk, scratch).map_err(damaged)?;
-    let mut cols = Columns::with_capacity(&channel.layout, 0);
+    // At most this many of the chunk's records can be frames of this channel (a message
+    // record is its 9-byte record head, a 22-byte message header and the frame).
+    let most = records.len() / (9 + 22 + channel.layout.message_len());
+    let mut cols = Columns::with_capacity(&channel.layout, most);
     for r in chunk::records(&records) {
         let (op, body) = r.map_err(damaged)?;
         if op != OP_MESSAGE {
@@ -689,7 +787,12 @@ fn chunk_columns(
         if m.channel_id != channel.mcap_id || !range.contains(m.log_time) {
             continue;
         }
-        cols.push_view(m.log_time, m.publish_time, channel.layout.view(m.data)?);
+        let view = channel.layout.view(m.data).map_err(|e| DatasetError::InChunk {
+            path: path.to_path_buf(),
+            offset: chunk.offset as u64,
+            source: Box::new(e),
+        })?;
+        cols.push_view(m.log_time, m.publish_time, view);
     }
     chunk::recycle(records, scratch);
     Ok(cols)

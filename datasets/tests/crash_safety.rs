@@ -118,6 +118,14 @@ fn truncated_files_read_to_their_last_complete_chunk_and_recover() {
             want
         };
         assert_eq!(got, want, "cut at {cut} of {len}");
+        // Every reader can say in one line that the file is not whole.
+        match rec.completeness() {
+            Completeness::Truncated { .. } => {
+                let note = rec.integrity_note().unwrap();
+                assert!(note.contains("TRUNCATED after") && !note.contains('\n'), "{note}");
+            }
+            _ => assert_eq!(rec.integrity_note(), None, "cut at {cut}"),
+        }
         // The first records (run, rig metadata, attachments) come before any chunk.
         if cut > chunks[0].0 {
             assert_eq!(
@@ -137,6 +145,8 @@ fn truncated_files_read_to_their_last_complete_chunk_and_recover() {
             if want > 0 && want < total {
                 let h = fixed.require_metadata::<Health>().unwrap();
                 assert!(h.recovered, "health rebuilt from the saved frames");
+                let note = fixed.integrity_note().unwrap();
+                assert!(note.contains("RECOVERED by `datasets recover`"), "{note}");
                 assert_eq!(report.frames_lost, 0, "no counter gaps inside the saved prefix");
                 assert!(
                     !report.input_had_summary && report.lost_anything(),

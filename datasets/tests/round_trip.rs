@@ -36,6 +36,45 @@ fn frames_metadata_and_attachments_round_trip_bit_for_bit() {
 }
 
 #[test]
+fn column_batches_concatenate_to_the_columns_and_equal_the_frame_stream() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("run.mcap");
+    write_sample(&path, 20_000, 16 * 1024);
+    let rec = Recording::open(&path).unwrap();
+    for topic in ["/rig/samples", "/sim/tandem"] {
+        for range in [
+            TimeRange::ALL,
+            TimeRange::new(T0 + 3_000_000_000, T0 + 11_500_000_000),
+        ] {
+            let whole = rec.read_columns(topic, range).unwrap();
+            let mut joined = datasets::Columns::default();
+            let mut batches = 0;
+            for b in rec.column_batches(topic, range).unwrap() {
+                let b = b.unwrap();
+                if joined.fields.is_empty() {
+                    joined = b;
+                } else {
+                    joined.append(b);
+                }
+                batches += 1;
+            }
+            assert!(batches > 1, "{topic}: a long recording comes in several batches");
+            assert_eq!(joined, whole, "{topic}");
+            // The stream of single frames holds the same values, bit for bit.
+            let streamed: Vec<_> = rec.frames(topic, range).unwrap().map(Result::unwrap).collect();
+            assert_eq!(streamed.len(), whole.len());
+            for (i, f) in streamed.iter().enumerate() {
+                assert_eq!(f.seq(), whole.seq[i]);
+                assert_eq!(f.log_time_ns, whole.log_time_ns[i]);
+                for (j, (_, _, col)) in whole.fields.iter().enumerate() {
+                    assert_eq!(f.value(j).to_bits(), col[i].to_bits());
+                }
+            }
+        }
+    }
+}
+
+#[test]
 fn columns_and_time_ranges_select_exactly() {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("run.mcap");
