@@ -61,6 +61,13 @@ impl Param {
         Self::ALL.into_iter().find(|p| p.name().eq_ignore_ascii_case(s))
     }
 
+    /// A comma-separated list of parameters, e.g. `H,k,b` (case-insensitive).
+    pub fn parse_list(list: &str) -> Result<Vec<Self>> {
+        list.split(',')
+            .map(|s| Self::parse(s.trim()).ok_or_else(|| ReplayError::UnknownParam { name: s.to_owned() }))
+            .collect()
+    }
+
     /// The short name (as on the command line).
     pub fn name(self) -> &'static str {
         match self {

@@ -1,13 +1,33 @@
-/// What can go wrong in the models, the integrators and the replay engine. Every message is a
-/// complete line that names the value, key or time concerned.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+/// What can go wrong in the models, the integrators and the replay engine. Every message says
+/// its own layer only: a cause lives in `source()` and is not repeated in the message (print
+/// the whole chain with `datasets::error_line`). No message names a command-line flag.
+#[derive(Debug, thiserror::Error)]
 pub enum ReplayError {
     #[error("parameter {key}: {reason}")]
     Param { key: String, reason: String },
     #[error("parameter file{}: {reason}", line.map(|l| format!(" line {l}")).unwrap_or_default())]
     ParamFile { reason: String, line: Option<usize> },
+    /// A parameter file that could be read but not used.
+    #[error("{}", path.display())]
+    InParamFile {
+        path: std::path::PathBuf,
+        #[source]
+        source: Box<ReplayError>,
+    },
+    /// A parameter file that could not be read.
+    #[error("{}", path.display())]
+    ReadParamFile {
+        path: std::path::PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
     #[error("the {model} model has no parameter set [{model}] in this file")]
     MissingModel { model: &'static str },
+    #[error("the {model} model needs the input {field:?}")]
+    MissingInput {
+        model: &'static str,
+        field: &'static str,
+    },
     #[error("input has {got} samples; at least {need} are needed")]
     TooFewSamples { got: usize, need: usize },
     #[error("input time stamps are not increasing at sample {index} ({prev_s} s then {t_s} s)")]
@@ -18,9 +38,8 @@ pub enum ReplayError {
         channel: &'static str,
         value: f64,
     },
-    #[error(
-        "device counter jumps from {from} to {to} at sample {index} ({missing} samples missing); pass --allow-gaps to replay across it"
-    )]
+    /// The device counter skips: samples were lost (`sim::check_contiguous`).
+    #[error("device counter jumps from {from} to {to} at sample {index} ({missing} samples missing)")]
     Gap {
         index: usize,
         from: u64,
@@ -35,6 +54,21 @@ pub enum ReplayError {
     StepUnderflow { t_s: f64, h_s: f64 },
     #[error("invalid setting {name}: {reason}")]
     Setting { name: &'static str, reason: String },
+    /// A gain name that neither model has (`tune::parse_gains`).
+    #[error("unknown gain {name:?} (kc, kk, kcd, kkd, b_delta for tandem; kp, kd for force)")]
+    UnknownGain { name: String },
+    /// A calibration parameter name that is not one (`calibrate::parse_params`).
+    #[error("unknown parameter {name:?} (H, k, b, kc, kk, b_delta, j_f, b_p)")]
+    UnknownParam { name: String },
+    /// A gain of one model asked of the other (`tune::Plant::check_gains`).
+    #[error("{gain} is a gain of the {model} model")]
+    WrongModelGain { gain: &'static str, model: &'static str },
+    /// A value range `LOW:HIGH` that is not one (`tune::parse_range`).
+    #[error("{}", if *.unordered { "need LOW < HIGH" } else { "expected LOW:HIGH" })]
+    Range { text: String, unordered: bool },
+    /// A tuning objective that is not one of the forms (`tune::parse_objective`).
+    #[error("{reason}")]
+    Objective { text: String, reason: &'static str },
 }
 
 pub type Result<T, E = ReplayError> = std::result::Result<T, E>;

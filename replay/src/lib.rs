@@ -9,8 +9,15 @@
 //! Dormand–Prince), and [`engine`] replays sampled inputs through them with provenance-ready
 //! settings.
 //!
-//! Pure numerics: this library does no file, port or terminal I/O and knows nothing of MCAP,
-//! polars or serial ports. The `replay` binary wires it to recordings through `datasets`.
+//! [`sim`] is one replay's numbers (the counter's contiguity check, the engine per
+//! `vocab::Model`, the simulated columns in the order of `vocab::layout`), and
+//! [`linear::stability_margin`] the one stability rule of `modes`, `tune` and the map.
+//!
+//! Pure numerics: without the `cli` feature this library reads one kind of file only (a
+//! parameter file, `params::ParamFile::load`), does no port or terminal I/O and knows nothing
+//! of MCAP, polars or serial ports. With it (the default), `files` wires it
+//! to recordings and tables through `datasets`, `report` words what the `replay` binary prints
+//! and `heatmap` draws the stability map; the binary is argument parsing around them.
 //!
 //! ```
 //! use replay::{engine, params::TandemParams};
@@ -23,11 +30,18 @@
 pub mod calibrate;
 pub mod engine;
 mod error;
+#[cfg(feature = "cli")]
+pub mod files;
 pub mod force;
+#[cfg(feature = "cli")]
+pub mod heatmap;
 pub mod integrate;
 pub mod linear;
 pub mod params;
+#[cfg(feature = "cli")]
+pub mod report;
 pub mod scenario;
+pub mod sim;
 pub mod tandem;
 pub mod tune;
 

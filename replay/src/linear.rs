@@ -112,6 +112,27 @@ pub fn modes(eigs: &[C64]) -> Vec<Mode> {
     out
 }
 
+/// Relative rounding allowance of [`stability_margin`]: a real part within this fraction of
+/// the largest pole's magnitude of zero counts as on the axis.
+pub const STABILITY_ROUNDING: f64 = 1e-9;
+
+/// THE stability rule of gyrorig (ARCHITECTURE.md), used by `replay modes`, `replay tune` and
+/// the stability map: the largest real part of the poles, and whether the system is
+/// asymptotically stable, i.e. that real part is below zero by more than rounding
+/// ([`STABILITY_ROUNDING`] of the largest pole's magnitude), so that a pole at the origin
+/// computed as -1e-14 counts as the marginal pole it is. No poles: `(-inf, true)`.
+pub fn stability_margin(poles: &[C64]) -> (f64, bool) {
+    let max_re = poles.iter().map(|l| l.re).fold(f64::NEG_INFINITY, f64::max);
+    let scale = poles.iter().map(|l| l.norm()).fold(0.0, f64::max);
+    (max_re, max_re < -STABILITY_ROUNDING * scale)
+}
+
+/// Whether every pole lies left of the imaginary axis by more than rounding
+/// ([`stability_margin`]'s verdict).
+pub fn is_stable(poles: &[C64]) -> bool {
+    stability_margin(poles).1
+}
+
 pub fn eigenvalues(a: &DMatrix<f64>) -> Vec<C64> {
     sorted(a.complex_eigenvalues().iter().copied().collect())
 }
@@ -512,4 +533,37 @@ pub fn force_kp_max(p: &ForceParams) -> (f64, f64) {
 /// Open-loop nutation frequency H / (2 pi sqrt(J_x J_o)) [Hz].
 pub fn force_nutation_hz(p: &ForceParams) -> f64 {
     p.h_n_m_s / (2.0 * std::f64::consts::PI * (p.j_x() * p.j_o_kg_m2).sqrt())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_pole_left_of_the_axis_by_rounding_only_is_marginal() {
+        // The two rules once written: `re < 0.0` (replay modes) and the tolerance (tune).
+        // They disagree here: -1e-12 relative to the largest pole is rounding, not damping.
+        let poles = [C64::new(-1e-12, 0.0), C64::new(-0.5, 1.0), C64::new(-0.5, -1.0)];
+        assert!(poles.iter().all(|l| l.re < 0.0));
+        let (max_re, stable) = stability_margin(&poles);
+        assert_eq!(max_re, -1e-12);
+        assert!(!stable);
+        assert!(!is_stable(&poles));
+        // Left of the axis by more than 1e-9 of the largest magnitude (|-0.5 ± 1j| = 1.118):
+        // stable; on or right of it: not.
+        assert!(is_stable(&[C64::new(-2e-9, 0.0), C64::new(-0.5, 1.0)]));
+        assert!(!is_stable(&[C64::new(0.0, 3.0), C64::new(0.0, -3.0)]));
+        assert!(!is_stable(&[C64::new(1e-3, 0.0)]));
+        assert!(is_stable(&[]));
+    }
+
+    #[test]
+    fn the_rule_agrees_with_routh_on_a_cubic() {
+        // (s + 1)(s^2 + s + k): stable for k > 0, a pole at the origin for k = 0.
+        for (k, want) in [(2.0, true), (0.0, false), (-1.0, false)] {
+            let p = Poly::from_high(&[1.0, 2.0, 1.0 + k, k]);
+            assert_eq!(is_stable(&p.roots()), want, "k = {k}");
+            assert_eq!(routh(&p).stable(), want, "k = {k}");
+        }
+    }
 }

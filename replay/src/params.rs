@@ -445,6 +445,34 @@ impl ParamFile {
         Ok(file)
     }
 
+    /// Reads and parses a parameter file; the error names the file once.
+    ///
+    /// The library's one file access: every binary loads parameters through here.
+    pub fn load(path: &std::path::Path) -> Result<Self> {
+        let in_file = |source: ReplayError| ReplayError::InParamFile {
+            path: path.to_path_buf(),
+            source: Box::new(source),
+        };
+        let text = std::fs::read_to_string(path).map_err(|source| ReplayError::ReadParamFile {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        Self::parse(&text).map_err(in_file)
+    }
+
+    /// The file at `path` (or none: MODEL.md's PROPOSED sets) with every missing table filled
+    /// with MODEL.md's PROPOSED values.
+    pub fn load_or_default(path: Option<&std::path::Path>) -> Result<Self> {
+        let mut file = match path {
+            Some(p) => Self::load(p)?,
+            None => Self::default(),
+        };
+        file.tandem.get_or_insert_with(TandemParams::default);
+        file.force.get_or_insert_with(ForceParams::default);
+        file.two_axis.get_or_insert_with(TwoAxisParams::default);
+        Ok(file)
+    }
+
     /// TOML text of the file, for provenance and attachments.
     pub fn to_toml(&self) -> String {
         toml::to_string(self).unwrap_or_default()
@@ -500,6 +528,32 @@ mod tests {
     #[test]
     fn a_partial_file_keeps_the_other_defaults_and_round_trips() {
         let f = ParamFile::parse("[tandem]\nk_c_n_m_per_rad = 47.1\n").unwrap();
+        let dir = std::env::temp_dir().join(format!("gyrorig-params-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("p.toml");
+        std::fs::write(&path, f.to_toml()).unwrap();
+        assert_eq!(ParamFile::load(&path).unwrap(), f);
+        let full = ParamFile::load_or_default(Some(&path)).unwrap();
+        assert_eq!(full.tandem, f.tandem);
+        assert_eq!(full.force, Some(ForceParams::default()));
+        std::fs::write(&path, "[tandem]\nbogus = 1\n").unwrap();
+        // The file is named once, by the outer error; the cause is its source.
+        let e = ParamFile::load(&path).unwrap_err();
+        assert!(matches!(e, ReplayError::InParamFile { .. }), "{e:?}");
+        assert_eq!(e.to_string(), path.display().to_string());
+        let line = datasets::error_line(&e);
+        assert!(
+            line.starts_with(&format!("{}: parameter file line 2", path.display())),
+            "{line}"
+        );
+        assert_eq!(line.matches(&path.display().to_string()).count(), 1, "{line}");
+        let missing = dir.join("missing.toml");
+        let e = ParamFile::load(&missing).unwrap_err();
+        assert!(matches!(e, ReplayError::ReadParamFile { .. }), "{e:?}");
+        let line = datasets::error_line(&e);
+        assert!(line.starts_with(&format!("{}: ", missing.display())), "{line}");
+        assert_eq!(line.matches(&missing.display().to_string()).count(), 1, "{line}");
+        std::fs::remove_dir_all(&dir).unwrap();
         let t = f.tandem.clone().unwrap();
         assert_eq!(t.k_c_n_m_per_rad, 47.1);
         assert_eq!(t.h_n_m_s, 7.854);

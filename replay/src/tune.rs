@@ -118,9 +118,9 @@ impl Plant {
             let ok = matches!(self, Plant::Tandem(_)) == g.tandem();
             if !ok {
                 let model = if g.tandem() { "tandem" } else { "force" };
-                return Err(ReplayError::Setting {
-                    name: "--free",
-                    reason: format!("{} is a gain of the {model} model", g.name()),
+                return Err(ReplayError::WrongModelGain {
+                    gain: g.name(),
+                    model,
                 });
             }
         }
@@ -252,6 +252,101 @@ impl Objective {
     }
 }
 
+/// A comma-separated list of gains, e.g. `kc,kk`.
+pub fn parse_gains(list: &str) -> Result<Vec<Gain>> {
+    list.split(',')
+        .map(|s| Gain::parse(s.trim()).ok_or_else(|| ReplayError::UnknownGain { name: s.to_owned() }))
+        .collect()
+}
+
+/// A range `LOW:HIGH` of finite numbers with LOW < HIGH.
+pub fn parse_range(text: &str) -> Result<(f64, f64)> {
+    let (a, b) = text
+        .split_once(':')
+        .and_then(|(a, b)| Some((a.trim().parse::<f64>().ok()?, b.trim().parse::<f64>().ok()?)))
+        .ok_or_else(|| ReplayError::Range {
+            text: text.to_owned(),
+            unordered: false,
+        })?;
+    if !(a.is_finite() && b.is_finite() && b > a) {
+        return Err(ReplayError::Range {
+            text: text.to_owned(),
+            unordered: true,
+        });
+    }
+    Ok((a, b))
+}
+
+/// An objective written `band-mean:LO-HI`, `band-max:LO-HI` (Hz, 0 < LO < HI) or `settling`.
+/// `rms:TABLE` is an excitation spectrum from a file: `read_spectrum(TABLE)` gives its lines
+/// and PSD (the caller reads the file; `files::read_psd` with feature `cli`).
+pub fn parse_objective<E>(
+    text: &str,
+    read_spectrum: impl FnOnce(&str) -> std::result::Result<(Vec<f64>, Vec<f64>), E>,
+) -> std::result::Result<Objective, E>
+where
+    E: From<ReplayError>,
+{
+    let band = |spec: &str| -> Result<(f64, f64)> {
+        match vocab::Band::parse(spec) {
+            Ok(b) if b.lo_hz > 0.0 => Ok((b.lo_hz, b.hi_hz)),
+            _ => Err(ReplayError::Objective {
+                text: text.to_owned(),
+                reason: "expected a band LO-HI in Hz, 0 < LO < HI",
+            }),
+        }
+    };
+    Ok(match text.split_once(':') {
+        Some(("band-mean", b)) => {
+            let (lo_hz, hi_hz) = band(b)?;
+            Objective::BandMean { lo_hz, hi_hz }
+        }
+        Some(("band-max", b)) => {
+            let (lo_hz, hi_hz) = band(b)?;
+            Objective::BandMax { lo_hz, hi_hz }
+        }
+        Some(("rms", file)) => {
+            let (f_hz, psd) = read_spectrum(file)?;
+            Objective::Rms { f_hz, psd }
+        }
+        None if text == "settling" => Objective::Settling,
+        _ => {
+            return Err(ReplayError::Objective {
+                text: text.to_owned(),
+                reason: "expected band-mean:LO-HI, band-max:LO-HI, rms:PSD.csv or settling",
+            }
+            .into());
+        }
+    })
+}
+
+/// The default search bounds of each free gain: a hundredth to a hundred times its start
+/// value (1e-3 to 1e3 for a gain that starts at 0).
+pub fn default_bounds(plant: &Plant, free: &[Gain]) -> Vec<(f64, f64)> {
+    free.iter()
+        .map(|&g| {
+            let v = plant.get(g);
+            if v > 0.0 {
+                (v / 100.0, v * 100.0)
+            } else {
+                (1e-3, 1e3)
+            }
+        })
+        .collect()
+}
+
+/// The default range of a map axis: 0 to four times the start value (at least 4e-3).
+pub fn default_map_range(plant: &Plant, g: Gain) -> (f64, f64) {
+    (0.0, 4.0 * plant.get(g).max(1e-3))
+}
+
+/// `steps` points from `lo` to `hi`, both ends included (`steps` >= 2).
+pub fn map_axis(lo: f64, hi: f64, steps: usize) -> Vec<f64> {
+    (0..steps)
+        .map(|i| lo + (hi - lo) * i as f64 / (steps - 1) as f64)
+        .collect()
+}
+
 /// What the tuned gains must satisfy.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Constraints {
@@ -284,7 +379,7 @@ impl Evaluation {
 
 /// Evaluates a plant against the objective and constraints (bounds not included).
 pub fn evaluate(plant: &Plant, objective: &Objective, c: &Constraints) -> Evaluation {
-    let (max_re, stable) = stability(&plant.poles());
+    let (max_re, stable) = linear::stability_margin(&plant.poles());
     let sp = c
         .max_static_precession_rad
         .and(plant.static_precession(c.tilt_rad));
@@ -367,7 +462,7 @@ pub fn tune(
     plant.check_gains(gains)?;
     if gains.is_empty() || constraints.bounds.len() != gains.len() {
         return Err(ReplayError::Setting {
-            name: "--free",
+            name: "free gains",
             reason: format!("{} gains but {} bounds", gains.len(), constraints.bounds.len()),
         });
     }
@@ -419,15 +514,6 @@ pub fn tune(
     })
 }
 
-/// The largest real part of the poles, and whether the plant is asymptotically stable: that
-/// real part below zero by more than rounding (1e-9 of the largest pole's magnitude), so that
-/// a pole at the origin computed as -1e-14 counts as the marginal pole it is.
-pub fn stability(poles: &[C64]) -> (f64, bool) {
-    let max_re = poles.iter().map(|l| l.re).fold(f64::NEG_INFINITY, f64::max);
-    let scale = poles.iter().map(|l| l.norm()).fold(0.0, f64::max);
-    (max_re, max_re < -1e-9 * scale)
-}
-
 /// One cell of a stability map.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct Cell {
@@ -446,7 +532,7 @@ pub fn map_cell(plant: &Plant, gx: Gain, x: f64, gy: Gain, y: f64, objective: &O
     let mut p = plant.clone();
     p.set(gx, x);
     p.set(gy, y);
-    let (max_re, stable) = stability(&p.poles());
+    let (max_re, stable) = linear::stability_margin(&p.poles());
     Cell {
         x,
         y,
@@ -485,7 +571,7 @@ pub fn boundary(plant: &Plant, g: Gain, lo: f64, hi: f64, tol: f64) -> Option<f6
     let stable_at = |v: f64| {
         let mut p = plant.clone();
         p.set(g, v);
-        stability(&p.poles()).1
+        linear::stability_margin(&p.poles()).1
     };
     let (mut a, mut b) = (lo, hi);
     let sa = stable_at(a);

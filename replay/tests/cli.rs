@@ -164,10 +164,10 @@ fn bad_inputs_are_one_line_errors() {
         .unwrap();
     }
     w.finish().unwrap();
-    assert_fails(
-        &replay(&[p(&gap), "--out", p(&dir.path().join("g.sim.mcap"))]),
-        "device counter jumps from 499 to 510",
-    );
+    // The library says what happened; the binary adds the flag that gets past it.
+    let o = replay(&[p(&gap), "--out", p(&dir.path().join("g.sim.mcap"))]);
+    assert_fails(&o, "device counter jumps from 499 to 510");
+    assert_fails(&o, "(pass --allow-gaps to replay across it)");
     let o = replay(&[
         p(&gap),
         "--allow-gaps",
@@ -183,7 +183,7 @@ fn bad_inputs_are_one_line_errors() {
             "--out",
             p(&dir.path().join("g.sim.mcap")),
         ]),
-        "already exists",
+        "g.sim.mcap: already exists (use --force to overwrite)",
     );
 
     assert_fails(

@@ -339,9 +339,15 @@ fn stiction_holds_small_excitation_and_releases_large() {
     let (r, q2) = sine_response(&stuck, 5.0, 0.02, dt, 40.0);
     assert_digits("0.1760", r, 1.0);
     assert!(q2 < 1e-6, "precession stuck: {q2} deg");
-    // Well above breakaway (1 deg, M_S = 0.1): mostly gyro-isolated (MODEL.md: 0.0199).
+    // Well above breakaway (1 deg, M_S = 0.1): mostly gyro-isolated. MODEL.md's table says
+    // 0.0199; the model gives 0.019445, 2.3 % lower, and the same to 4e-4 relative whether
+    // the run lasts 6, 12, 20 or 40 s (so no transient explains the difference). Hence: within
+    // 3 % of MODEL.md's number, and the model's own value to 1e-3 relative (a change of the
+    // friction or integrator code shows here). The frictionless and stuck cells above match
+    // the table to its last digit.
     let (r, _) = sine_response(&stuck, 5.0, 1.0, dt, 12.0);
-    assert!(r > 0.0128 && r < 0.03, "{r}");
+    assert!((r / 0.0199 - 1.0).abs() < 0.03, "{r} vs MODEL.md's 0.0199");
+    assert_rel(0.019445, r, 1e-3);
 }
 
 #[test]

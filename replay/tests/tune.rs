@@ -34,7 +34,57 @@ fn tuned_gains_are_stable_beat_the_defaults_and_the_nonlinear_model_confirms_the
         t.before.objective
     );
     let Plant::Tandem(p) = &t.plant else { panic!() };
-    assert!(p.k_c_n_m_per_rad != 62.8 && p.k_k_n_m_per_rad != 15.7);
+    // The optimum is where it must be. Nelder-Mead is a local search from the defaults
+    // (k_c 62.8, k_k 15.7): it ends on the margin (the slowest pole at -sigma_min), with no
+    // point of a fine grid around it (41 x 41, +-10 % in each gain) better by more than
+    // 2e-5 relative (measured: 5e-6; the simplex stops at sd 1e-12 of its costs, and the
+    // margin is met only to the penalty's resolution).
+    let value = |kc: f64, kk: f64| {
+        let q = Plant::Tandem(TandemParams {
+            k_c_n_m_per_rad: kc,
+            k_k_n_m_per_rad: kk,
+            ..p.clone()
+        });
+        let e = tune::evaluate(&q, &objective, &c);
+        if e.feasible() { e.objective } else { f64::INFINITY }
+    };
+    let grid = |lo: f64, hi: f64, n: usize| {
+        (0..n)
+            .map(move |i| lo * (hi / lo).powf(i as f64 / (n - 1) as f64))
+            .collect::<Vec<_>>()
+    };
+    assert!(
+        (t.after.max_re + 1.0).abs() < 1e-6,
+        "on the margin: {}",
+        t.after.max_re
+    );
+    let (kc, kk) = (p.k_c_n_m_per_rad, p.k_k_n_m_per_rad);
+    let best_near = grid(0.9 * kc, 1.1 * kc, 41)
+        .iter()
+        .flat_map(|&x| grid(0.9 * kk, 1.1 * kk, 41).into_iter().map(move |y| value(x, y)))
+        .fold(f64::INFINITY, f64::min);
+    assert!(
+        t.after.objective <= best_near * (1.0 + 2e-5),
+        "tuned {} vs {best_near} near it",
+        t.after.objective
+    );
+    // The gains moved the way the margin allows: much more compensation (k_c doubles), a
+    // little less correction; both inside the bounds.
+    assert!(kc > 2.0 * 62.8 && kc < 1000.0, "k_c {kc}");
+    assert!(kk < 15.7 && kk > 0.1, "k_k {kk}");
+    // Against a brute-force grid over the whole box (80 x 80, log-spaced 0.1..1000): within
+    // 1 %. The grid's best lies in another basin (k_c 61, k_k 77, 0.6 % lower) that a local
+    // search from the defaults does not reach.
+    let coarse = grid(0.1, 1000.0, 80);
+    let best_coarse = coarse
+        .iter()
+        .flat_map(|&kc| coarse.iter().map(move |&kk| value(kc, kk)))
+        .fold(f64::INFINITY, f64::min);
+    assert!(
+        t.after.objective <= 1.01 * best_coarse,
+        "tuned {} vs the grid's best {best_coarse}",
+        t.after.objective
+    );
     // The nonlinear simulation (1 deg sines, fit over the last 3 s of 20 s) confirms |T|.
     for f in [5.0, 7.0, 9.0] {
         let dopri = Integrator::Dopri5 {

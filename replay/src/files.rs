@@ -1,0 +1,890 @@
+//! The `replay` binary's files (feature `cli`): a recording replayed into a `*.sim.mcap` with
+//! provenance, the batch and sweep job list, the scenarios' series, the excitation spectra
+//! that `tune` reads, the stability map's tables and picture, and a calibration from a
+//! recording. The numbers come from the always-built library ([`crate::sim`],
+//! [`crate::tune`], [`crate::calibrate`]); this module reads and writes.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use datasets::{
+    ChannelLayout, DatasetError, Field, Frame, Provenance, Recording, RigInfo, RunInfo, TimeRange,
+    WriterOptions,
+};
+use rayon::prelude::*;
+use sha2::Digest;
+use vocab::{Band, Model, field, topic};
+
+use crate::calibrate::{self, Calibration, Param};
+use crate::engine::ReplaySettings;
+use crate::error::ReplayError;
+use crate::params::{ParamFile, TandemParams};
+use crate::scenario::{self, Outcome};
+use crate::sim::{self, Drive};
+use crate::tune::{self, Cell, Gain, Objective, Plant};
+
+/// What can go wrong reading and writing `replay`'s files. Messages name the file once; a
+/// cause is in `source()`, not in the message.
+#[derive(Debug, thiserror::Error)]
+pub enum FilesError {
+    #[error(transparent)]
+    Data(#[from] DatasetError),
+    #[error(transparent)]
+    Replay(#[from] ReplayError),
+    #[error("{}", path.display())]
+    Io {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("{}: no channel has the field {field:?} (channels: {channels})", input.display())]
+    NoChannel {
+        input: PathBuf,
+        field: String,
+        channels: String,
+    },
+    #[error("{}: channel {topic} has no field {field:?}{purpose}", input.display())]
+    NoField {
+        input: PathBuf,
+        topic: String,
+        field: String,
+        /// What the field was wanted for, e.g. " for the inner axis" (or nothing).
+        purpose: &'static str,
+    },
+    #[error("{}: {topic} has no field {field:?}", input.display())]
+    NoFieldToFit {
+        input: PathBuf,
+        topic: String,
+        field: String,
+    },
+    #[error("{}: calibration needs gap-free samples (cut the run there)", input.display())]
+    CalibrationGap {
+        input: PathBuf,
+        #[source]
+        source: ReplayError,
+    },
+    #[error("{}: {topic} has {frames} frames", input.display())]
+    TooFewFrames {
+        input: PathBuf,
+        topic: String,
+        frames: usize,
+    },
+    #[error("{}: the device times do not advance", input.display())]
+    TimesDoNotAdvance { input: PathBuf },
+    #[error("unknown scenario {name:?} (known: {}, all)", scenario::NAMES.join(", "))]
+    UnknownScenario { name: String },
+    #[error("{}: {reason}", path.display())]
+    Spectrum { path: PathBuf, reason: String },
+    #[error("{} line {line}: {text:?} is not a number", path.display())]
+    CsvNumber {
+        path: PathBuf,
+        line: usize,
+        text: String,
+    },
+    #[error("{}", path.display())]
+    Plot {
+        path: PathBuf,
+        #[source]
+        source: crate::heatmap::PlotError,
+    },
+}
+
+pub type Result<T, E = FilesError> = std::result::Result<T, E>;
+
+fn io_at(path: &Path) -> impl FnOnce(std::io::Error) -> FilesError + '_ {
+    move |source| FilesError::Io {
+        path: path.to_path_buf(),
+        source,
+    }
+}
+
+/// Refuses to replace `path` unless `overwrite` ([`DatasetError::OutputExists`]).
+pub fn refuse_existing(path: &Path, overwrite: bool) -> Result<()> {
+    if path.exists() && !overwrite {
+        return Err(DatasetError::OutputExists {
+            path: path.to_path_buf(),
+        }
+        .into());
+    }
+    Ok(())
+}
+
+/// Writes `text` to `path`, refusing an existing file unless `overwrite`.
+pub fn write_new_file(path: &Path, text: &str, overwrite: bool) -> Result<()> {
+    refuse_existing(path, overwrite)?;
+    std::fs::write(path, text).map_err(io_at(path))
+}
+
+/// Hears how far a replay is: samples to do, and samples done.
+pub trait Progress: Sync {
+    /// `n` more samples to do.
+    fn add_length(&self, n: u64);
+    /// `n` more samples done.
+    fn advance(&self, n: u64);
+}
+
+/// No progress display.
+impl Progress for () {
+    fn add_length(&self, _: u64) {}
+    fn advance(&self, _: u64) {}
+}
+
+/// One replay to do: which recording, with which parameter file, into which output.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ReplayJob {
+    pub input: PathBuf,
+    /// None: MODEL.md's values.
+    pub params: Option<PathBuf>,
+    pub output: PathBuf,
+}
+
+/// How every job of a run replays.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ReplayOptions {
+    pub model: Model,
+    /// The excitation's channel (None: the first `/excitation/` or other channel with the field).
+    pub topic: Option<String>,
+    /// The excitation's field (None: [`Model::excitation_field`]).
+    pub field: Option<String>,
+    pub settings: ReplaySettings,
+    /// Replay across gaps of the device counter instead of refusing them.
+    pub allow_gaps: bool,
+    /// Replace existing outputs.
+    pub overwrite: bool,
+}
+
+/// What one replay wrote.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ReplaySummary {
+    pub frames: u64,
+    pub topic: &'static str,
+    pub output: PathBuf,
+    pub model: Model,
+    pub solver: String,
+    /// Simulated time [s] and the wall time it took [s].
+    pub span_s: f64,
+    pub wall_s: f64,
+    pub lock_flag_samples: u64,
+}
+
+impl std::fmt::Display for ReplaySummary {
+    /// The line `replay` prints for a job.
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "wrote {} frames of {} to {} ({} model, {}, {:.1} s simulated in {:.2} s: {:.0}x real time",
+            self.frames,
+            self.topic,
+            self.output.display(),
+            self.model.name(),
+            self.solver,
+            self.span_s,
+            self.wall_s,
+            self.span_s / self.wall_s.max(1e-9),
+        )?;
+        if self.lock_flag_samples > 0 {
+            write!(
+                f,
+                "; WARNING: precession beyond 80 deg in {} samples",
+                self.lock_flag_samples
+            )?;
+        }
+        f.write_str(")")
+    }
+}
+
+/// The recordings to replay: `inputs`, then every recording below `batch` (files ending in
+/// `.sim.mcap` skipped).
+pub fn collect_inputs(inputs: &[PathBuf], batch: Option<&Path>) -> Result<Vec<PathBuf>> {
+    let mut all = inputs.to_vec();
+    if let Some(dir) = batch {
+        let entries = datasets::catalog::scan(dir)?;
+        all.extend(
+            entries
+                .into_iter()
+                .map(|e| e.path)
+                .filter(|p| !p.to_string_lossy().ends_with(".sim.mcap")),
+        );
+    }
+    Ok(all)
+}
+
+/// Every input with every parameter set. Outputs: `out` itself for one job; for several, one
+/// file per job in the directory `out` (created), or beside the input without `out`; named
+/// `STEM[.PARAMS-STEM].sim.mcap` (the parameter file's stem only in a sweep of several).
+/// Each parameter file is loaded first, so that a typo fails before any work.
+pub fn plan_jobs(
+    inputs: &[PathBuf],
+    param_sets: &[Option<PathBuf>],
+    out: Option<&Path>,
+) -> Result<Vec<ReplayJob>> {
+    for p in param_sets.iter().flatten() {
+        ParamFile::load_or_default(Some(p))?;
+    }
+    let stem_of = |p: &Path| {
+        p.file_stem()
+            .map(|s| s.to_string_lossy().into_owned())
+            .unwrap_or_default()
+    };
+    let many = inputs.len() * param_sets.len() > 1;
+    if many && let Some(o) = out {
+        std::fs::create_dir_all(o).map_err(io_at(o))?;
+    }
+    let mut jobs = Vec::new();
+    for input in inputs {
+        for ps in param_sets {
+            let suffix = match (ps, param_sets.len() > 1) {
+                (Some(p), true) => format!(".{}", stem_of(p)),
+                _ => String::new(),
+            };
+            let name = format!("{}{suffix}.sim.mcap", stem_of(input));
+            let output = match (out, many) {
+                (Some(o), false) => o.to_path_buf(),
+                (Some(o), true) => o.join(name),
+                (None, _) => input.with_file_name(name),
+            };
+            jobs.push(ReplayJob {
+                input: input.clone(),
+                params: ps.clone(),
+                output,
+            });
+        }
+    }
+    Ok(jobs)
+}
+
+/// Replays one recording: picks the excitation's channel and field, refuses a counter with
+/// gaps (unless allowed), simulates, and writes the simulated channel frame-aligned with the
+/// input's, the input's run and rig records, the parameters as `params.toml`, and the
+/// provenance with the SHA-256 of every message written.
+pub fn replay_recording(
+    job: &ReplayJob,
+    o: &ReplayOptions,
+    progress: &dyn Progress,
+) -> Result<ReplaySummary> {
+    refuse_existing(&job.output, o.overwrite)?;
+    let file = ParamFile::load_or_default(job.params.as_deref())?;
+    let rec = Recording::open(&job.input)?;
+    let field = o
+        .field
+        .clone()
+        .unwrap_or_else(|| o.model.excitation_field().to_owned());
+    let topic = match &o.topic {
+        Some(t) => t.clone(),
+        None => {
+            let mut candidates: Vec<_> = rec
+                .channels()
+                .iter()
+                .filter(|c| c.layout.field_index(&field).is_some())
+                .collect();
+            candidates.sort_by_key(|c| !c.topic.starts_with(topic::EXCITATION_PREFIX));
+            match candidates.first() {
+                Some(c) => c.topic.clone(),
+                None => {
+                    return Err(FilesError::NoChannel {
+                        input: job.input.clone(),
+                        field,
+                        channels: rec
+                            .channels()
+                            .iter()
+                            .map(|c| c.topic.as_str())
+                            .collect::<Vec<_>>()
+                            .join(", "),
+                    });
+                }
+            }
+        }
+    };
+    let cols = rec.read_columns(&topic, TimeRange::ALL)?;
+    let no_field = |field: &str, purpose| FilesError::NoField {
+        input: job.input.clone(),
+        topic: topic.clone(),
+        field: field.to_owned(),
+        purpose,
+    };
+    let values = cols.field(&field).ok_or_else(|| no_field(&field, ""))?;
+    if !o.allow_gaps {
+        sim::check_contiguous(&cols.seq)?;
+    }
+    let t0 = cols.device_time_s.first().copied().unwrap_or(0.0);
+    let t: Vec<f64> = cols.device_time_s.iter().map(|t| t - t0).collect();
+    let inner = match o.model {
+        Model::TwoAxis => Some(
+            cols.field(field::BASE_ANGLE_INNER_RAD)
+                .ok_or_else(|| no_field(field::BASE_ANGLE_INNER_RAD, " for the inner axis"))?,
+        ),
+        _ => None,
+    };
+    let disturbance = match o.model {
+        Model::Force => rec
+            .channel(&topic)
+            .ok()
+            .and_then(|c| c.layout.field_index(field::DISTURBANCE_TORQUE_N_M))
+            .and_then(|_| cols.field(field::DISTURBANCE_TORQUE_N_M)),
+        _ => None,
+    };
+    progress.add_length(t.len() as u64);
+    let started = Instant::now();
+    let mut done = 0usize;
+    let mut on_progress = |n: usize| {
+        progress.advance((n - done) as u64);
+        done = n;
+    };
+    let drive = Drive {
+        t_s: &t,
+        excitation: values,
+        inner,
+        disturbance,
+    };
+    let simulated = sim::simulate(o.model, &file, &o.settings, &drive, &mut on_progress)?;
+    let wall_s = started.elapsed().as_secs_f64();
+    let spec = o.model.sim_layout();
+    let layout = ChannelLayout::from_spec(&spec)?;
+    let params_toml = simulated.params.to_toml();
+
+    // Write: frames aligned with the input's, then provenance with the hash of what was written.
+    let run = rec.metadata::<RunInfo>()?.unwrap_or_default();
+    let mut w = WriterOptions::new()
+        .overwrite(o.overwrite)
+        .flush_interval(None)
+        .create(&job.output)?;
+    w.write_metadata(&RunInfo {
+        run_id: format!("{}-sim-{}", run.run_id, o.model.name()),
+        tool: "replay".into(),
+        tool_version: env!("CARGO_PKG_VERSION").into(),
+        note: format!(
+            "{} replayed through the {} model",
+            job.input.display(),
+            o.model.name()
+        ),
+        ..run.clone()
+    })?;
+    if let Some(rig) = rec.metadata::<RigInfo>()? {
+        w.write_metadata(&rig)?;
+    }
+    w.attach(
+        "params.toml",
+        "application/toml",
+        params_toml.as_bytes(),
+        run.start_time_ns,
+    )?;
+    let ch = w.add_channel(&layout)?;
+    let mut hasher = sha2::Sha256::new();
+    let mut buf = Vec::new();
+    let rows = &simulated.columns;
+    let mut frame = vec![0.0; rows.len()];
+    for i in 0..cols.len() {
+        for (v, col) in frame.iter_mut().zip(rows) {
+            *v = col[i];
+        }
+        layout.encode(cols.seq[i], cols.device_time_s[i], &frame, &mut buf)?;
+        hasher.update(&buf);
+        w.write_frame(
+            ch,
+            &Frame {
+                seq: cols.seq[i],
+                device_time_s: cols.device_time_s[i],
+                log_time_ns: cols.log_time_ns[i],
+                publish_time_ns: cols.publish_time_ns[i],
+                values: &frame,
+            },
+        )?;
+    }
+    let mut settings_map: BTreeMap<String, String> = o.settings.describe().into_iter().collect();
+    settings_map.insert("input_topic".into(), topic.clone());
+    settings_map.insert("input_field".into(), field.clone());
+    settings_map.insert("allow_gaps".into(), o.allow_gaps.to_string());
+    w.write_metadata(&Provenance {
+        input_file: job.input.display().to_string(),
+        input_sha256: datasets::file_sha256(&job.input)?,
+        model: o.model.name().into(),
+        parameters: params_toml,
+        solver: o.settings.integrator.describe(),
+        settings: settings_map,
+        output_sha256: datasets::hex(&hasher.finalize()),
+        tool_version: env!("CARGO_PKG_VERSION").into(),
+    })?;
+    let summary = w.finish()?;
+    Ok(ReplaySummary {
+        frames: summary.frames,
+        topic: spec.topic,
+        output: job.output.clone(),
+        model: o.model,
+        solver: o.settings.integrator.describe(),
+        span_s: t.last().copied().unwrap_or(0.0),
+        wall_s,
+        lock_flag_samples: simulated.lock_flag_samples,
+    })
+}
+
+/// The scenarios called `name` (`all`: every one, in parallel) with the parameters of `file`.
+pub fn run_scenarios(name: &str, file: &ParamFile) -> Result<Vec<Outcome>> {
+    let (tandem, force) = (
+        file.tandem.clone().unwrap_or_default(),
+        file.force.clone().unwrap_or_default(),
+    );
+    let names: Vec<&str> = if name == "all" {
+        scenario::NAMES.to_vec()
+    } else {
+        vec![name]
+    };
+    names
+        .par_iter()
+        .map(|n| match scenario::run(n, &tandem, &force) {
+            Some(r) => r.map_err(FilesError::from),
+            None => Err(FilesError::UnknownScenario {
+                name: (*n).to_owned(),
+            }),
+        })
+        .collect()
+}
+
+/// Writes a scenario's time series to `path` as the channel `/sim/scenario`; returns the
+/// frames written.
+pub fn write_series(path: &Path, o: &Outcome, overwrite: bool) -> Result<u64> {
+    let fields = o
+        .series
+        .channels
+        .iter()
+        .map(|(n, u, _)| Field::new(n, u, &o.name))
+        .collect();
+    let layout = ChannelLayout::new(topic::SIM_SCENARIO, topic::SIM_SCENARIO_SCHEMA, fields)?;
+    let mut w = WriterOptions::new()
+        .overwrite(overwrite)
+        .flush_interval(None)
+        .create(path)?;
+    w.write_metadata(&RunInfo {
+        run_id: o.name.clone(),
+        note: o.description.clone(),
+        tool: "replay scenario".into(),
+        tool_version: env!("CARGO_PKG_VERSION").into(),
+        start_time_utc: datasets::utc_rfc3339(0),
+        ..RunInfo::default()
+    })?;
+    let ch = w.add_channel(&layout)?;
+    let mut values = vec![0.0; o.series.channels.len()];
+    for (i, &t) in o.series.t_s.iter().enumerate() {
+        for (v, (_, _, col)) in values.iter_mut().zip(&o.series.channels) {
+            *v = col[i];
+        }
+        let ns = (t * 1e9).round() as u64;
+        w.write_frame(
+            ch,
+            &Frame {
+                seq: i as u64,
+                device_time_s: t,
+                log_time_ns: ns,
+                publish_time_ns: ns,
+                values: &values,
+            },
+        )?;
+    }
+    Ok(w.finish()?.frames)
+}
+
+/// A tuning objective ([`tune::parse_objective`]), reading `rms:TABLE`'s spectrum with
+/// [`read_psd`].
+pub fn objective(text: &str) -> Result<Objective> {
+    tune::parse_objective(text, read_psd)
+}
+
+/// An excitation PSD from a table: Parquet (as `analyze spectra --parquet` and `analyze
+/// report` write them) or CSV, column `f_hz` and the PSD column named after `#` (default: the
+/// base angle's, `psd_base_angle_rad`, else `psd_input`, else the first `psd_` column).
+/// Returns the lines above DC and their PSD.
+pub fn read_psd(spec: &str) -> Result<(Vec<f64>, Vec<f64>)> {
+    let (file, want) = match spec.split_once('#') {
+        Some((f, c)) => (f, Some(c)),
+        None => (spec, None),
+    };
+    let path = Path::new(file);
+    let bad = |reason: String| FilesError::Spectrum {
+        path: path.to_path_buf(),
+        reason,
+    };
+    let columns: Vec<(String, Vec<f64>)> = if path.extension().is_some_and(|e| e == "csv") {
+        read_csv(path)?
+    } else {
+        datasets::table::read_f64_columns(path)?
+    };
+    let get = |name: &str| columns.iter().find(|(n, _)| n == name).map(|(_, v)| v);
+    let f = get("f_hz").ok_or_else(|| bad("no f_hz column".into()))?;
+    let names: Vec<&str> = columns.iter().map(|(n, _)| n.as_str()).collect();
+    let pick = match want {
+        Some(c) => c.to_string(),
+        None => ["psd_base_angle_rad", "psd_input"]
+            .into_iter()
+            .find(|n| names.contains(n))
+            .map(str::to_string)
+            .or_else(|| {
+                names
+                    .iter()
+                    .find(|n| n.starts_with("psd_") && !n.ends_with("_lo") && !n.ends_with("_hi"))
+                    .map(|n| n.to_string())
+            })
+            .ok_or_else(|| bad(format!("no PSD column (columns: {})", names.join(", "))))?,
+    };
+    let s = get(&pick).ok_or_else(|| bad(format!("no column {pick:?} (columns: {})", names.join(", "))))?;
+    let (mut fs, mut ss) = (Vec::new(), Vec::new());
+    for (&a, &b) in f.iter().zip(s) {
+        if !(a.is_finite() && b.is_finite() && b >= 0.0) {
+            return Err(bad(format!(
+                "column {pick} has a value {b} at {a} Hz (a PSD is finite and >= 0)"
+            )));
+        }
+        // DC has no |T| to tune.
+        if a > 0.0 {
+            fs.push(a);
+            ss.push(b);
+        }
+    }
+    if fs.len() < 2 {
+        return Err(bad("fewer than two spectral lines".into()));
+    }
+    Ok((fs, ss))
+}
+
+/// A CSV table of numbers with a header line: (column name, values) in file order.
+fn read_csv(path: &Path) -> Result<Vec<(String, Vec<f64>)>> {
+    let text = std::fs::read_to_string(path).map_err(io_at(path))?;
+    let mut lines = text.lines();
+    let header: Vec<String> = lines
+        .next()
+        .unwrap_or("")
+        .split(',')
+        .map(|h| h.trim().to_string())
+        .collect();
+    let mut cols: Vec<Vec<f64>> = vec![Vec::new(); header.len()];
+    for (n, line) in lines.enumerate() {
+        for (i, v) in line.split(',').enumerate().take(header.len()) {
+            let x = v.trim().parse::<f64>().map_err(|_| FilesError::CsvNumber {
+                path: path.to_path_buf(),
+                line: n + 2,
+                text: v.to_owned(),
+            })?;
+            cols[i].push(x);
+        }
+    }
+    Ok(header.into_iter().zip(cols).collect())
+}
+
+/// A stability map to compute and write.
+#[derive(Debug, Clone)]
+pub struct MapJob<'a> {
+    pub plant: &'a Plant,
+    pub gx: Gain,
+    pub gy: Gain,
+    pub xs: Vec<f64>,
+    pub ys: Vec<f64>,
+    pub objective: &'a Objective,
+    /// The directory for map.parquet, map.csv and map.svg (created).
+    pub dir: PathBuf,
+    pub overwrite: bool,
+}
+
+/// A computed map: the cells row by row (rows over `ys`), and the wall time they took [s].
+#[derive(Debug, Clone, PartialEq)]
+pub struct MapOutcome {
+    pub cells: Vec<Cell>,
+    pub wall_s: f64,
+}
+
+/// Computes the map (rows in parallel) and writes it as map.parquet, map.csv and map.svg.
+pub fn stability_map(job: &MapJob<'_>) -> Result<MapOutcome> {
+    let (plant, gx, gy, obj) = (job.plant, job.gx, job.gy, job.objective);
+    plant.check_gains(&[gx, gy])?;
+    let dir = &job.dir;
+    std::fs::create_dir_all(dir).map_err(io_at(dir))?;
+    let t0 = Instant::now();
+    plant.validate()?;
+    let cells: Vec<Cell> = job
+        .ys
+        .par_iter()
+        .flat_map_iter(|&y| {
+            job.xs
+                .iter()
+                .map(move |&x| tune::map_cell(plant, gx, x, gy, y, obj))
+                .collect::<Vec<_>>()
+        })
+        .collect();
+    let wall_s = t0.elapsed().as_secs_f64();
+    let col = |f: &dyn Fn(&Cell) -> f64| cells.iter().map(f).collect::<Vec<f64>>();
+    let columns = [
+        (gx.name(), col(&|c| c.x)),
+        (gy.name(), col(&|c| c.y)),
+        ("max_re_per_s", col(&|c| c.max_re)),
+        ("stable", col(&|c| f64::from(u8::from(c.stable)))),
+        ("routh_sign_changes", col(&|c| c.routh_sign_changes as f64)),
+        ("objective", col(&|c| c.objective)),
+    ];
+    let refs: Vec<(&str, &[f64])> = columns.iter().map(|(n, v)| (*n, v.as_slice())).collect();
+    for (name, format) in [
+        ("map.parquet", datasets::table::TableFormat::Parquet),
+        ("map.csv", datasets::table::TableFormat::Csv),
+    ] {
+        datasets::table::write_columns(&refs, &dir.join(name), format, job.overwrite)?;
+    }
+    let svg_path = dir.join("map.svg");
+    let svg = crate::heatmap::heat_map(plant, gx, gy, &job.xs, &job.ys, &cells, obj).map_err(|source| {
+        FilesError::Plot {
+            path: svg_path.clone(),
+            source,
+        }
+    })?;
+    write_new_file(&svg_path, &svg, job.overwrite)?;
+    Ok(MapOutcome { cells, wall_s })
+}
+
+/// A calibration to run on a recording.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CalibrateJob {
+    pub file: PathBuf,
+    pub topic: String,
+    /// The fields of the base angle (input), the frame angle (output) and the precession angle
+    /// (fitted beside the frame angle; None: the frame angle alone).
+    pub input: String,
+    pub output: String,
+    pub precession: Option<String>,
+    /// The start, which also holds every fixed parameter.
+    pub start: TandemParams,
+    pub free: Vec<Param>,
+    pub band: Option<Band>,
+    /// Left out at both ends [s].
+    pub skip_s: f64,
+}
+
+/// A calibration's outcome and what the report says about its data.
+#[derive(Debug, Clone)]
+pub struct CalibrateOutcome {
+    pub calibration: Calibration,
+    pub fs_hz: f64,
+    pub frames: usize,
+    /// The emulator's truth, when the run was emulated as a tandem rig.
+    pub truth: Option<TandemParams>,
+    pub wall_s: f64,
+}
+
+/// Reads the fields of `job` from the recording (gap-free, advancing device times), and
+/// estimates the free parameters with [`calibrate::calibrate`].
+pub fn calibrate_recording(job: &CalibrateJob) -> Result<CalibrateOutcome> {
+    let rec = Recording::open(&job.file)?;
+    let cols = rec.read_columns(&job.topic, TimeRange::ALL)?;
+    let field = |name: &str| {
+        cols.field(name).ok_or_else(|| FilesError::NoFieldToFit {
+            input: job.file.clone(),
+            topic: job.topic.clone(),
+            field: name.to_owned(),
+        })
+    };
+    let (u, y) = (field(&job.input)?, field(&job.output)?);
+    let yp = job.precession.as_deref().map(field).transpose()?;
+    sim::check_contiguous(&cols.seq).map_err(|source| FilesError::CalibrationGap {
+        input: job.file.clone(),
+        source,
+    })?;
+    let n = cols.len();
+    if n < 2 {
+        return Err(FilesError::TooFewFrames {
+            input: job.file.clone(),
+            topic: job.topic.clone(),
+            frames: n,
+        });
+    }
+    let span = cols.device_time_s[n - 1] - cols.device_time_s[0];
+    if span.is_nan() || span <= 0.0 {
+        return Err(FilesError::TimesDoNotAdvance {
+            input: job.file.clone(),
+        });
+    }
+    let fs = (n - 1) as f64 / span;
+    let started = Instant::now();
+    let calibration = calibrate::calibrate(
+        &job.start,
+        &job.free,
+        u,
+        y,
+        yp,
+        fs,
+        calibrate::Settings {
+            band_hz: job.band.map(|b| (b.lo_hz, b.hi_hz)),
+            skip_s: job.skip_s,
+        },
+    )?;
+    let wall_s = started.elapsed().as_secs_f64();
+    Ok(CalibrateOutcome {
+        calibration,
+        fs_hz: fs,
+        frames: n,
+        truth: truth_of(&rec),
+        wall_s,
+    })
+}
+
+/// The truth of an emulated tandem run (its typed `emulator` record: MODEL.md's values when
+/// it says "nominal", else the attached `truth.toml`), for the comparison.
+pub fn truth_of(rec: &Recording) -> Option<TandemParams> {
+    let emu = rec.metadata::<datasets::EmulatorRecord>().ok().flatten()?;
+    if emu.profile != vocab::Profile::Tandem.name() {
+        return None;
+    }
+    if emu.truth == "nominal" {
+        return Some(TandemParams::default());
+    }
+    let a = rec.attachments().iter().find(|a| a.name == "truth.toml")?;
+    let f = ParamFile::parse(std::str::from_utf8(&a.data).ok()?).ok()?;
+    Some(f.tandem.unwrap_or_default())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn synth(path: &Path, seconds: f64) {
+        let spec = datasets::synth::SynthSpec {
+            seconds,
+            seed: 5,
+            ..Default::default()
+        };
+        datasets::synth::write_synth(path, &spec, false).unwrap();
+    }
+
+    fn options() -> ReplayOptions {
+        ReplayOptions {
+            model: Model::Tandem,
+            topic: None,
+            field: None,
+            settings: ReplaySettings::default(),
+            allow_gaps: false,
+            overwrite: false,
+        }
+    }
+
+    #[test]
+    fn jobs_are_named_after_input_and_parameter_file() {
+        let dir = tempfile::tempdir().unwrap();
+        let (soft, stiff) = (dir.path().join("soft.toml"), dir.path().join("stiff.toml"));
+        std::fs::write(&soft, "[tandem]\nk_c_n_m_per_rad = 40.0\n").unwrap();
+        std::fs::write(&stiff, "[tandem]\nk_c_n_m_per_rad = 80.0\n").unwrap();
+        let inputs = [dir.path().join("r1.mcap"), dir.path().join("r2.mcap")];
+        let out = dir.path().join("sims");
+        let sets = [Some(soft.clone()), Some(stiff)];
+        let jobs = plan_jobs(&inputs, &sets, Some(&out)).unwrap();
+        assert!(out.is_dir(), "several jobs: the output directory is made");
+        let names: Vec<_> = jobs
+            .iter()
+            .map(|j| j.output.strip_prefix(&out).unwrap().display().to_string())
+            .collect();
+        assert_eq!(
+            names,
+            [
+                "r1.soft.sim.mcap",
+                "r1.stiff.sim.mcap",
+                "r2.soft.sim.mcap",
+                "r2.stiff.sim.mcap"
+            ]
+        );
+        assert_eq!(jobs[1].params.as_deref(), sets[1].as_deref());
+        // One job: `out` is the file; none: beside the input, without the parameter stem.
+        let one = plan_jobs(
+            &inputs[..1],
+            &[Some(soft.clone())],
+            Some(&dir.path().join("x.mcap")),
+        )
+        .unwrap();
+        assert_eq!(one[0].output, dir.path().join("x.mcap"));
+        let beside = plan_jobs(&inputs[..1], &[None], None).unwrap();
+        assert_eq!(beside[0].output, dir.path().join("r1.sim.mcap"));
+        // A bad parameter file fails before any job, naming the file once.
+        std::fs::write(&soft, "[tandem]\nkc = 3\n").unwrap();
+        let e = plan_jobs(&inputs, &[Some(soft.clone())], None).unwrap_err();
+        let line = datasets::error_line(&e);
+        assert_eq!(line.matches(&soft.display().to_string()).count(), 1, "{line}");
+    }
+
+    #[test]
+    fn a_replay_writes_the_vocabulary_layout_and_refuses_to_overwrite() {
+        let dir = tempfile::tempdir().unwrap();
+        let input = dir.path().join("run.mcap");
+        synth(&input, 2.0);
+        let job = ReplayJob {
+            input: input.clone(),
+            params: None,
+            output: dir.path().join("run.sim.mcap"),
+        };
+        let s = replay_recording(&job, &options(), &()).unwrap();
+        assert_eq!(
+            (s.topic, s.model, s.lock_flag_samples),
+            ("/sim/tandem", Model::Tandem, 0)
+        );
+        let line = s.to_string();
+        assert!(
+            line.starts_with(&format!("wrote {} frames of /sim/tandem to ", s.frames)),
+            "{line}"
+        );
+        assert!(line.ends_with("real time)"), "{line}");
+        let rec = Recording::open(&job.output).unwrap();
+        let ch = rec.channel("/sim/tandem").unwrap();
+        assert_eq!(
+            ch.layout,
+            ChannelLayout::from_spec(&vocab::layout::SIM_TANDEM).unwrap()
+        );
+        let prov: Provenance = rec.require_metadata().unwrap();
+        assert_eq!(prov.settings["input_topic"], "/rig/samples");
+        assert_eq!(prov.settings["input_field"], "base_angle_rad");
+        // Again: refused, typed, without a flag in the message.
+        let e = replay_recording(&job, &options(), &()).unwrap_err();
+        assert!(
+            matches!(e, FilesError::Data(DatasetError::OutputExists { .. })),
+            "{e:?}"
+        );
+        assert!(!datasets::error_line(&e).contains("--"), "{e}");
+        // No channel with the force model's field.
+        let force = ReplayOptions {
+            model: Model::Force,
+            overwrite: true,
+            ..options()
+        };
+        let e = replay_recording(&job, &force, &()).unwrap_err();
+        assert!(
+            matches!(e, FilesError::NoChannel { ref field, .. } if field == "body_angle_rad"),
+            "{e:?}"
+        );
+    }
+
+    #[test]
+    fn spectra_come_from_csv_without_dc() {
+        let dir = tempfile::tempdir().unwrap();
+        let csv = dir.path().join("psd.csv");
+        std::fs::write(&csv, "f_hz,psd_lo_x,psd_input\n0,1,9\n1,1,2\n2,1,3\n").unwrap();
+        let spec = csv.display().to_string();
+        assert_eq!(read_psd(&spec).unwrap(), (vec![1.0, 2.0], vec![2.0, 3.0]));
+        let e = read_psd(&format!("{spec}#psd_nope")).unwrap_err();
+        let line = datasets::error_line(&e);
+        assert!(
+            line.starts_with(&format!("{spec}: no column \"psd_nope\"")),
+            "{line}"
+        );
+        std::fs::write(&csv, "f_hz,psd_input\n1,x\n").unwrap();
+        assert!(matches!(
+            read_psd(&spec),
+            Err(FilesError::CsvNumber { line: 2, .. })
+        ));
+        assert!(matches!(
+            objective(&format!("rms:{spec}")),
+            Err(FilesError::CsvNumber { .. })
+        ));
+        assert!(matches!(objective("settling"), Ok(Objective::Settling)));
+    }
+
+    #[test]
+    fn unknown_scenarios_are_named() {
+        let file = ParamFile::load_or_default(None).unwrap();
+        let e = run_scenarios("nope", &file).unwrap_err();
+        assert!(
+            e.to_string()
+                .starts_with("unknown scenario \"nope\" (known: force-lock,"),
+            "{e}"
+        );
+    }
+}
