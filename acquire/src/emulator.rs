@@ -17,7 +17,9 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
 use replay::engine::{ForceStream, ReplaySettings, TandemStream};
+use replay::linear;
 use replay::params::{ForceParams, SpringModel, TandemParams};
+use replay::tune::Plant;
 use serialport::{SerialPort, TTYPort};
 use vocab::{Profile, field};
 
@@ -139,9 +141,33 @@ impl EmulatorConfig {
             Profile::Tandem => self.tandem.validate()?,
             Profile::Force => self.force.validate()?,
         }
-        Ok(())
+        self.check_stable()
+    }
+
+    /// Refuses truth parameters whose linearized model is not stable by THE rule of gyrorig
+    /// (`replay::linear::stability_margin`, on the poles `replay modes` computes): such a rig
+    /// would diverge, and its model's steps slow down without end as it does.
+    pub fn check_stable(&self) -> Result<()> {
+        let plant = match self.profile {
+            Profile::Tandem => Plant::Tandem(self.tandem.clone()),
+            Profile::Force => Plant::Force(self.force.clone()),
+        };
+        let (max_re, stable) = linear::stability_margin(&plant.poles());
+        if stable {
+            Ok(())
+        } else {
+            Err(AcquireError::UnstableTruth {
+                profile: self.profile,
+                max_re_per_s: max_re,
+            })
+        }
     }
 }
+
+/// An angle beyond this many radians (about 160 turns) is a model that diverged.
+pub const MAX_ANGLE_RAD: f64 = 1e3;
+/// An emulated rig this far behind real time [s] ends its run: its model steps too slowly.
+pub const MAX_LAG_S: f64 = 3.0;
 
 /// A biquad section in direct form I.
 #[derive(Debug, Clone, Copy)]
@@ -231,7 +257,7 @@ impl Excitation {
     }
 }
 
-enum Plant {
+enum Stream {
     Tandem(Box<TandemStream>),
     Force(Box<ForceStream>),
 }
@@ -252,21 +278,28 @@ pub struct Rig {
     cfg: EmulatorConfig,
     descriptor: Descriptor,
     excitation: Excitation,
-    plant: Plant,
+    plant: Stream,
     noise: ChaCha8Rng,
     k: u64,
 }
 
 impl Rig {
+    /// The rig of a valid configuration ([`EmulatorConfig::validate`], which refuses an
+    /// unstable truth).
     pub fn new(cfg: &EmulatorConfig) -> Result<Self> {
         cfg.validate()?;
+        Self::build(cfg)
+    }
+
+    /// The rig of `cfg`, whatever its model does (tests of the run-time guards).
+    fn build(cfg: &EmulatorConfig) -> Result<Self> {
         let mut excitation = Excitation::new(cfg.band_hz, cfg.fs_hz, cfg.base_std_rad, cfg.seed);
         // The plant starts one sample before the first one sent, at rest.
         let (t0, phi0) = (-1.0 / cfg.fs_hz, excitation.sample());
         let settings = ReplaySettings::default();
         let plant = match cfg.profile {
-            Profile::Tandem => Plant::Tandem(Box::new(TandemStream::new(&cfg.tandem, &settings, t0, phi0)?)),
-            Profile::Force => Plant::Force(Box::new(ForceStream::new(&cfg.force, &settings, t0, phi0)?)),
+            Profile::Tandem => Stream::Tandem(Box::new(TandemStream::new(&cfg.tandem, &settings, t0, phi0)?)),
+            Profile::Force => Stream::Force(Box::new(ForceStream::new(&cfg.force, &settings, t0, phi0)?)),
         };
         let angle = |name: &str, encoding: Encoding, scale: f64| ChannelSpec {
             name: name.into(),
@@ -354,19 +387,28 @@ impl Rig {
         let mut truth = Vec::with_capacity(self.descriptor.channels.len());
         truth.push(phi);
         match &mut self.plant {
-            Plant::Tandem(s) => {
+            Stream::Tandem(s) => {
                 let o = s.push(t, phi)?;
                 truth.extend([o.frame_angle_rad, o.precession_angle_rad]);
                 if self.cfg.tandem.spring == SpringModel::Pneumatic {
                     truth.extend([o.p1_pa, o.p2_pa]);
                 }
             }
-            Plant::Force(s) => {
+            Stream::Force(s) => {
                 let o = s.push(t, phi)?;
                 truth.extend([o.platform_angle_rad, o.precession_angle_rad, o.motor_torque_n_m]);
             }
         }
         truth.resize(self.descriptor.channels.len(), 0.0);
+        for (c, &v) in self.descriptor.channels.iter().zip(&truth) {
+            if !v.is_finite() || (c.unit == "rad" && v.abs() > MAX_ANGLE_RAD) {
+                return Err(AcquireError::Diverged {
+                    sample: k,
+                    channel: c.name.clone(),
+                    value: v,
+                });
+            }
+        }
         let mut raw = Vec::with_capacity(truth.len());
         for (c, &v) in self.descriptor.channels.iter().zip(&truth) {
             let sd = match c.unit.as_str() {
@@ -412,12 +454,13 @@ impl FaultInjector {
 
     /// Appends one sample frame (decoded bytes `raw`, CRC included) to `out`, with at most one
     /// fault; a garbage burst goes only between two clean frames, so that each burst is one
-    /// resync of its own.
-    pub fn frame(&mut self, raw: &mut [u8], out: &mut Vec<u8>) {
+    /// resync of its own. Returns what went where, for the accounting of bytes lost in transit.
+    pub fn frame(&mut self, raw: &mut [u8], out: &mut Vec<u8>) -> Injection {
         self.injected.frames += 1;
         let f = self.faults;
         let u: f64 = self.rng.random();
         let clean = u >= f.bit_error_rate + f.drop_byte_rate;
+        let mut garbage_end = None;
         if clean && self.prev_clean && self.garbage_p > 0.0 && self.rng.random::<f64>() < self.garbage_p {
             // 0xFF announces 254 data bytes; a burst shorter than that can never decode.
             let n = self.rng.random_range(8..=200);
@@ -427,13 +470,15 @@ impl FaultInjector {
             }
             out.push(0);
             self.injected.garbage_bursts += 1;
+            garbage_end = Some(out.len());
         }
         self.prev_clean = clean;
-        if u < f.bit_error_rate {
+        let fault = if u < f.bit_error_rate {
             let bit = self.rng.random_range(0..raw.len() * 8);
             raw[bit / 8] ^= 1 << (bit % 8);
             self.injected.bit_errors += 1;
             binary::cobs_frame(raw, out);
+            Some(FrameFault::BitError)
         } else if u < f.bit_error_rate + f.drop_byte_rate {
             let start = out.len();
             binary::cobs_frame(raw, out);
@@ -441,10 +486,55 @@ impl FaultInjector {
             let at = start + self.rng.random_range(0..out.len() - start - 1);
             out.remove(at);
             self.injected.dropped_bytes += 1;
+            Some(FrameFault::DroppedByte)
         } else {
             binary::cobs_frame(raw, out);
+            None
+        };
+        Injection {
+            garbage_end,
+            frame_end: out.len(),
+            fault,
         }
     }
+}
+
+/// The fault of one sample frame.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum FrameFault {
+    BitError,
+    DroppedByte,
+}
+
+/// Where [`FaultInjector::frame`] put a frame (and a garbage burst before it) in its output.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Injection {
+    /// The end (exclusive: one past its delimiter) of the garbage burst, if there was one.
+    pub garbage_end: Option<usize>,
+    /// The end of the frame.
+    pub frame_end: usize,
+    pub fault: Option<FrameFault>,
+}
+
+/// What a cable pull took with it: the bytes the host had not yet read from the pty when it
+/// went, and what was in them. A frame whose delimiter was among them is lost (the host's
+/// decoder drops a cut frame's head on reconnect without counting it), with its fault.
+///
+/// With it the host's counters are exact (held on every run by `tests/pty.rs`), as long as
+/// the host took every byte (`bytes_unheard` 0):
+/// - `crc_failures + framing_errors` is the sum of bit errors, dropped bytes and garbage
+///   bursts (a bit error is a CRC failure; a dropped byte a CRC failure or a framing error; a
+///   burst a framing error), less those lost in transit;
+/// - `frames_missing` is frames unsent, plus damaged frames, plus frames lost in transit, less
+///   the damaged ones among those;
+/// - the run's `bytes` is the bytes sent less the bytes lost in transit.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize)]
+pub struct LostInTransit {
+    pub bytes: u64,
+    pub frames: u64,
+    pub bit_errors: u64,
+    pub dropped_bytes: u64,
+    pub garbage_bursts: u64,
 }
 
 /// A pseudo-terminal whose slave end a host opens as a serial port. The emulator keeps a
@@ -543,6 +633,16 @@ impl Drop for Pty {
     }
 }
 
+/// What went on the wire, for [`LostInTransit`].
+#[derive(Debug, Clone, Copy)]
+enum Sent {
+    Garbage,
+    Frame(Option<FrameFault>),
+}
+
+/// How far back [`serve`] remembers what it sent [bytes]: more than a pty's queue holds.
+const RECENT_BYTES: u64 = 1 << 16;
+
 /// What a run of [`serve`] did.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct EmulatorReport {
@@ -552,6 +652,8 @@ pub struct EmulatorReport {
     pub elapsed_s: f64,
     /// Per cable pull: (first sample counter not sent, samples not sent).
     pub outages: Vec<(u64, u64)>,
+    /// Sent, but never read by the host: the pty's queue at each cable pull.
+    pub lost_in_transit: LostInTransit,
 }
 
 impl EmulatorReport {
@@ -580,6 +682,7 @@ impl EmulatorReport {
             "descriptors_sent": self.descriptors_sent,
             "elapsed_s": self.elapsed_s,
             "outages": self.outages,
+            "lost_in_transit": serde_json::to_value(self.lost_in_transit).unwrap_or_default(),
         })
     }
 }
@@ -593,10 +696,31 @@ pub fn serve(
     pty: Pty,
     stop: &AtomicBool,
     duration_s: Option<f64>,
+    dump: Option<&mut dyn Write>,
+    on_relink: &mut dyn FnMut(&Path),
+) -> Result<(EmulatorReport, Option<Pty>)> {
+    if let Some(d) = duration_s
+        && (d.is_nan() || d <= 0.0)
+    {
+        return Err(AcquireError::Setting {
+            name: "duration",
+            reason: format!("{d} s (nothing would be sent)"),
+        });
+    }
+    let rig = Rig::new(cfg)?;
+    serve_rig(cfg, rig, pty, stop, duration_s, dump, on_relink)
+}
+
+/// [`serve`] with a rig already made.
+fn serve_rig(
+    cfg: &EmulatorConfig,
+    mut rig: Rig,
+    pty: Pty,
+    stop: &AtomicBool,
+    duration_s: Option<f64>,
     mut dump: Option<&mut dyn Write>,
     on_relink: &mut dyn FnMut(&Path),
 ) -> Result<(EmulatorReport, Option<Pty>)> {
-    let mut rig = Rig::new(cfg)?;
     let mut injector = FaultInjector::new(cfg.faults, cfg.fs_hz, cfg.seed);
     let mut enc = Encoder::new();
     let mut report = EmulatorReport::default();
@@ -612,6 +736,8 @@ pub fn serve(
     let start = Instant::now();
     let total = duration_s.map(|d| (d * cfg.fs_hz).round() as u64);
     let mut next_pull = cfg.faults.disconnect_every_s;
+    // The ends of the frames and bursts sent lately, as offsets in the bytes sent.
+    let mut recent: std::collections::VecDeque<(u64, Sent)> = Default::default();
     let mut back_at: Option<f64> = None;
     // A leading delimiter ends whatever the host had before, then the descriptor.
     wire.push(0);
@@ -625,9 +751,28 @@ pub fn serve(
         // Cable pulls and returns.
         if let Some(at) = next_pull
             && now >= at
-            && pty.is_some()
+            && let Some(p) = pty.take()
         {
-            pty = None;
+            // What the host had not read yet goes with the cable; counted as it goes.
+            let queued = p._keep.bytes_to_read().map_or(0, u64::from);
+            drop(p);
+            let from = report.bytes_sent.saturating_sub(queued);
+            let lost = &mut report.lost_in_transit;
+            lost.bytes += queued;
+            for &(_, what) in recent.iter().filter(|(end, _)| *end > from) {
+                match what {
+                    Sent::Garbage => lost.garbage_bursts += 1,
+                    Sent::Frame(fault) => {
+                        lost.frames += 1;
+                        match fault {
+                            Some(FrameFault::BitError) => lost.bit_errors += 1,
+                            Some(FrameFault::DroppedByte) => lost.dropped_bytes += 1,
+                            None => {}
+                        }
+                    }
+                }
+            }
+            recent.clear();
             injector.injected.disconnects += 1;
             back_at = Some(at + cfg.faults.disconnect_for_s);
             next_pull = cfg.faults.disconnect_every_s.map(|e| at + e);
@@ -661,11 +806,17 @@ pub fn serve(
         if let Some(n) = total {
             due = due.min(n);
         }
-        while rig.samples() < due {
+        // A slow model step still sees the stop, and a model that cannot keep up ends the run.
+        while rig.samples() < due && !stop.load(Ordering::Relaxed) {
             let s = rig.next_sample()?;
             let raw = enc.sample_frame(&descriptor, s.seq, s.device_ticks, &s.raw)?;
             if pty.is_some() {
-                injector.frame(raw, &mut wire);
+                let base = report.bytes_sent;
+                let i = injector.frame(raw, &mut wire);
+                if let Some(g) = i.garbage_end {
+                    recent.push_back((base + g as u64, Sent::Garbage));
+                }
+                recent.push_back((base + i.frame_end as u64, Sent::Frame(i.fault)));
             } else {
                 injector.injected.frames += 1;
                 injector.injected.frames_unsent += 1;
@@ -674,6 +825,13 @@ pub fn serve(
                     _ => report.outages.push((s.seq as u64, 1)),
                 }
             }
+        }
+        let behind_s = start.elapsed().as_secs_f64() - rig.host_time_of(rig.samples());
+        if behind_s > MAX_LAG_S && total.is_none_or(|n| rig.samples() < n) {
+            return Err(AcquireError::BehindRealTime {
+                sample: rig.samples(),
+                behind_s,
+            });
         }
         if let Some(p) = pty.as_mut()
             && !wire.is_empty()
@@ -690,6 +848,17 @@ pub fn serve(
             report.bytes_sent += sent;
             injector.injected.bytes_unheard += unheard;
             wire.clear();
+            // What the host did not take was never sent.
+            while recent.back().is_some_and(|(end, _)| *end > report.bytes_sent) {
+                recent.pop_back();
+            }
+            // Only what a pty's queue can still hold is kept (the kernel's is 4 KiB or so).
+            while recent
+                .front()
+                .is_some_and(|(end, _)| *end + RECENT_BYTES < report.bytes_sent)
+            {
+                recent.pop_front();
+            }
         }
         // Samples go out in blocks of 5 ms, as a USB serial adapter delivers them.
         let b = block.as_secs_f64();
@@ -703,4 +872,77 @@ pub fn serve(
     report.injected = injector.injected;
     report.elapsed_s = start.elapsed().as_secs_f64();
     Ok((report, pty))
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used, clippy::expect_used)]
+    use super::*;
+
+    fn unstable() -> EmulatorConfig {
+        let mut cfg = EmulatorConfig::default();
+        cfg.tandem.k_c_n_m_per_rad = -500.0;
+        cfg
+    }
+
+    #[test]
+    fn an_unstable_truth_is_refused_and_the_nominal_rigs_are_not() {
+        let e = EmulatorConfig::default();
+        e.validate().unwrap();
+        EmulatorConfig {
+            profile: Profile::Force,
+            ..e
+        }
+        .validate()
+        .unwrap();
+        let err = unstable().validate().unwrap_err();
+        assert!(
+            matches!(err, AcquireError::UnstableTruth { max_re_per_s, .. } if max_re_per_s > 0.0),
+            "{err}"
+        );
+        assert!(Rig::new(&unstable()).is_err());
+    }
+
+    /// Whatever the model does, a run ends: a diverging model with a line saying so (before it
+    /// slows to a crawl), and a stop within a sample of being asked for.
+    #[test]
+    fn a_diverging_model_ends_the_run_with_an_error_and_a_stop_is_heard() {
+        let cfg = unstable();
+        let t0 = Instant::now();
+        let stop = AtomicBool::new(false);
+        let rig = Rig::build(&cfg).unwrap();
+        let r = serve_rig(
+            &cfg,
+            rig,
+            Pty::open(None).unwrap(),
+            &stop,
+            Some(60.0),
+            None,
+            &mut |_| {},
+        );
+        let err = r.err().expect("a diverging model is an error");
+        assert!(
+            matches!(
+                err,
+                AcquireError::Diverged { .. } | AcquireError::BehindRealTime { .. } | AcquireError::Model(_)
+            ),
+            "{err}"
+        );
+        assert!(t0.elapsed() < Duration::from_secs(10), "{:?}", t0.elapsed());
+
+        // A stop set from the start ends the run at once, with nothing generated.
+        stop.store(true, Ordering::SeqCst);
+        let rig = Rig::build(&cfg).unwrap();
+        let (r, _) = serve_rig(
+            &cfg,
+            rig,
+            Pty::open(None).unwrap(),
+            &stop,
+            None,
+            None,
+            &mut |_| {},
+        )
+        .unwrap();
+        assert_eq!(r.injected.frames, 0);
+    }
 }

@@ -80,11 +80,31 @@ pub enum AcquireError {
     },
     #[error("no data from the rig on {port} within {waited_s:.1} s")]
     Silent { port: String, waited_s: f64 },
-    /// The recording could not be written; the dataset error names the file.
+    /// A file of the run (the recording, the wire dump, a report) could not be written or
+    /// exists; the dataset error names the file.
     #[error(transparent)]
     Recording(#[from] datasets::DatasetError),
     #[error("emulator: {reason}")]
     Emulator { reason: String },
+    /// The emulator's truth parameters make a linearized model with a pole at or right of the
+    /// imaginary axis (`replay::linear::stability_margin`): the emulated rig would diverge.
+    #[error(
+        "the linearized {profile} model of the truth parameters is unstable (largest pole real part {max_re_per_s:+.4} 1/s)"
+    )]
+    UnstableTruth {
+        profile: vocab::Profile,
+        max_re_per_s: f64,
+    },
+    /// The emulated rig's model left its physical bounds mid-run.
+    #[error("emulator: the model diverged at sample {sample} ({channel} = {value:e})")]
+    Diverged {
+        sample: u64,
+        channel: String,
+        value: f64,
+    },
+    /// The emulated rig's model steps slower than real time.
+    #[error("emulator: the model falls behind real time ({behind_s:.1} s behind at sample {sample})")]
+    BehindRealTime { sample: u64, behind_s: f64 },
     #[error("pseudo-terminal: {what}")]
     Pty {
         what: &'static str,

@@ -105,6 +105,85 @@ impl LogOptions {
     }
 }
 
+/// The shortest `split_every`: a shorter one makes files faster than they are worth.
+pub const MIN_SPLIT_EVERY: Duration = Duration::from_secs(1);
+/// The smallest `split_bytes` (1 MB), for the same reason.
+pub const MIN_SPLIT_BYTES: u64 = 1_000_000;
+
+impl LogOptions {
+    /// Refuses settings that would record nothing or nonsense (a zero duration, splits of
+    /// less than [`MIN_SPLIT_EVERY`] or [`MIN_SPLIT_BYTES`]) and an output file that exists
+    /// (without `overwrite`), before anything is opened.
+    pub fn check(&self) -> Result<()> {
+        let bad = |name: &'static str, reason: String| Err(AcquireError::Setting { name, reason });
+        if self.duration.is_some_and(|d| d.is_zero()) {
+            return bad("duration", "0 s (nothing would be recorded)".into());
+        }
+        if let Some(d) = self.split_every
+            && d < MIN_SPLIT_EVERY
+        {
+            return bad(
+                "split_every",
+                format!("{} s (at least {} s)", d.as_secs_f64(), MIN_SPLIT_EVERY.as_secs()),
+            );
+        }
+        if let Some(b) = self.split_bytes
+            && b < MIN_SPLIT_BYTES
+        {
+            return bad("split_bytes", format!("{b} bytes (at least 1 MB)"));
+        }
+        self.check_outputs()
+    }
+
+    /// Refuses (without `overwrite`) a run whose output exists: the file, or with splits a
+    /// numbered part of it (`STEM-NNN.mcap`). A directory's next `run-NNNN` is free by
+    /// construction.
+    pub fn check_outputs(&self) -> Result<()> {
+        let Output::File(f) = &self.output else {
+            return Ok(());
+        };
+        if self.overwrite {
+            return Ok(());
+        }
+        let exists = |path: &Path| {
+            Err(datasets::DatasetError::OutputExists {
+                path: path.to_path_buf(),
+            }
+            .into())
+        };
+        if f.exists() {
+            return exists(f);
+        }
+        if self.split_every.is_none() && self.split_bytes.is_none() {
+            return Ok(());
+        }
+        let stem = f.with_extension("");
+        let (dir, name) = (
+            stem.parent()
+                .filter(|p| !p.as_os_str().is_empty())
+                .unwrap_or(Path::new(".")),
+            stem.file_name()
+                .map(|n| n.to_string_lossy().into_owned())
+                .unwrap_or_default(),
+        );
+        let Ok(entries) = std::fs::read_dir(dir) else {
+            return Ok(());
+        };
+        for e in entries.flatten() {
+            let n = e.file_name();
+            let part = n
+                .to_str()
+                .and_then(|n| n.strip_prefix(name.as_str()))
+                .and_then(|r| r.strip_prefix('-'))
+                .and_then(|r| r.strip_suffix(".mcap"));
+            if part.is_some_and(|p| p.len() >= 3 && p.bytes().all(|b| b.is_ascii_digit())) {
+                return exists(&e.path());
+            }
+        }
+        Ok(())
+    }
+}
+
 /// Frames dropped on the host side, by reason.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct HostDrops {
@@ -505,6 +584,9 @@ pub struct Logger<'a> {
     last_values: Vec<f64>,
     run: RunInfo,
     tap: Option<Box<SampleTap<'a>>>,
+    /// The counters when the last file was finished (zero at the start): a file's `health`
+    /// counts from there, so that every byte and fault of a run is in exactly one file's.
+    file_base: (WireCounters, HostDrops, u64),
 }
 
 /// Sees every batch of samples once it is written: device times [s] (the host's where the
@@ -516,6 +598,7 @@ impl<'a> Logger<'a> {
     /// `stop` ends the run (Ctrl-C); `source_done`, when set, says the source has sent all it
     /// will (the in-process emulator) and the run ends once the port is drained.
     pub fn new(opts: LogOptions, stop: &'a AtomicBool, source_done: Option<&'a AtomicBool>) -> Result<Self> {
+        opts.check()?;
         let stem = match &opts.output {
             Output::Dir(dir) => {
                 std::fs::create_dir_all(dir).map_err(|e| AcquireError::Io {
@@ -526,12 +609,6 @@ impl<'a> Logger<'a> {
             }
             Output::File(f) => f.with_extension(""),
         };
-        if let Output::File(f) = &opts.output
-            && f.exists()
-            && !opts.overwrite
-        {
-            return Err(datasets::DatasetError::OutputExists { path: f.clone() }.into());
-        }
         let clock = HostClock::new();
         let run = RunInfo {
             run_id: stem
@@ -564,6 +641,7 @@ impl<'a> Logger<'a> {
             last_values: Vec::new(),
             run,
             tap: None,
+            file_base: Default::default(),
         })
     }
 
@@ -635,9 +713,9 @@ impl<'a> Logger<'a> {
             channel,
             health: HealthTracker::new(),
             opened_at: Instant::now(),
-            first_counters: self.counters,
-            first_drops: self.host_drops,
-            first_disconnects: self.disconnects,
+            first_counters: self.file_base.0,
+            first_drops: self.file_base.1,
+            first_disconnects: self.file_base.2,
         });
         self.part += 1;
         Ok(())
@@ -675,6 +753,7 @@ impl<'a> Logger<'a> {
             return Ok(());
         };
         let health = self.health_of(&f.health, (f.first_counters, f.first_drops, f.first_disconnects));
+        self.file_base = (self.counters, self.host_drops, self.disconnects);
         let result = hook(&mut f.writer, last);
         f.writer.write_metadata(&health)?;
         f.writer.finish()?;

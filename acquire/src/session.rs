@@ -9,6 +9,7 @@
 //! with truth parameters from a file, that file as the `truth.toml` attachment.
 
 use std::io::Write;
+use std::path::Path;
 use std::sync::atomic::{AtomicBool, Ordering};
 
 use datasets::RecordingWriter;
@@ -69,6 +70,8 @@ impl Outcome {
         });
         if let Some(e) = &self.emulator {
             v["emulator"] = serde_json::to_value(e.injected).unwrap_or_default();
+            v["emulator_bytes_sent"] = e.bytes_sent.into();
+            v["emulator_lost_in_transit"] = serde_json::to_value(e.lost_in_transit).unwrap_or_default();
         }
         v
     }
@@ -108,6 +111,7 @@ pub fn record(
     tap: Option<Box<SampleTap<'static>>>,
 ) -> Result<Outcome> {
     let Settings { mut log, emulation } = settings;
+    log.check()?;
     let Some(emulation) = emulation else {
         let mut logger = Logger::new(log, stop, None)?;
         if let Some(t) = tap {
@@ -121,11 +125,17 @@ pub fn record(
         truth_file,
         mut dump,
     } = emulation;
+    // Everything that can be refused is, before the emulator runs: its rig, the output.
+    cfg.validate()?;
     log.profile = Some(cfg.profile);
     let pty = Pty::open(None)?;
     log.port = pty.path().display().to_string();
     let emu_duration = log.duration.take().map(|d| d.as_secs_f64());
     let source_done = AtomicBool::new(false);
+    let mut logger = Logger::new(log, stop, Some(&source_done))?;
+    if let Some(t) = tap {
+        logger = logger.with_tap(t);
+    }
     let mut emu_report = None;
     let report = std::thread::scope(|scope| -> Result<LogReport> {
         let (cfg, done) = (&cfg, &source_done);
@@ -148,10 +158,11 @@ pub fn record(
                 source,
             })?;
         let mut emu = Some(emu);
-        let mut logger = Logger::new(log, stop, Some(&source_done))?;
-        if let Some(t) = tap {
-            logger = logger.with_tap(t);
-        }
+        let join = |handle: std::thread::ScopedJoinHandle<'_, Result<(EmulatorReport, Option<Pty>)>>| {
+            handle.join().map_err(|_| AcquireError::Emulator {
+                reason: "the emulator thread panicked".into(),
+            })?
+        };
         // Before the last file is finished: the emulator is stopped and what it did recorded.
         let mut hook = |w: &mut RecordingWriter, last: bool| -> Result<()> {
             if !last {
@@ -159,9 +170,7 @@ pub fn record(
             }
             let Some(handle) = emu.take() else { return Ok(()) };
             stop.store(true, Ordering::SeqCst);
-            let (r, _pty) = handle.join().map_err(|_| AcquireError::Emulator {
-                reason: "the emulator thread panicked".into(),
-            })??;
+            let (r, _pty) = join(handle)?;
             w.write_metadata(&emulator_record(cfg, truth_file.is_some(), &r))?;
             if let Some(bytes) = &truth_file {
                 w.attach(TRUTH_ATTACHMENT, "application/toml", bytes, 0)?;
@@ -170,10 +179,14 @@ pub fn record(
             Ok(())
         };
         let report = logger.run(on_live, &mut hook);
-        // On an early error the hook has not run: stop the emulator all the same.
+        // The hook has not run (an early error, or no file because no frame came): stop the
+        // emulator all the same, and say why it ended if it failed.
         stop.store(true, Ordering::SeqCst);
         if let Some(handle) = emu.take() {
-            let _ = handle.join();
+            let emu_result = join(handle);
+            let report = report?;
+            emu_result?;
+            return Ok(report);
         }
         report
     })?;
@@ -181,4 +194,42 @@ pub fn record(
         log: report,
         emulator: emu_report,
     })
+}
+
+/// Creates an output file of a run (the wire dump, a report) through one checked path: an
+/// existing file is [`datasets::DatasetError::OutputExists`] and stays untouched unless
+/// `overwrite`.
+pub fn create_output(path: &Path, overwrite: bool) -> Result<std::fs::File> {
+    check_output(path, overwrite)?;
+    let file = if overwrite {
+        std::fs::File::create(path)
+    } else {
+        std::fs::OpenOptions::new()
+            .write(true)
+            .create_new(true)
+            .open(path)
+    };
+    file.map_err(|e| match e.kind() {
+        std::io::ErrorKind::AlreadyExists => exists(path),
+        _ => AcquireError::Io {
+            what: path.display().to_string(),
+            source: e,
+        },
+    })
+}
+
+/// Refuses (unless `overwrite`) an output path that exists, before a run starts: the same
+/// refusal [`create_output`] makes when the file is created.
+pub fn check_output(path: &Path, overwrite: bool) -> Result<()> {
+    if !overwrite && path.symlink_metadata().is_ok() {
+        return Err(exists(path));
+    }
+    Ok(())
+}
+
+fn exists(path: &Path) -> AcquireError {
+    datasets::DatasetError::OutputExists {
+        path: path.to_path_buf(),
+    }
+    .into()
 }

@@ -646,3 +646,215 @@ fn a_closed_stdout_is_no_panic_and_no_failure() {
         assert!(!e.contains("panicked"), "{args:?}: {e}");
     }
 }
+
+/// Everything that can be refused is refused in one line before the run, whatever the run's
+/// length: an existing output (the recording, a numbered part of it, the wire dump, the
+/// emulator's report), an unstable truth (it never ended, deaf to SIGTERM), a zero duration,
+/// splits too small to be worth a file, a duration beyond counting.
+#[test]
+fn bad_outputs_and_settings_are_refused_at_once_and_nothing_is_overwritten() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = |name: &str| dir.path().join(name);
+    let existing = path("precious.bin");
+    std::fs::write(&existing, b"precious").unwrap();
+    std::fs::write(path("unstable.toml"), "[tandem]\nk_c_n_m_per_rad = -500\n").unwrap();
+    std::fs::write(path("split-000.mcap"), b"precious").unwrap();
+    let new = p(&path("new.mcap")).to_owned();
+    let (split, truth) = (path("split.mcap"), path("unstable.toml"));
+    let cases: Vec<(Vec<&str>, &str)> = vec![
+        (
+            vec!["--emulate", "--duration", "20s", "--out", p(&existing)],
+            "precious.bin: already exists (use --force to overwrite)",
+        ),
+        (
+            vec![
+                "--emulate",
+                "--duration",
+                "20s",
+                "--split-every",
+                "5s",
+                "--out",
+                p(&split),
+            ],
+            "split-000.mcap: already exists (use --force to overwrite)",
+        ),
+        (
+            vec![
+                "--emulate",
+                "--duration",
+                "20s",
+                "--dump",
+                p(&existing),
+                "--out",
+                &new,
+            ],
+            "precious.bin: already exists (use --force to overwrite)",
+        ),
+        (
+            vec!["emulate", "--duration", "20s", "--report", p(&existing)],
+            "precious.bin: already exists (use --force to overwrite)",
+        ),
+        (
+            vec!["emulate", "--duration", "20s", "--dump", p(&existing)],
+            "precious.bin: already exists (use --force to overwrite)",
+        ),
+        (
+            vec![
+                "--emulate",
+                "--duration",
+                "2s",
+                "--truth",
+                p(&truth),
+                "--out",
+                &new,
+            ],
+            "unstable.toml: the linearized tandem model of the truth parameters is unstable",
+        ),
+        (
+            vec!["emulate", "--duration", "2s", "--truth", p(&truth)],
+            "is unstable",
+        ),
+        (
+            vec!["--emulate", "--duration", "0s", "--out", &new],
+            "invalid setting --duration: 0 s",
+        ),
+        (
+            vec!["emulate", "--duration", "0s"],
+            "invalid setting --duration: 0 s",
+        ),
+        (
+            vec!["--emulate", "--split-every", "0s", "--out", &new],
+            "invalid setting --split-every: 0 s (at least 1 s)",
+        ),
+        (
+            vec!["--emulate", "--split-every", "200ms", "--out", &new],
+            "invalid setting --split-every: 0.2 s (at least 1 s)",
+        ),
+        (
+            vec!["--emulate", "--split-size", "1kB", "--out", &new],
+            "invalid setting --split-size",
+        ),
+        // Once a panic in Duration::from_secs_f64.
+        (
+            vec!["--emulate", "--duration", "99999999999999999999h", "--out", &new],
+            "--duration \"99999999999999999999h\": longer than",
+        ),
+        (
+            vec!["emulate", "--duration", "99999999999999999999h"],
+            "--duration \"99999999999999999999h\": longer than",
+        ),
+    ];
+    for (args, want) in cases {
+        let t0 = Instant::now();
+        let o = run(acquire().args(&args));
+        let e = stderr(&o);
+        assert!(
+            t0.elapsed() < Duration::from_secs(3),
+            "{args:?}: refused only after {:?}",
+            t0.elapsed()
+        );
+        assert_eq!(o.status.code(), Some(1), "{args:?}: {e}");
+        assert_eq!(e.trim_end().lines().count(), 1, "{args:?}: one line: {e}");
+        assert!(e.contains(want), "{args:?}: {e:?} should say {want:?}");
+    }
+    assert_eq!(std::fs::read(&existing).unwrap(), b"precious");
+    assert_eq!(std::fs::read(path("split-000.mcap")).unwrap(), b"precious");
+    assert!(!path("new.mcap").exists(), "nothing recorded by a refused run");
+
+    // With --force the dump is replaced.
+    let o = run(acquire().args([
+        "--emulate",
+        "--duration",
+        "1s",
+        "--force",
+        "--dump",
+        p(&existing),
+        "--out",
+        &new,
+    ]));
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    assert_ne!(std::fs::read(&existing).unwrap(), b"precious");
+}
+
+/// The counters' definition, held on every run with every kind of fault at once (what the
+/// emulator's `lost_in_transit` says a cable pull took: the bytes the host had not read yet):
+/// - each bit error is one CRC failure; each dropped byte one CRC failure or one framing error
+///   (a byte gone inside a COBS block leaves the framing whole); each garbage burst one framing
+///   error; so `crc_failures + framing_errors` = bit errors + dropped bytes + bursts, less
+///   those that were in transit at a pull;
+/// - `frames_missing` = frames generated while the cable was out + damaged frames + frames in
+///   transit at a pull, less the damaged ones among those (counted once);
+/// - `health.bytes` = the emulator's bytes sent, less those in transit at a pull.
+///
+/// The relations need every byte sent to have been taken by the host (`bytes_unheard` 0: a
+/// cut tail merges frames).
+#[test]
+fn every_injected_fault_is_counted_by_its_definition_around_reconnects_too() {
+    let dir = tempfile::tempdir().unwrap();
+    for seed in ["3", "21"] {
+        let out = dir.path().join(format!("all-{seed}.mcap"));
+        let o = run(acquire().args([
+            "--emulate",
+            "--duration",
+            "6s",
+            "--seed",
+            seed,
+            "--bit-error-rate",
+            "0.005",
+            "--drop-byte-rate",
+            "0.005",
+            "--garbage-per-s",
+            "10",
+            "--disconnect-every",
+            "2.5s",
+            "--disconnect-for",
+            "0.5s",
+            "--json",
+            "--quiet",
+            "--out",
+            p(&out),
+        ]));
+        assert_eq!(o.status.code(), Some(3), "{}", stderr(&o));
+        let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+        let rec = Recording::open(&out).unwrap();
+        let h: Health = rec.metadata().unwrap().unwrap();
+        let e = emulator_record(&rec).injected;
+        let lost = &v["emulator_lost_in_transit"];
+        let l = |k: &str| lost[k].as_u64().unwrap();
+        assert!(
+            e.bit_errors > 5 && e.dropped_bytes > 5 && e.garbage_bursts > 20,
+            "{e:?}"
+        );
+        assert_eq!(e.disconnects, 2, "{e:?}");
+        if e.bytes_unheard > 0 {
+            eprintln!(
+                "seed {seed}: the host did not take {} bytes; relations not held",
+                e.bytes_unheard
+            );
+            continue;
+        }
+        let (bits, drops, bursts) = (
+            e.bit_errors - l("bit_errors"),
+            e.dropped_bytes - l("dropped_bytes"),
+            e.garbage_bursts - l("garbage_bursts"),
+        );
+        assert_eq!(
+            h.crc_failures + h.framing_errors,
+            bits + drops + bursts,
+            "{h:?} {e:?} {lost}"
+        );
+        assert!((bits..=bits + drops).contains(&h.crc_failures), "{h:?} {e:?}");
+        assert_eq!(
+            h.frames_missing,
+            e.frames_unsent + bits + drops + l("frames"),
+            "{h:?} {e:?} {lost}"
+        );
+        assert_eq!(h.frames + h.frames_missing, 6000);
+        assert_eq!(
+            h.bytes,
+            v["emulator_bytes_sent"].as_u64().unwrap() - l("bytes"),
+            "{lost}"
+        );
+        assert_eq!(h.drop_reasons.get("crc"), Some(&h.crc_failures));
+    }
+}

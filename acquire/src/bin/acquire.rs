@@ -106,6 +106,9 @@ struct EmulateArgs {
     /// Write a JSON report of what was sent and injected here when done.
     #[arg(long)]
     report: Option<PathBuf>,
+    /// Replace existing --dump and --report files.
+    #[arg(long)]
+    force: bool,
     #[command(flatten)]
     rig: RigArgs,
 }
@@ -200,18 +203,18 @@ fn emulator_config(a: &RigArgs) -> Result<(EmulatorConfig, Option<Vec<u8>>)> {
             Profile::Force => cfg.force = file.force.with_context(missing)?,
         }
         truth_file = Some(std::fs::read(path).with_context(|| format!("--truth {}", path.display()))?);
+        // An unstable truth would diverge: refused here, its file named.
+        cfg.validate()
+            .with_context(|| format!("--truth {}", path.display()))?;
     }
     cfg.validate()?;
     Ok((cfg, truth_file))
 }
 
-fn open_dump(path: Option<&Path>) -> Result<Option<std::io::BufWriter<std::fs::File>>> {
-    path.map(|p| {
-        std::fs::File::create(p)
-            .map(std::io::BufWriter::new)
-            .with_context(|| format!("--dump {}", p.display()))
-    })
-    .transpose()
+/// The wire dump, created through the one checked path (an existing file needs `force`).
+fn open_dump(path: Option<&Path>, force: bool) -> Result<Option<std::io::BufWriter<std::fs::File>>> {
+    path.map(|p| Ok(std::io::BufWriter::new(session::create_output(p, force)?)))
+        .transpose()
 }
 
 fn install_signals() -> Result<()> {
@@ -270,12 +273,14 @@ fn record(args: RecordArgs) -> Result<ExitCode> {
         .map(|s| vocab::value::parse_size(s).map_err(|e| anyhow!("--split-size {e}")))
         .transpose()?;
     opts.start_timeout = duration("--start-timeout", &args.start_timeout)?;
+    // Bad settings and existing outputs are refused before anything runs or is created.
+    opts.check()?;
     install_signals()?;
 
     // Bad emulator flags are refused before the terminal is taken over.
     let emulation = if args.emulate {
         let (config, truth_file) = emulator_config(&args.rig)?;
-        let dump = open_dump(args.rig.dump.as_deref())?;
+        let dump = open_dump(args.rig.dump.as_deref(), args.force)?;
         Some(Emulation {
             config,
             truth_file,
@@ -348,6 +353,17 @@ fn emulate(args: EmulateArgs) -> Result<ExitCode> {
         .as_deref()
         .map(|d| duration("--duration", d))
         .transpose()?;
+    if duration.is_some_and(|d| d.is_zero()) {
+        return Err(AcquireError::Setting {
+            name: "duration",
+            reason: "0 s (nothing would be sent)".into(),
+        }
+        .into());
+    }
+    // Existing outputs are refused before the run, not after it.
+    for path in [&args.rig.dump, &args.report].into_iter().flatten() {
+        session::check_output(path, args.force)?;
+    }
     install_signals()?;
     let pty = Pty::open(args.link.as_deref())?;
     eprintln!(
@@ -360,7 +376,7 @@ fn emulate(args: EmulateArgs) -> Result<ExitCode> {
             .map(|l| format!(" (link {})", l.display()))
             .unwrap_or_default()
     );
-    let mut dump = open_dump(args.rig.dump.as_deref())?;
+    let mut dump = open_dump(args.rig.dump.as_deref(), args.force)?;
     let (report, _pty) = emulator::serve(
         &cfg,
         pty,
@@ -371,7 +387,8 @@ fn emulate(args: EmulateArgs) -> Result<ExitCode> {
     )?;
     eprintln!("{}", report.summary());
     if let Some(path) = &args.report {
-        std::fs::write(path, report.to_json().to_string())
+        let mut file = session::create_output(path, args.force)?;
+        std::io::Write::write_all(&mut file, report.to_json().to_string().as_bytes())
             .with_context(|| format!("--report {}", path.display()))?;
     }
     Ok(ExitCode::SUCCESS)
@@ -403,6 +420,9 @@ fn flag_of(setting: &str) -> &str {
         "garbage_per_s" => "--garbage-per-s",
         "disconnect_every_s" => "--disconnect-every",
         "extra_channels" => "--extra-channels",
+        "duration" => "--duration",
+        "split_every" => "--split-every",
+        "split_bytes" => "--split-size",
         other => other,
     }
 }
