@@ -196,40 +196,14 @@ pub fn record(
     })
 }
 
-/// Creates an output file of a run (the wire dump, a report) through one checked path: an
-/// existing file is [`datasets::DatasetError::OutputExists`] and stays untouched unless
-/// `overwrite`.
+/// Creates an output file of a run (the wire dump, a report) through the workspace's one
+/// checked path ([`datasets::create_output`]): an existing file is
+/// [`datasets::DatasetError::OutputExists`] and stays untouched unless `overwrite`.
 pub fn create_output(path: &Path, overwrite: bool) -> Result<std::fs::File> {
-    check_output(path, overwrite)?;
-    let file = if overwrite {
-        std::fs::File::create(path)
-    } else {
-        std::fs::OpenOptions::new()
-            .write(true)
-            .create_new(true)
-            .open(path)
-    };
-    file.map_err(|e| match e.kind() {
-        std::io::ErrorKind::AlreadyExists => exists(path),
-        _ => AcquireError::Io {
-            what: path.display().to_string(),
-            source: e,
-        },
-    })
+    Ok(datasets::create_output(path, overwrite)?)
 }
 
-/// Refuses (unless `overwrite`) an output path that exists, before a run starts: the same
-/// refusal [`create_output`] makes when the file is created.
+/// Refuses (unless `overwrite`) an output path that exists, before a run starts.
 pub fn check_output(path: &Path, overwrite: bool) -> Result<()> {
-    if !overwrite && path.symlink_metadata().is_ok() {
-        return Err(exists(path));
-    }
-    Ok(())
-}
-
-fn exists(path: &Path) -> AcquireError {
-    datasets::DatasetError::OutputExists {
-        path: path.to_path_buf(),
-    }
-    .into()
+    Ok(datasets::check_output(path, overwrite)?)
 }

@@ -150,6 +150,33 @@ fn main() {
         .and_then(|i| args.get(i + 1))
         .map_or(3_600_000, |s| s.parse().unwrap());
     let python = !args.iter().any(|a| a == "--no-python");
+    // `--read FILE [--topic T]`: only read an existing recording into columns, best of 5
+    // (for a profiler, or a user's own file).
+    if let Some(file) = args
+        .iter()
+        .position(|a| a == "--read")
+        .and_then(|i| args.get(i + 1))
+    {
+        let topic = args
+            .iter()
+            .position(|a| a == "--topic")
+            .and_then(|i| args.get(i + 1))
+            .map_or("/rig/samples", String::as_str);
+        let mut best = f64::INFINITY;
+        let mut frames = 0;
+        for _ in 0..5 {
+            let start = Instant::now();
+            let rec = Recording::open(file).unwrap();
+            frames = rec.read_columns(topic, TimeRange::ALL).unwrap().len();
+            best = best.min(start.elapsed().as_secs_f64());
+        }
+        println!(
+            "read {file} {topic}: {frames} frames in {best:.3} s, {:.2} M frames/s into columns (best of 5, {} threads)",
+            frames as f64 / best / 1e6,
+            rayon::current_num_threads()
+        );
+        return;
+    }
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("bench.mcap");
 

@@ -160,9 +160,22 @@ pub fn open_input(path: &std::path::Path) -> Result<std::fs::File> {
     })
 }
 
+/// Refuses (unless `overwrite`) an output path that exists, even as a dangling link: the check
+/// a command makes for every output before its work starts, so that a long run never ends in
+/// "already exists". [`create_output`] makes the same refusal when it creates the file.
+pub fn check_output(path: &std::path::Path, overwrite: bool) -> Result<()> {
+    if !overwrite && path.symlink_metadata().is_ok() {
+        return Err(DatasetError::OutputExists {
+            path: path.to_path_buf(),
+        });
+    }
+    Ok(())
+}
+
 /// Opens `path` for writing: a new file, or (with `overwrite`) a truncated one. An existing file
-/// without `overwrite` is [`DatasetError::OutputExists`] and stays untouched.
-pub(crate) fn create_output(path: &std::path::Path, overwrite: bool) -> Result<std::fs::File> {
+/// without `overwrite` is [`DatasetError::OutputExists`] and stays untouched. Every output file
+/// of the workspace is created through here.
+pub fn create_output(path: &std::path::Path, overwrite: bool) -> Result<std::fs::File> {
     let file = if overwrite {
         std::fs::File::create(path)
     } else {

@@ -46,7 +46,8 @@ mod writer;
 
 pub use catalog::{CatalogEntry, RecordingInfo};
 pub use error::{
-    DatasetError, Result, error_line, exit_on_error, exit_on_error_with, find_cause, open_input, write_stdout,
+    DatasetError, Result, check_output, create_output, error_line, exit_on_error, exit_on_error_with,
+    find_cause, open_input, write_stdout,
 };
 pub use health::HealthTracker;
 pub use layout::{ChannelLayout, Field, FrameView, MESSAGE_ENCODING, SCHEMA_ENCODING};
