@@ -116,26 +116,17 @@ impl LiveDashboard {
     }
 }
 
-/// The dashboard's health panel of a snapshot.
+/// The dashboard's health panel of a snapshot: the recorded counters through the one
+/// conversion (`HealthView::from`), and what only the live run knows.
 fn health_view(l: &Live) -> HealthView {
-    let h = &l.health;
     HealthView {
         elapsed_s: l.elapsed_s,
-        frames: h.frames,
-        fs_device_hz: h.fs_device_hz,
-        jitter_rms_s: h.jitter_rms_s,
-        jitter_max_s: h.jitter_max_s,
-        gaps: h.gaps,
-        frames_missing: h.frames_missing,
-        crc_failures: h.crc_failures,
-        framing_errors: h.framing_errors,
-        resyncs: h.resyncs,
-        drops: h.drops,
         disconnects: l.disconnects,
         connected: l.connected,
         drift_ppm: l.drift_ppm,
         file: l.file.as_ref().map(|p| p.display().to_string()),
         file_bytes: l.file_bytes,
         last_fault: l.last_fault.clone(),
+        ..HealthView::from(&l.health)
     }
 }
