@@ -1,15 +1,16 @@
 //! What `analyze spectra`, `frf` and `metrics` compute (feature `cli`): from loaded channels to
 //! the text, the JSON value and the table each prints or writes. The binary parses the
-//! arguments, calls one of these and prints.
+//! arguments, calls one of these and prints. A recording that is not whole is said in each
+//! form: a `WARNING:` line in the text, the field `integrity` (its notes) in the JSON.
 
 use std::path::Path;
 
 use rayon::prelude::*;
 
-use crate::error::Result;
+use crate::error::{AnalysisError, Result};
 use crate::frf::{Frf, frf_band, psd_band};
 use crate::metrics::{self, Band, Tolerances};
-use crate::recording::{Signals, not_all_zero};
+use crate::recording::{Integrity, Signals, not_all_zero};
 use crate::spectral::{C64, SpectralOptions, Welch, WelchSettings};
 use crate::validation::{Comparison, compare};
 
@@ -22,6 +23,23 @@ pub struct Output {
     pub table: Vec<(String, Vec<f64>)>,
 }
 
+/// The text's `WARNING:` lines and the JSON's `integrity` field of the recordings read.
+fn integrity(notes: &[&Signals], text: &mut String, json: &mut serde_json::Value) {
+    let notes: Vec<&Integrity> = notes.iter().filter_map(|s| s.integrity.as_ref()).collect();
+    if notes.is_empty() {
+        return;
+    }
+    for i in &notes {
+        *text += &format!("WARNING: {}\n", i.note);
+    }
+    if let Some(map) = json.as_object_mut() {
+        map.insert(
+            "integrity".into(),
+            notes.iter().map(|i| i.note.clone()).collect::<Vec<_>>().into(),
+        );
+    }
+}
+
 /// The Welch PSD of each of `fields` (all of them when empty) with its confidence band.
 pub fn spectra(s: &Signals, fields: &[String], opts: &SpectralOptions) -> Result<Output> {
     let names: Vec<String> = if fields.is_empty() {
@@ -31,10 +49,11 @@ pub fn spectra(s: &Signals, fields: &[String], opts: &SpectralOptions) -> Result
     };
     let ws = opts.settings(s.fs_hz, s.columns.len())?;
     let welch = Welch::new(ws)?;
-    let mut text = format!(
-        "{}\n{}\nwelch: {} window, nperseg {}, noverlap {}, nfft {}, resolution {:.4} Hz\n",
-        s.path.display(),
-        s.note,
+    let mut text = format!("{}\n{}\n", s.path.display(), s.note);
+    let mut header = serde_json::Value::Object(serde_json::Map::new());
+    integrity(&[s], &mut text, &mut header);
+    text += &format!(
+        "welch: {} window, nperseg {}, noverlap {}, nfft {}, resolution {:.4} Hz\n",
         ws.window.scipy_name(),
         ws.nperseg,
         ws.noverlap(),
@@ -89,7 +108,10 @@ pub fn spectra(s: &Signals, fields: &[String], opts: &SpectralOptions) -> Result
             })
         })
         .collect();
-    let mut json = serde_json::Map::new();
+    let mut json = match header {
+        serde_json::Value::Object(map) => map,
+        _ => serde_json::Map::new(),
+    };
     let mut table = Vec::new();
     for (i, (name, r)) in names.iter().zip(results).enumerate() {
         let one = r?;
@@ -110,14 +132,69 @@ pub fn spectra(s: &Signals, fields: &[String], opts: &SpectralOptions) -> Result
     })
 }
 
-/// The linearized tandem model's transmissibility at each frequency.
-pub fn analytic_frf(p: &replay::params::TandemParams, f_hz: &[f64]) -> Vec<C64> {
-    f_hz.iter()
-        .map(|f| {
-            let t = replay::linear::tandem_transmissibility(p, *f);
-            C64::new(t.re, t.im)
+/// The linearized tandem model's transmissibility at each frequency; `source` says where the
+/// parameters came from (a file, say). A value that is not finite (parameters beyond the
+/// model's arithmetic) is [`AnalysisError::ModelNotFinite`], naming the parameter to blame
+/// where one is.
+pub fn analytic_frf(p: &replay::params::TandemParams, f_hz: &[f64], source: &str) -> Result<Vec<C64>> {
+    let t: Vec<C64> = f_hz.iter().map(|f| transmissibility(p, *f)).collect();
+    match t.iter().position(|h| !finite(*h)) {
+        None => Ok(t),
+        Some(j) => Err(AnalysisError::ModelNotFinite {
+            params: source.to_owned(),
+            f_hz: f_hz[j],
+            value: t[j].norm(),
+            culprits: culprits(p, f_hz[j]),
+        }),
+    }
+}
+
+fn transmissibility(p: &replay::params::TandemParams, f_hz: f64) -> C64 {
+    let t = replay::linear::tandem_transmissibility(p, f_hz);
+    C64::new(t.re, t.im)
+}
+
+fn finite(h: C64) -> bool {
+    h.re.is_finite() && h.im.is_finite()
+}
+
+/// `key = value` of the parameters of `p` to blame: the fewest, taken farthest from MODEL.md's
+/// value first (by orders of magnitude), that set back to MODEL.md's values make the model
+/// finite at `f_hz` (empty if none do).
+fn culprits(p: &replay::params::TandemParams, f_hz: f64) -> Vec<String> {
+    let (Ok(defaults), Ok(given)) = (
+        serde_json::to_value(replay::params::TandemParams::default()),
+        serde_json::to_value(p),
+    ) else {
+        return Vec::new();
+    };
+    let (Some(defaults), Some(given)) = (defaults.as_object(), given.as_object()) else {
+        return Vec::new();
+    };
+    let distance = |v: f64, d: f64| (v.abs().max(1e-300) / d.abs().max(1e-300)).log10().abs();
+    let mut differ: Vec<(f64, &String, &serde_json::Value)> = given
+        .iter()
+        .filter_map(|(key, value)| {
+            let (v, d) = (value.as_f64()?, defaults.get(key)?.as_f64()?);
+            (v != d).then(|| (distance(v, d), key, value))
         })
-        .collect()
+        .collect();
+    differ.sort_by(|a, b| b.0.total_cmp(&a.0));
+    let mut trial = given.clone();
+    for (n, (_, key, _)) in differ.iter().enumerate() {
+        if let Some(d) = defaults.get(*key) {
+            trial.insert((*key).clone(), d.clone());
+        }
+        let fixed = serde_json::from_value::<replay::params::TandemParams>(trial.clone().into())
+            .is_ok_and(|t| finite(transmissibility(&t, f_hz)));
+        if fixed {
+            return differ[..=n]
+                .iter()
+                .map(|(_, key, value)| format!("{key} = {value}"))
+                .collect();
+        }
+    }
+    Vec::new()
 }
 
 /// The transmission `input -> output` of one channel: H1, H2, coherence and their bands, the
@@ -138,7 +215,8 @@ pub fn frf(
     let welch = Welch::new(ws)?;
     let frf = Frf::from_cross(&welch.cross(x, y)?, welch.window());
     let (lo, hi, phase_hw) = frf_band(&frf.h1, &frf.coherence, frf.edof, opts.level)?;
-    let analytic = analytic_frf(&crate::recording::tandem_params(params)?, &frf.f_hz);
+    let source = params.map_or_else(|| "MODEL.md defaults".to_owned(), |p| p.display().to_string());
+    let analytic = analytic_frf(&crate::recording::tandem_params(params)?, &frf.f_hz, &source)?;
     let (mean, max, bins) = metrics::band_transmissibility(&frf.f_hz, &frf.h1, band)?;
     let (amean, amax, _) = metrics::band_transmissibility(&frf.f_hz, &analytic, band)?;
     let abs = |h: &[C64]| h.iter().map(|h| h.norm()).collect::<Vec<f64>>();
@@ -154,7 +232,7 @@ pub fn frf(
         ("h1_abs_hi".to_owned(), hi.clone()),
         ("model_abs".to_owned(), abs(&analytic)),
     ];
-    let json = serde_json::json!({
+    let mut json = serde_json::json!({
         "f_hz": frf.f_hz,
         "h1_re": frf.h1.iter().map(|h| h.re).collect::<Vec<_>>(),
         "h1_im": frf.h1.iter().map(|h| h.im).collect::<Vec<_>>(),
@@ -169,10 +247,10 @@ pub fn frf(
         "band": band, "band_mean_h1": mean, "band_max_h1": max,
         "settings": ws,
     });
-    let mut t = format!(
-        "{}\n{}\n{input} -> {output}: {} segments, edof {:.1}, resolution {:.4} Hz, {} window\n",
-        s.path.display(),
-        s.note,
+    let mut t = format!("{}\n{}\n", s.path.display(), s.note);
+    integrity(&[s], &mut t, &mut json);
+    t += &format!(
+        "{input} -> {output}: {} segments, edof {:.1}, resolution {:.4} Hz, {} window\n",
         frf.segments,
         frf.edof,
         ws.resolution_hz(),
@@ -247,16 +325,13 @@ pub fn metrics(
 ) -> Result<(Comparison, Output)> {
     let (_, welch, meas) = measured_frf(m, input, output, opts)?;
     let c = compare_recordings(m, s, input, output, &welch, &meas, tol)?;
-    let text = format!(
-        "{} against {}\n{}\n{}",
-        m.path.display(),
-        s.path.display(),
-        m.note,
-        c.text(input, output)
-    );
+    let mut text = format!("{} against {}\n{}\n", m.path.display(), s.path.display(), m.note);
+    let mut json = c.json();
+    integrity(&[m, s], &mut text, &mut json);
+    text += &c.text(input, output);
     let out = Output {
         text,
-        json: c.json(),
+        json,
         table: c
             .table()
             .into_iter()
@@ -271,5 +346,33 @@ pub fn write_parquet(table: &[(String, Vec<f64>)], path: Option<&Path>) -> Resul
     match path {
         Some(p) => crate::recording::write_table(table, p, datasets::table::TableFormat::Parquet, false),
         None => Ok(()),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+
+    use super::*;
+    use replay::params::TandemParams;
+
+    #[test]
+    fn a_model_beyond_its_arithmetic_is_an_error_naming_the_parameter() {
+        // A parameter file's checks may let through what the model cannot carry (a simulation's
+        // recorded parameters, say): the model's values are checked themselves.
+        let p = TandemParams {
+            h_n_m_s: 1e308,
+            ..TandemParams::default()
+        };
+        let e = analytic_frf(&p, &[0.5, 1.0, 5.0], "p.toml")
+            .unwrap_err()
+            .to_string();
+        assert!(e.starts_with("p.toml: the linearized model's |T| at "), "{e}");
+        assert!(
+            e.ends_with(" (not a finite number): h_n_m_s = 1e+308 overflows its arithmetic"),
+            "{e}"
+        );
+        let t = analytic_frf(&TandemParams::default(), &[0.0, 0.5, 5.0], "MODEL.md defaults").unwrap();
+        assert!(t.iter().all(|h| finite(*h)));
     }
 }

@@ -94,6 +94,24 @@ pub enum AnalysisError {
     },
     #[error("{}: already exists", path.display())]
     OutputExists { path: PathBuf },
+    /// The linearized model evaluates to a non-finite value: parameters its arithmetic cannot
+    /// carry (an `h_n_m_s` of 1e308, say).
+    #[error(
+        "{params}: the linearized model's |T| at {f_hz:.4} Hz is {value} (not a finite number): {}",
+        match culprits.as_slice() {
+            [] => "the parameters overflow its arithmetic".to_owned(),
+            [one] => format!("{one} overflows its arithmetic"),
+            [first @ .., last] => format!("{} and {last} overflow its arithmetic", first.join(", ")),
+        }
+    )]
+    ModelNotFinite {
+        /// Where the parameters came from (a parameter file, the simulation's).
+        params: String,
+        f_hz: f64,
+        value: f64,
+        /// `key = value` of the parameters that, at MODEL.md's values, make the model finite.
+        culprits: Vec<String>,
+    },
 }
 
 impl AnalysisError {

@@ -1,11 +1,13 @@
 //! The I/O shell around the numeric core (feature `cli`): a channel of a recording read and
 //! checked before any FFT (its sampling uniform, or resampled on request), the tolerance and
 //! parameter files, and tables written out. Every error names the file (and channel) it is about.
+//! A recording that is not whole (cut off, damaged, rebuilt by `recover`) is read as far as it
+//! goes, and says so: [`Integrity`]. Every file is written whole or not at all: [`publish`].
 
 use std::path::{Path, PathBuf};
 
 use datasets::table::{TableFormat, write_columns};
-use datasets::{Columns, Health, Recording, TimeRange};
+use datasets::{Columns, Completeness, Health, Recording, TimeRange};
 
 use crate::error::{AnalysisError, Result};
 use crate::metrics::Tolerances;
@@ -26,6 +28,31 @@ pub struct Signals {
     pub fs_hz: f64,
     /// One line on the sampling (and the resampling, when done).
     pub note: String,
+    /// Set when the recording is not whole: what was read is not all there was.
+    pub integrity: Option<Integrity>,
+}
+
+/// A recording that is not whole: cut off, damaged, or rebuilt by `datasets recover`. What a
+/// command reads from it is only part of the run, and the command must say so.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Integrity {
+    /// `TRUNCATED`, `DAMAGED` or `RECOVERED`.
+    pub kind: &'static str,
+    /// The one line to show, naming the file ([`Recording::integrity_note`]).
+    pub note: String,
+}
+
+impl Integrity {
+    /// `None` for a whole recording.
+    pub fn of(rec: &Recording) -> Option<Self> {
+        let note = rec.integrity_note()?;
+        let kind = match rec.completeness() {
+            Completeness::Truncated { .. } => "TRUNCATED",
+            Completeness::Damaged { .. } => "DAMAGED",
+            Completeness::Complete => "RECOVERED",
+        };
+        Some(Self { kind, note })
+    }
 }
 
 impl Signals {
@@ -86,7 +113,8 @@ fn read_channel(path: &Path, topic: &str, purpose: &'static str) -> Result<(Reco
 /// the device counter, and, when it is not uniform, an error ([`AnalysisError::is_non_uniform`])
 /// or, with `resample`, the whole record linearly interpolated onto a uniform grid.
 pub fn load(path: &Path, topic: &str, resample: bool) -> Result<Signals> {
-    let (_, cols) = read_channel(path, topic, "analyze")?;
+    let (rec, cols) = read_channel(path, topic, "analyze")?;
+    let integrity = Integrity::of(&rec);
     let report = sampling::check(&cols.seq, &cols.device_time_s, SAMPLING_TOLERANCE)?;
     let mut note = format!(
         "sampling: {} frames at {:.4} Hz (device counter), max deviation {:.2e} s, {} gaps",
@@ -115,6 +143,7 @@ pub fn load(path: &Path, topic: &str, resample: bool) -> Result<Signals> {
         columns,
         fs_hz,
         note,
+        integrity,
     })
 }
 
@@ -137,9 +166,20 @@ fn resampled(cols: &Columns, fs_hz: f64) -> Columns {
     }
 }
 
-/// A channel for playback (the dashboard): its columns, the device times increasing, and the
-/// recording's health record if it has one.
-pub fn load_playback(path: &Path, topic: &str) -> Result<(Columns, Option<Health>)> {
+/// A channel for playback (the dashboard): [`load_playback`]'s result.
+#[derive(Debug, Clone)]
+pub struct Playback {
+    /// The device times increasing.
+    pub columns: Columns,
+    /// The recording's health record, if it has one.
+    pub health: Option<Health>,
+    /// Set when the recording is not whole.
+    pub integrity: Option<Integrity>,
+}
+
+/// A channel for playback (the dashboard): its columns, the device times increasing, the
+/// recording's health record if it has one, and whether the recording is whole.
+pub fn load_playback(path: &Path, topic: &str) -> Result<Playback> {
     let (rec, cols) = read_channel(path, topic, "show")?;
     if cols
         .device_time_s
@@ -152,7 +192,11 @@ pub fn load_playback(path: &Path, topic: &str) -> Result<(Columns, Option<Health
         });
     }
     let health = rec.metadata::<Health>()?;
-    Ok((cols, health))
+    Ok(Playback {
+        columns: cols,
+        health,
+        integrity: Integrity::of(&rec),
+    })
 }
 
 /// The tolerances in the file at `path` (none: no checks).
@@ -179,8 +223,8 @@ pub fn tandem_params(path: Option<&Path>) -> Result<replay::params::TandemParams
     }
 }
 
-/// Named columns as a table file (Parquet or CSV); an existing file is an error unless
-/// `overwrite`.
+/// Named columns as a table file (Parquet or CSV), written whole or not at all ([`publish`]);
+/// an existing file is an error unless `overwrite`.
 pub fn write_table<S: AsRef<str>>(
     columns: &[(S, Vec<f64>)],
     path: &Path,
@@ -188,7 +232,69 @@ pub fn write_table<S: AsRef<str>>(
     overwrite: bool,
 ) -> Result<()> {
     let refs: Vec<(&str, &[f64])> = columns.iter().map(|(n, v)| (n.as_ref(), v.as_slice())).collect();
-    Ok(write_columns(&refs, path, format, overwrite)?)
+    publish(path, overwrite, |tmp| {
+        Ok(write_columns(&refs, tmp, format, true)?)
+    })
+}
+
+/// Text as the file `path`, written whole or not at all ([`publish`]); an existing file is an
+/// error unless `overwrite`.
+pub fn write_text(path: &Path, text: &str, overwrite: bool) -> Result<()> {
+    publish(path, overwrite, |tmp| {
+        std::fs::write(tmp, text).map_err(|source| AnalysisError::Io {
+            path: tmp.to_path_buf(),
+            source,
+        })
+    })
+}
+
+/// The one way an output file is made: an existing `path` is an error unless `overwrite`
+/// (checked first, before any work); `write` fills a new temporary file in the same directory,
+/// which is synced and then renamed onto `path`. A failure on the way (a full disk, say)
+/// removes the temporary file and leaves `path` as it was: never a truncated output. Without
+/// `overwrite`, the rename refuses a file that appeared meanwhile.
+pub fn publish(path: &Path, overwrite: bool, write: impl FnOnce(&Path) -> Result<()>) -> Result<()> {
+    let io = |p: &Path| {
+        let p = p.to_path_buf();
+        move |source| AnalysisError::Io { path: p, source }
+    };
+    let exists = || AnalysisError::OutputExists {
+        path: path.to_path_buf(),
+    };
+    if !overwrite && path.symlink_metadata().is_ok() {
+        return Err(exists());
+    }
+    let dir = match path.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d,
+        _ => Path::new("."),
+    };
+    let name = path
+        .file_name()
+        .map_or_else(Default::default, |n| n.to_string_lossy());
+    // Read-write for all less the umask, as `File::create` makes a file (not tempfile's 0600).
+    let tmp = tempfile::Builder::new()
+        .prefix(&format!(".{name}."))
+        .suffix(".partial")
+        .permissions(std::os::unix::fs::PermissionsExt::from_mode(0o666))
+        .tempfile_in(dir)
+        .map_err(io(path))?;
+    write(tmp.path())?;
+    std::fs::File::open(tmp.path())
+        .and_then(|f| f.sync_all())
+        .map_err(io(tmp.path()))?;
+    let done = if overwrite {
+        tmp.persist(path).map(drop)
+    } else {
+        tmp.persist_noclobber(path).map(drop)
+    };
+    match done {
+        Ok(()) => Ok(()),
+        Err(e) if e.error.kind() == std::io::ErrorKind::AlreadyExists => Err(exists()),
+        Err(e) => Err(AnalysisError::Io {
+            path: path.to_path_buf(),
+            source: e.error,
+        }),
+    }
 }
 
 /// An error if every sample of `x` (field `name`) is zero: no spectrum to estimate.
@@ -298,8 +404,9 @@ mod tests {
             m.same_frames(&s),
             Err(AnalysisError::FramesDiffer { .. })
         ));
-        let (cols, health) = load_playback(&a, vocab::topic::RIG_SAMPLES).unwrap();
-        assert_eq!((cols.len(), health), (300, None));
+        let pb = load_playback(&a, vocab::topic::RIG_SAMPLES).unwrap();
+        assert_eq!((pb.columns.len(), pb.health, pb.integrity), (300, None, None));
+        assert_eq!(m.integrity, None);
         let short = dir.path().join("short.mcap");
         recording(&short, 0..1);
         let e = load_playback(&short, vocab::topic::RIG_SAMPLES).unwrap_err();
@@ -308,6 +415,54 @@ mod tests {
                 .ends_with("/rig/samples has 1 frames, too few to show"),
             "{e}"
         );
+    }
+
+    #[test]
+    fn an_output_is_written_whole_or_not_at_all() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("out.csv");
+        let names = || {
+            let mut n: Vec<String> = std::fs::read_dir(dir.path())
+                .unwrap()
+                .map(|e| e.unwrap().file_name().into_string().unwrap())
+                .collect();
+            n.sort();
+            n
+        };
+        write_text(&path, "first", false).unwrap();
+        // A write that fails halfway (a full disk, say) leaves the file as it was, and no
+        // temporary file.
+        let e = publish(&path, true, |tmp| {
+            std::fs::write(tmp, "half of the sec").unwrap();
+            Err(AnalysisError::Io {
+                path: tmp.to_path_buf(),
+                source: std::io::Error::from_raw_os_error(28),
+            })
+        })
+        .unwrap_err();
+        assert!(datasets::error_line(&e).ends_with("No space left on device (os error 28)"));
+        assert_eq!(std::fs::read_to_string(&path).unwrap(), "first");
+        assert_eq!(names(), ["out.csv"]);
+        // Without overwrite: refused before any work, and at the rename for a file that
+        // appeared meanwhile.
+        let e = write_text(&path, "second", false).unwrap_err();
+        assert!(matches!(e, AnalysisError::OutputExists { .. }), "{e}");
+        let late = dir.path().join("late.csv");
+        let e = publish(&late, false, |tmp| {
+            std::fs::write(&late, "someone else's").unwrap();
+            std::fs::write(tmp, "ours").map_err(|source| AnalysisError::Io {
+                path: tmp.to_path_buf(),
+                source,
+            })
+        })
+        .unwrap_err();
+        assert!(matches!(e, AnalysisError::OutputExists { .. }), "{e}");
+        assert_eq!(std::fs::read_to_string(&late).unwrap(), "someone else's");
+        write_text(&path, "second", true).unwrap();
+        assert_eq!(std::fs::read_to_string(&path).unwrap(), "second");
+        write_table(&[("x", vec![1.0, 2.0])], &path, TableFormat::Csv, true).unwrap();
+        assert_eq!(std::fs::read_to_string(&path).unwrap(), "x\n1.0\n2.0\n");
+        assert_eq!(names(), ["late.csv", "out.csv"]);
     }
 
     #[test]

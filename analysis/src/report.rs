@@ -11,7 +11,7 @@ use crate::error::{AnalysisError, Result};
 #[cfg(feature = "cli")]
 mod build;
 #[cfg(feature = "cli")]
-pub use build::{Report, ReportData, ReportJob, SimulationData, Table, build, gather, write};
+pub use build::{Report, ReportData, ReportJob, SimulationData, Table, build, gather, outputs, write};
 
 /// A curve on a plot.
 #[derive(Debug, Clone)]
@@ -55,8 +55,12 @@ pub struct Verdict {
 #[derive(Debug, Clone, Default)]
 pub struct ReportInput {
     pub title: String,
+    /// Lines shown under the title, before anything else (a recording that is not whole).
+    pub warnings: Vec<String>,
     pub sections: Vec<Section>,
     pub verdicts: Vec<Verdict>,
+    /// Qualifies the overall verdict, in brackets after it: `PASS (on a TRUNCATED recording)`.
+    pub verdict_note: Option<String>,
     pub plots: Vec<Plot>,
 }
 
@@ -256,15 +260,24 @@ table{{border-collapse:collapse;margin:0.5em 0 1.5em}}td,th{{border:1px solid #c
         esc(&input.title)
     );
     let mut md = format!("# {}\n\n", input.title);
+    for w in &input.warnings {
+        html += &format!("<p class=\"fail\">WARNING: {}</p>\n", esc(w));
+        md += &format!("**WARNING: {}**\n\n", md_cell(w));
+    }
     if !input.verdicts.is_empty() {
         let all = input.verdicts.iter().all(|v| v.pass);
+        let note = input
+            .verdict_note
+            .as_ref()
+            .map_or_else(String::new, |n| format!(" ({n})"));
         html += &format!(
-            "<h2>Verdict: <span class=\"{}\">{}</span></h2>\n<table><tr><th>check</th><th>value</th><th>limit</th><th></th></tr>\n",
+            "<h2>Verdict: <span class=\"{}\">{}{}</span></h2>\n<table><tr><th>check</th><th>value</th><th>limit</th><th></th></tr>\n",
             if all { "pass" } else { "fail" },
-            if all { "PASS" } else { "FAIL" }
+            if all { "PASS" } else { "FAIL" },
+            esc(&note)
         );
         md += &format!(
-            "## Verdict: {}\n\n| check | value | limit | |\n|---|---|---|---|\n",
+            "## Verdict: {}{note}\n\n| check | value | limit | |\n|---|---|---|---|\n",
             if all { "PASS" } else { "FAIL" }
         );
         for v in &input.verdicts {
@@ -351,6 +364,7 @@ mod tests {
         });
         let r = render(&ReportInput {
             title: "run <1>".into(),
+            warnings: vec![],
             sections: vec![Section {
                 title: "Run".into(),
                 rows: vec![("note".into(), "a | b".into())],
@@ -361,6 +375,7 @@ mod tests {
                 limit: ">= 80".into(),
                 pass: true,
             }],
+            verdict_note: None,
             plots,
         })
         .unwrap();
@@ -368,6 +383,35 @@ mod tests {
         assert!(r.html.contains("run &lt;1&gt;") && r.html.contains("Verdict: <span class=\"pass\">PASS"));
         assert!(r.markdown.contains("a \\| b") && r.markdown.contains("![plot 0 <&>](p0.svg)"));
         assert_eq!(r.svgs.len(), 4);
+        // A verdict on part of a run says so, under a warning at the top.
+        let partial = render(&ReportInput {
+            title: "cut".into(),
+            warnings: vec!["run.mcap: TRUNCATED after 9 bytes".into()],
+            verdicts: vec![Verdict {
+                name: "fit".into(),
+                value: "90".into(),
+                limit: ">= 80".into(),
+                pass: true,
+            }],
+            verdict_note: Some("on a TRUNCATED recording".into()),
+            ..ReportInput::default()
+        })
+        .unwrap();
+        assert!(
+            partial
+                .html
+                .contains("<h1>cut</h1>\n<p class=\"fail\">WARNING: run.mcap: TRUNCATED after 9 bytes</p>"),
+            "{}",
+            partial.html
+        );
+        assert!(partial.html.contains("PASS (on a TRUNCATED recording)</span>"));
+        assert!(
+            partial
+                .markdown
+                .starts_with("# cut\n\n**WARNING: run.mcap: TRUNCATED after 9 bytes**\n\n## Verdict: PASS (on a TRUNCATED recording)\n"),
+            "{}",
+            partial.markdown
+        );
         // empty curves still render (a record too short for a band, say)
         let empty = Plot {
             name: "e".into(),

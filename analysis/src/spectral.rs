@@ -136,9 +136,38 @@ impl WelchSettings {
                 nperseg: self.nperseg,
             });
         }
+        // Bounded before anything is allocated: the window, the FFT plans and every thread's
+        // scratch are as long as these.
+        for (name, value) in [("nperseg", self.nperseg), ("nfft", self.nfft())] {
+            if value > MAX_NFFT {
+                return Err(AnalysisError::BadSetting {
+                    name,
+                    reason: format!("{value} is more than {MAX_NFFT} (2^22), the longest transform computed"),
+                });
+            }
+        }
+        if self.nfft() > self.nperseg * MAX_PADDING {
+            return Err(AnalysisError::BadSetting {
+                name: "nfft",
+                reason: format!(
+                    "{} is more than {MAX_PADDING} times nperseg = {} (zero padding beyond that only interpolates)",
+                    self.nfft(),
+                    self.nperseg
+                ),
+            });
+        }
         Ok(())
     }
 }
+
+/// The longest segment and FFT a [`Welch`] estimator accepts: 2^22 = 4 194 304 samples (70 min
+/// at 1 kHz, a 0.24 mHz resolution). Every thread's scratch holds a few transforms of this
+/// length (about 200 MB at the cap), so a larger request is an error rather than an
+/// allocation that may abort.
+pub const MAX_NFFT: usize = 1 << 22;
+
+/// The most zero padding accepted: `nfft <= MAX_PADDING * nperseg`.
+pub const MAX_PADDING: usize = 16;
 
 /// The spectral options a user chooses (a command line's, say), before the record is known: with
 /// the record's rate and length they become [`WelchSettings`] ([`SpectralOptions::settings`]).
@@ -174,13 +203,21 @@ impl Default for SpectralOptions {
 
 impl SpectralOptions {
     /// The settings for a record of `n` samples at `fs_hz` (periodic window, one-sided); the
-    /// window name is checked here. [`Welch::new`] validates the rest.
+    /// window name and a segment no longer than the record are checked here, [`Welch::new`]
+    /// validates the rest (bounds included: [`MAX_NFFT`], [`MAX_PADDING`]).
     pub fn settings(&self, fs_hz: f64, n: usize) -> Result<WelchSettings> {
+        let window = WindowKind::parse(&self.window)?;
+        let nperseg = self.nperseg.unwrap_or_else(|| WelchSettings::default_nperseg(n));
+        // A segment longer than the record is refused here, before a window of that length
+        // is made.
+        if nperseg > n {
+            return Err(AnalysisError::TooFewSamples { got: n, nperseg });
+        }
         Ok(WelchSettings {
             fs_hz,
-            window: WindowKind::parse(&self.window)?,
+            window,
             symmetric_window: false,
-            nperseg: self.nperseg.unwrap_or_else(|| WelchSettings::default_nperseg(n)),
+            nperseg,
             noverlap: self.noverlap,
             nfft: self.nfft,
             detrend: self.detrend,
@@ -756,6 +793,51 @@ mod tests {
         assert!(matches!(
             Welch::new(WelchSettings { nfft: Some(100), ..s }),
             Err(AnalysisError::BadNfft { .. })
+        ));
+        // Lengths are bounded before anything is allocated (an impossible allocation aborts).
+        for (nperseg, nfft, want) in [
+            (
+                256,
+                100_000_000_000,
+                "invalid setting nfft: 100000000000 is more than 4194304 (2^22)",
+            ),
+            (
+                1 << 23,
+                1 << 23,
+                "invalid setting nperseg: 8388608 is more than 4194304 (2^22)",
+            ),
+            (
+                256,
+                256 * 16 + 1,
+                "invalid setting nfft: 4097 is more than 16 times nperseg = 256",
+            ),
+        ] {
+            let e = Welch::new(WelchSettings {
+                nperseg,
+                nfft: Some(nfft),
+                ..s
+            })
+            .unwrap_err()
+            .to_string();
+            assert!(e.starts_with(want), "{e}");
+        }
+        assert!(
+            Welch::new(WelchSettings {
+                nfft: Some(256 * 16),
+                ..s
+            })
+            .is_ok()
+        );
+        let long = SpectralOptions {
+            nperseg: Some(100_000_000_000),
+            ..SpectralOptions::default()
+        };
+        assert!(matches!(
+            long.settings(1000.0, 2000),
+            Err(AnalysisError::TooFewSamples {
+                got: 2000,
+                nperseg: 100_000_000_000
+            })
         ));
         let w = Welch::new(s).unwrap();
         assert!(matches!(

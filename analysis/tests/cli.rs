@@ -151,16 +151,7 @@ fn metrics_pass_and_fail_against_tolerances() {
 #[test]
 fn bad_inputs_are_one_line_errors() {
     let dir = tempfile::tempdir().unwrap();
-    let run = dir.path().join("run.mcap");
-    write_synth(
-        &run,
-        &SynthSpec {
-            seconds: 2.0,
-            ..SynthSpec::default()
-        },
-        false,
-    )
-    .unwrap();
+    let run = short_run(dir.path(), "run.mcap");
     assert_fails(
         &analyze(&["spectra", p(&run), "--window", "kaiser"]),
         "unknown window \"kaiser\"",
@@ -228,4 +219,170 @@ fn bad_inputs_are_one_line_errors() {
         "--json",
     ]));
     assert!(v["frame_angle_rad"]["segments"].as_u64().unwrap() > 0);
+}
+
+/// A synthetic recording of 2 s (2000 frames) as `dir/name`.
+fn short_run(dir: &Path, name: &str) -> std::path::PathBuf {
+    let run = dir.join(name);
+    let spec = SynthSpec {
+        seconds: 2.0,
+        ..SynthSpec::default()
+    };
+    write_synth(&run, &spec, false).unwrap();
+    run
+}
+
+/// `datasets/examples/emulated-60s.mcap` cut at half its length, in `dir`.
+fn half_recording(dir: &Path) -> std::path::PathBuf {
+    let whole = Path::new(env!("CARGO_MANIFEST_DIR")).join("../datasets/examples/emulated-60s.mcap");
+    let bytes = std::fs::read(whole).unwrap();
+    let half = dir.join("half.mcap");
+    std::fs::write(&half, &bytes[..bytes.len() / 2]).unwrap();
+    half
+}
+
+#[test]
+fn lengths_beyond_the_record_or_the_cap_are_one_line_errors() {
+    // Once an impossible allocation that aborted (exit 134).
+    let dir = tempfile::tempdir().unwrap();
+    let run = short_run(dir.path(), "run.mcap");
+    let run = p(&run);
+    for (args, needle) in [
+        (
+            &["frf", run, "--nfft", "100000000000"][..],
+            "invalid setting nfft: 100000000000 is more than 4194304 (2^22)",
+        ),
+        (
+            &["frf", run, "--nperseg", "256", "--nfft", "8192"],
+            "invalid setting nfft: 8192 is more than 16 times nperseg = 256",
+        ),
+        (
+            &["spectra", run, "--nperseg", "100000000000"],
+            "2000 samples are fewer than nperseg = 100000000000",
+        ),
+        (
+            &["spectra", run, "--noverlap", "100000000000"],
+            "noverlap = 100000000000 must be less than nperseg = 128",
+        ),
+    ] {
+        assert_fails(&analyze(args), needle);
+    }
+}
+
+#[test]
+fn a_cut_recording_is_said_on_stderr_in_the_output_and_in_the_exit_code() {
+    let dir = tempfile::tempdir().unwrap();
+    let half = half_recording(dir.path());
+    let note = format!("{}: TRUNCATED after ", half.display());
+    let warned = |out: &Output| {
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(3), "data lost: {stderr}");
+        assert_eq!(stderr.lines().count(), 1, "{stderr}");
+        assert!(
+            stderr.starts_with(&format!("analyze: warning: {note}")),
+            "{stderr}"
+        );
+    };
+    for args in [
+        &["spectra", p(&half), "--fields", "base_angle_rad"][..],
+        &["frf", p(&half)][..],
+    ] {
+        let out = analyze(args);
+        warned(&out);
+        let text = String::from_utf8(out.stdout).unwrap();
+        assert!(
+            text.lines()
+                .nth(2)
+                .unwrap()
+                .starts_with(&format!("WARNING: {note}")),
+            "{text}"
+        );
+        let out = analyze(&[args, &["--json"]].concat());
+        warned(&out);
+        let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+        assert!(v["integrity"][0].as_str().unwrap().starts_with(&note), "{v}");
+    }
+    // metrics: the cut recording against a whole simulation of it; a failed tolerance wins.
+    let sim = dir.path().join("sim.mcap");
+    common::fake_sim(&half, &sim, 1.0);
+    let out = analyze(&["metrics", p(&half), "--sim", p(&sim), "--json"]);
+    warned(&out);
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v["integrity"].as_array().unwrap().len(), 1, "{v}");
+    let strict = dir.path().join("strict.toml");
+    std::fs::write(&strict, "[tolerances]\nmax_band_transmissibility = 1e-9\n").unwrap();
+    let out = analyze(&["metrics", p(&half), "--sim", p(&sim), "--tolerances", p(&strict)]);
+    assert_eq!(out.status.code(), Some(4));
+    // A whole recording: no warning, no field.
+    let whole = short_run(dir.path(), "whole.mcap");
+    let out = analyze(&["frf", p(&whole), "--json"]);
+    assert!(out.stderr.is_empty());
+    assert_eq!(json(&out).get("integrity"), None);
+}
+
+#[test]
+fn a_model_beyond_its_arithmetic_is_an_error_naming_the_file() {
+    // Each value passes the parameter file's checks; together the linearized model overflows
+    // (once a |T| of NaN, exit 0).
+    let dir = tempfile::tempdir().unwrap();
+    let run = short_run(dir.path(), "run.mcap");
+    let params = dir.path().join("huge.toml");
+    std::fs::write(
+        &params,
+        "[tandem]\nj_f_kg_m2 = 1e99\nj_o_kg_m2 = 1e99\nj_pp_kg_m2 = 1e99\n",
+    )
+    .unwrap();
+    let want = format!("analyze: {}: the linearized model's |T| at ", params.display());
+    let out_dir = dir.path().join("report");
+    let frf = analyze(&["frf", p(&run), "--params", p(&params)]);
+    let report = analyze(&["report", p(&run), "--params", p(&params), "--out", p(&out_dir)]);
+    for out in [frf, report] {
+        assert_fails(
+            &out,
+            "(not a finite number): j_o_kg_m2 = 1e+99 and j_pp_kg_m2 = 1e+99 overflow its arithmetic",
+        );
+        assert!(String::from_utf8_lossy(&out.stderr).starts_with(&want));
+    }
+    assert!(!out_dir.exists(), "no report written");
+    let big = dir.path().join("big.toml");
+    std::fs::write(&big, "[tandem]\nh_n_m_s = 1e308\n").unwrap();
+    assert_fails(&analyze(&["frf", p(&run), "--params", p(&big)]), "h_n_m_s");
+}
+
+/// `analyze ARGS` with a deadline: a command that blocks (on a FIFO, say) fails the test.
+fn analyze_within(args: &[&str], secs: u64) -> Output {
+    let mut child = Command::new(env!("CARGO_BIN_EXE_analyze"))
+        .args(args)
+        .stdin(std::process::Stdio::null())
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(secs);
+    while child.try_wait().unwrap().is_none() {
+        if std::time::Instant::now() > deadline {
+            child.kill().unwrap();
+            panic!("analyze {args:?} still running after {secs} s");
+        }
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    child.wait_with_output().unwrap()
+}
+
+#[test]
+fn a_fifo_or_a_directory_is_refused_at_once() {
+    let dir = tempfile::tempdir().unwrap();
+    let fifo = dir.path().join("fifo.mcap");
+    let made = Command::new("mkfifo").arg(&fifo).status().unwrap();
+    assert!(made.success());
+    for cmd in ["tui", "frf", "spectra"] {
+        assert_fails(
+            &analyze_within(&[cmd, p(&fifo)], 20),
+            "is a FIFO, not a recording file",
+        );
+        assert_fails(
+            &analyze_within(&[cmd, p(dir.path())], 20),
+            "is a directory, not a recording file",
+        );
+    }
 }

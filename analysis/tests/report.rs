@@ -154,3 +154,94 @@ fn report_files_tables_and_browser_rendering() {
         "text and axes drawn: {dark} dark pixels of {total}"
     );
 }
+
+#[cfg(feature = "cli")] // `analysis::report::outputs`
+#[test]
+fn a_report_refuses_any_existing_output_and_says_it_is_on_a_cut_recording() {
+    let dir = tempfile::tempdir().unwrap();
+    let whole = Path::new(env!("CARGO_MANIFEST_DIR")).join("../datasets/examples/emulated-60s.mcap");
+    let bytes = std::fs::read(whole).unwrap();
+    let half = dir.path().join("half.mcap");
+    std::fs::write(&half, &bytes[..bytes.len() / 2]).unwrap();
+    let sim = dir.path().join("sim.mcap");
+    common::fake_sim(&half, &sim, 1.0);
+    let tol = dir.path().join("tol.toml");
+    std::fs::write(&tol, "[tolerances]\nmin_fit_percent = 99\n").unwrap();
+    let out = dir.path().join("report");
+    let report = |extra: &[&str]| {
+        Command::new(env!("CARGO_BIN_EXE_analyze"))
+            .args([
+                "report",
+                p(&half),
+                "--sim",
+                p(&sim),
+                "--tolerances",
+                p(&tol),
+                "--out",
+                p(&out),
+            ])
+            .args(extra)
+            .output()
+            .unwrap()
+    };
+    let listing = || {
+        let mut names: Vec<String> = std::fs::read_dir(&out)
+            .unwrap()
+            .map(|e| e.unwrap().file_name().into_string().unwrap())
+            .collect();
+        names.sort();
+        names
+    };
+    // One table of an earlier report, no report.html: refused, and nothing touched.
+    std::fs::create_dir(&out).unwrap();
+    std::fs::write(out.join("spectra.csv"), "earlier").unwrap();
+    let o = report(&[]);
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{stderr}");
+    assert!(
+        stderr.ends_with(&format!(
+            "analyze: {}: already exists (use --force to overwrite)\n",
+            out.join("spectra.csv").display()
+        )),
+        "{stderr}"
+    );
+    assert_eq!(
+        std::fs::read_to_string(out.join("spectra.csv")).unwrap(),
+        "earlier"
+    );
+    assert_eq!(listing(), ["spectra.csv"]);
+
+    // With --force every output is replaced, and no temporary file is left.
+    let o = report(&["--force"]);
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(3), "finished, but data was lost: {stderr}");
+    let note = format!("{}: TRUNCATED after ", half.display());
+    assert_eq!(stderr.lines().count(), 1, "{stderr}");
+    assert!(
+        stderr.starts_with(&format!("analyze: warning: {note}")),
+        "{stderr}"
+    );
+    assert!(
+        String::from_utf8_lossy(&o.stdout).ends_with("; verdict PASS (on a TRUNCATED recording)\n"),
+        "{}",
+        String::from_utf8_lossy(&o.stdout)
+    );
+    let mut want = analysis::report::outputs(true);
+    want.sort();
+    assert_eq!(listing(), want);
+    assert!(
+        std::fs::read_to_string(out.join("spectra.csv"))
+            .unwrap()
+            .starts_with("f_hz,psd_input,")
+    );
+    let html = std::fs::read_to_string(out.join("report.html")).unwrap();
+    for needle in [
+        format!("<p class=\"fail\">WARNING: {note}"),
+        "Verdict: <span class=\"pass\">PASS (on a TRUNCATED recording)</span>".to_owned(),
+        format!("<tr><th>integrity</th><td>{note}"),
+    ] {
+        assert!(html.contains(&needle), "{needle}");
+    }
+    let md = std::fs::read_to_string(out.join("report.md")).unwrap();
+    assert!(md.contains("## Verdict: PASS (on a TRUNCATED recording)"), "{md}");
+}

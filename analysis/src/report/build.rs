@@ -1,6 +1,6 @@
 //! The report's content (feature `cli`): [`gather`] reads the recordings and computes,
 //! [`build`] makes the sections, plots, verdicts and tables from that, [`write`] writes the
-//! rendered report and the tables.
+//! rendered report and the tables, each file whole or not at all.
 
 use std::path::{Path, PathBuf};
 
@@ -12,7 +12,7 @@ use crate::commands::{analytic_frf, compare_recordings};
 use crate::error::{AnalysisError, Result};
 use crate::frf::{Frf, frf_band, psd_band};
 use crate::metrics::{self, Band};
-use crate::recording::{self, Signals, not_all_zero};
+use crate::recording::{self, Integrity, Signals, not_all_zero};
 use crate::spectral::{C64, CrossSpectra, SpectralOptions, Welch, WelchSettings};
 use crate::validation::Comparison;
 
@@ -25,7 +25,8 @@ pub struct ReportJob {
     /// Tandem parameter file of the analytic FRF (default: the simulation's, else MODEL.md's).
     pub params: Option<PathBuf>,
     pub dir: PathBuf,
-    /// Overwrite an existing report.
+    /// Replace the files of an existing report (without it, any one of them existing is an
+    /// error).
     pub force: bool,
     pub topic: String,
     pub sim_topic: String,
@@ -81,12 +82,46 @@ pub struct Report {
     pub simulated: bool,
 }
 
+impl ReportData {
+    /// The recordings read that are not whole, measured first.
+    pub fn integrity(&self) -> Vec<&Integrity> {
+        let sim = self.sim.as_ref().and_then(|s| s.signals.integrity.as_ref());
+        self.measured.integrity.iter().chain(sim).collect()
+    }
+}
+
+/// The names of the files a report writes into its directory: `report.html`, `report.md`, the
+/// SVG plots, and each table as `.parquet` and `.csv` (the metrics table with a simulation
+/// only).
+pub fn outputs(simulated: bool) -> Vec<String> {
+    let mut names = vec!["report.html".to_owned(), "report.md".to_owned()];
+    names.extend(PLOTS.iter().map(|p| format!("{p}.svg")));
+    let tables: &[&str] = if simulated {
+        &["frf", "spectra", "metrics"]
+    } else {
+        &["frf", "spectra"]
+    };
+    for t in tables {
+        names.extend(["parquet", "csv"].iter().map(|ext| format!("{t}.{ext}")));
+    }
+    names
+}
+
+/// The plots' names (their SVG files' stems), in the report's order.
+const PLOTS: [&str; 6] = ["base", "traces", "psd", "frf_magnitude", "frf_phase", "coherence"];
+
 /// Reads the recordings (and the simulation's provenance) and computes what the report shows.
-/// An existing report in the job's directory is an error first, unless `force`.
+/// Unless `force`, any file the report would write that exists already is an error first
+/// (the first of [`outputs`] found).
 pub fn gather(job: &ReportJob, opts: &SpectralOptions, resample: bool) -> Result<ReportData> {
-    let html_path = job.dir.join("report.html");
-    if html_path.exists() && !job.force {
-        return Err(AnalysisError::OutputExists { path: html_path });
+    if !job.force {
+        let existing = outputs(job.sim.is_some())
+            .into_iter()
+            .map(|name| job.dir.join(name))
+            .find(|path| path.symlink_metadata().is_ok());
+        if let Some(path) = existing {
+            return Err(AnalysisError::OutputExists { path });
+        }
     }
     let tol = recording::read_tolerances(job.tolerances.as_deref())?;
     let band = tol.band()?;
@@ -130,7 +165,7 @@ pub fn gather(job: &ReportJob, opts: &SpectralOptions, resample: bool) -> Result
         p = recording::tandem_params(Some(path))?;
         params_source = path.display().to_string();
     }
-    let analytic = analytic_frf(&p, &meas.f_hz);
+    let analytic = analytic_frf(&p, &meas.f_hz, &params_source)?;
     Ok(ReportData {
         job: job.clone(),
         level: opts.level,
@@ -220,6 +255,10 @@ pub fn build(d: &ReportData) -> Result<Report> {
         ]),
         None => health.rows.push(kv("health record", "none in the recording")),
     }
+    let integrity = d.integrity();
+    health
+        .rows
+        .splice(0..0, integrity.iter().map(|i| kv("integrity", &i.note)));
     sections.push(health);
     sections.push(Section {
         title: "Analysis settings".into(),
@@ -323,11 +362,25 @@ pub fn build(d: &ReportData) -> Result<Report> {
             .as_ref()
             .map_or_else(|| job.file.display().to_string(), |r| r.run_id.clone())
     );
+    // A verdict on part of a run is not a plain one.
+    let sim_kind = d
+        .sim
+        .as_ref()
+        .and_then(|s| s.signals.integrity.as_ref())
+        .map(|i| i.kind);
+    let verdict_note = match (m.integrity.as_ref().map(|i| i.kind), sim_kind) {
+        (None, None) => None,
+        (Some(k), None) => Some(format!("on a {k} recording")),
+        (None, Some(k)) => Some(format!("on a {k} simulation")),
+        (Some(k), Some(s)) => Some(format!("on a {k} recording and a {s} simulation")),
+    };
     Ok(Report {
         input: ReportInput {
             title,
+            warnings: integrity.iter().map(|i| i.note.clone()).collect(),
             sections,
             verdicts,
+            verdict_note,
             plots,
         },
         tables: tables(d),
@@ -500,26 +553,30 @@ fn tables(d: &ReportData) -> Vec<Table> {
 }
 
 /// Writes the rendered report (`report.html`, `report.md`, the SVG plots) and each table as
-/// Parquet and CSV into `dir` (made if missing), overwriting.
-pub fn write(dir: &Path, rendered: &Rendered, tables: &[Table]) -> Result<()> {
-    let io = |path: &Path| {
-        let path = path.to_path_buf();
-        move |source| AnalysisError::Io { path, source }
-    };
-    std::fs::create_dir_all(dir).map_err(io(dir))?;
-    let text = |name: &str, text: &str| -> Result<()> {
-        let path = dir.join(name);
-        std::fs::write(&path, text).map_err(io(&path))
-    };
-    text("report.html", &rendered.html)?;
-    text("report.md", &rendered.markdown)?;
+/// Parquet and CSV into `dir` (made if missing): the files of [`outputs`]. Each is written to
+/// a temporary file and renamed into place when complete ([`recording::publish`]), so a
+/// failure leaves no truncated file; an existing one is replaced with `overwrite`, an error
+/// without.
+pub fn write(dir: &Path, rendered: &Rendered, tables: &[Table], overwrite: bool) -> Result<()> {
+    std::fs::create_dir_all(dir).map_err(|source| AnalysisError::Io {
+        path: dir.to_path_buf(),
+        source,
+    })?;
+    let text = |name: &str, text: &str| recording::write_text(&dir.join(name), text, overwrite);
     for (name, svg) in &rendered.svgs {
         text(name, svg)?;
     }
     for t in tables {
         for (ext, format) in [("parquet", TableFormat::Parquet), ("csv", TableFormat::Csv)] {
-            recording::write_table(&t.columns, &dir.join(format!("{}.{ext}", t.stem)), format, true)?;
+            recording::write_table(
+                &t.columns,
+                &dir.join(format!("{}.{ext}", t.stem)),
+                format,
+                overwrite,
+            )?;
         }
     }
-    Ok(())
+    // The report last: a report.html in the directory means the files it refers to are there.
+    text("report.md", &rendered.markdown)?;
+    text("report.html", &rendered.html)
 }

@@ -2,15 +2,17 @@
 //!
 //! Each subcommand parses its arguments, calls one function of the `analysis` library
 //! (`commands`, `report`) and prints. Exit codes (mapped in `main` only): 0 done (and every
-//! tolerance passed); 1 error (one line on stderr); 2 bad usage; 4 finished, but a tolerance
-//! check failed.
+//! tolerance passed); 1 error (one line on stderr); 2 bad usage; 3 finished, but data was
+//! lost: a recording read is not whole (truncated, damaged or rebuilt by `datasets recover`),
+//! so the results cover only what could be read (an `analyze: warning:` line on stderr and the
+//! output say which); 4 finished, but a tolerance check failed (4 wins over 3).
 
 use std::path::PathBuf;
 use std::process::ExitCode;
 
 use analysis::AnalysisError;
 use analysis::commands::{self, Output};
-use analysis::recording;
+use analysis::recording::{self, Integrity};
 use analysis::report::{self, ReportJob};
 use analysis::spectral::{Average, Detrend, Scaling, SpectralOptions};
 use clap::{Args, Parser, Subcommand, ValueEnum};
@@ -198,17 +200,30 @@ enum Command {
 
 enum Outcome {
     Done,
+    /// Done, on a recording that is not whole.
+    DataLost,
     ChecksFailed,
 }
 
 impl Outcome {
-    fn of(pass: bool) -> Self {
-        if pass {
-            Outcome::Done
-        } else {
-            Outcome::ChecksFailed
+    /// A failed check first, then data lost (a recording read that is not whole).
+    fn of(pass: bool, lost: bool) -> Self {
+        match (pass, lost) {
+            (false, _) => Outcome::ChecksFailed,
+            (true, true) => Outcome::DataLost,
+            (true, false) => Outcome::Done,
         }
     }
+}
+
+/// An `analyze: warning:` line on stderr for each recording that is not whole; true if any.
+fn warn<'a>(integrity: impl IntoIterator<Item = &'a Integrity>) -> bool {
+    let mut any = false;
+    for i in integrity {
+        eprintln!("analyze: warning: {}", i.note);
+        any = true;
+    }
+    any
 }
 
 mod tui;
@@ -217,6 +232,7 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     match run(cli) {
         Ok(Outcome::Done) => ExitCode::SUCCESS,
+        Ok(Outcome::DataLost) => ExitCode::from(3),
         Ok(Outcome::ChecksFailed) => ExitCode::from(4),
         Err(e) => datasets::exit_on_error("analyze", e.as_ref()),
     }
@@ -239,8 +255,8 @@ fn hint(e: AnalysisError) -> anyhow::Error {
 fn run(cli: Cli) -> anyhow::Result<Outcome> {
     match cli.command {
         Command::Tui(a) => {
-            tui::run(*a)?;
-            Ok(Outcome::Done)
+            let lost = tui::run(*a)?;
+            Ok(Outcome::of(true, lost))
         }
         Command::Spectra {
             file,
@@ -249,8 +265,9 @@ fn run(cli: Cli) -> anyhow::Result<Outcome> {
             spectral,
         } => {
             let s = spectral.load(&file, &topic)?;
+            let lost = warn(&s.integrity);
             spectral.print(&commands::spectra(&s, &fields, &spectral.options())?)?;
-            Ok(Outcome::Done)
+            Ok(Outcome::of(true, lost))
         }
         Command::Frf {
             file,
@@ -261,9 +278,10 @@ fn run(cli: Cli) -> anyhow::Result<Outcome> {
         } => {
             let band = analysis::metrics::parse_band(&band)?;
             let s = spectral.load(&file, &topic)?;
+            let lost = warn(&s.integrity);
             let out = commands::frf(&s, &input, &output, band, params.as_deref(), &spectral.options())?;
             spectral.print(&out)?;
-            Ok(Outcome::Done)
+            Ok(Outcome::of(true, lost))
         }
         Command::Metrics {
             file,
@@ -276,12 +294,13 @@ fn run(cli: Cli) -> anyhow::Result<Outcome> {
             let tol = recording::read_tolerances(tolerances.as_deref())?;
             let m = spectral.load(&file, &topic)?;
             let s = spectral.load(&sim, &sim_topic)?;
+            let lost = warn(m.integrity.iter().chain(&s.integrity));
             let (c, mut out) = commands::metrics(&m, &s, &input, &output, &tol, &spectral.options())?;
             if c.checks.is_empty() {
                 out.text += "no tolerances given (--tolerances FILE): nothing to pass or fail\n";
             }
             spectral.print(&out)?;
-            Ok(Outcome::of(c.pass()))
+            Ok(Outcome::of(c.pass(), lost))
         }
         Command::Report {
             file,
@@ -307,9 +326,15 @@ fn run(cli: Cli) -> anyhow::Result<Outcome> {
                 output,
             };
             let data = report::gather(&job, &spectral.options(), spectral.resample).map_err(hint)?;
+            let lost = warn(data.integrity());
             let r = report::build(&data)?;
             let rendered = report::render(&r.input)?;
-            report::write(&job.dir, &rendered, &r.tables)?;
+            report::write(&job.dir, &rendered, &r.tables, job.force).map_err(hint)?;
+            let verdict_note = r
+                .input
+                .verdict_note
+                .as_ref()
+                .map_or_else(String::new, |n| format!(" ({n})"));
             print(&format!(
                 "wrote {} (plots inline), {} and {} SVG plots, frf, spectra (and with --sim metrics) tables (.parquet, .csv) to {}{}\n",
                 job.dir.join("report.html").display(),
@@ -317,13 +342,13 @@ fn run(cli: Cli) -> anyhow::Result<Outcome> {
                 rendered.svgs.len(),
                 job.dir.display(),
                 match (r.simulated, r.input.verdicts.is_empty(), r.pass) {
-                    (false, _, _) => "",
-                    (true, true, _) => "; no tolerances given, nothing to pass or fail",
-                    (true, false, true) => "; verdict PASS",
-                    (true, false, false) => "; verdict FAIL",
+                    (false, _, _) => String::new(),
+                    (true, true, _) => "; no tolerances given, nothing to pass or fail".to_owned(),
+                    (true, false, true) => format!("; verdict PASS{verdict_note}"),
+                    (true, false, false) => format!("; verdict FAIL{verdict_note}"),
                 }
             ))?;
-            Ok(Outcome::of(r.pass))
+            Ok(Outcome::of(r.pass, lost))
         }
     }
 }

@@ -70,17 +70,22 @@ impl Rows {
     }
 }
 
-fn load(path: &Path, topic: &str) -> anyhow::Result<(Rows, Option<Health>)> {
-    let (cols, health) = analysis::recording::load_playback(path, topic).map_err(|e| match e {
+/// A channel as rows, its health record, and the integrity note of a recording that is not
+/// whole (said on stderr here, and shown in the dashboard as its last fault).
+fn load(path: &Path, topic: &str) -> anyhow::Result<(Rows, Option<Health>, Option<String>)> {
+    let pb = analysis::recording::load_playback(path, topic).map_err(|e| match e {
         AnalysisError::NotIncreasing { .. } => {
             anyhow::anyhow!("{e}; `analyze spectra --resample` tells where")
         }
         e => e.into(),
     })?;
-    Ok((Rows::from_columns(&cols), health))
+    super::warn(&pb.integrity);
+    let note = pb.integrity.map(|i| i.note);
+    Ok((Rows::from_columns(&pb.columns), pb.health, note))
 }
 
-pub fn run(a: TuiArgs) -> anyhow::Result<()> {
+/// Plays the recording in the dashboard; true if a recording read is not whole (data lost).
+pub fn run(a: TuiArgs) -> anyhow::Result<bool> {
     if !(a.rate.is_finite() && a.rate > 0.0) {
         bail!(
             "--rate {}: expected a speed above 0 (1 = the recorded pace)",
@@ -90,7 +95,7 @@ pub fn run(a: TuiArgs) -> anyhow::Result<()> {
     if !(a.window.is_finite() && a.window > 0.0) {
         bail!("--window {}: expected a length above 0 s", a.window);
     }
-    let (meas, health) = load(&a.file, &a.io.topic)?;
+    let (meas, health, meas_note) = load(&a.file, &a.io.topic)?;
     // A force stabilizer's recording: its own names, unless the user gave others.
     let (tandem, force) = (Profile::Tandem, Profile::Force);
     let mut a = a;
@@ -105,9 +110,11 @@ pub fn run(a: TuiArgs) -> anyhow::Result<()> {
             a.sim_topic = force.sim_topic().into();
         }
     }
+    let mut sim_note = None;
     let sim = match &a.sim {
         Some(p) => {
-            let (s, _) = load(p, &a.sim_topic)?;
+            let (s, _, note) = load(p, &a.sim_topic)?;
+            sim_note = note;
             if s.seq != meas.seq {
                 return Err(AnalysisError::FramesDiffer {
                     measured: a.file.clone(),
@@ -129,6 +136,8 @@ pub fn run(a: TuiArgs) -> anyhow::Result<()> {
     if !std::io::stdout().is_terminal() {
         bail!("analyze tui needs a terminal: stdout is not one (use `analyze report` for files)");
     }
+    let not_whole = meas_note.or(sim_note);
+    let lost = not_whole.is_some();
     let paused = Arc::new(AtomicBool::new(false));
     let stop = Arc::new(AtomicBool::new(false));
     let name = a
@@ -166,6 +175,7 @@ pub fn run(a: TuiArgs) -> anyhow::Result<()> {
                     &meas,
                     sim.as_ref(),
                     health.as_ref(),
+                    not_whole.as_deref(),
                     pace,
                     &file,
                     &tx,
@@ -180,7 +190,7 @@ pub fn run(a: TuiArgs) -> anyhow::Result<()> {
     drop(rx);
     let _ = player.join();
     result.context("the terminal")?;
-    Ok(())
+    Ok(lost)
 }
 
 #[derive(Clone, Copy)]
@@ -191,12 +201,14 @@ struct Pace {
 }
 
 /// Hands the rows out at the pace; waits while paused. Health from the recording, with the
-/// gaps counted up to the playback position.
+/// gaps counted up to the playback position, and `not_whole` (a recording's integrity note) as
+/// the last fault.
 #[allow(clippy::too_many_arguments)]
 fn play(
     m: &Rows,
     s: Option<&Rows>,
     health: Option<&Health>,
+    not_whole: Option<&str>,
     pace: Pace,
     file: &(String, u64),
     tx: &EventSender,
@@ -283,7 +295,7 @@ fn play(
                 drift_ppm: f64::NAN,
                 file: Some(file.0.clone()),
                 file_bytes: file.1,
-                last_fault: None,
+                last_fault: not_whole.map(|n| (0.0, n.to_owned())),
                 ..h
             }));
         }
