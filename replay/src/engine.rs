@@ -8,7 +8,10 @@
 //! - initial state: at rest with the frame at the first base angle, or the linear model's
 //!   static equilibrium under it;
 //! - the same inputs and settings give bit-identical outputs (no threads, no clocks, no
-//!   randomness inside one replay).
+//!   randomness inside one replay);
+//! - a simulation is bounded: an angle beyond [`MAX_ANGLE_RAD`] or a step count beyond
+//!   [`step_budget`] ends it with one error, so an unstable model or an absurd RK4 step stops
+//!   at once instead of running on (checked per sample interval, not per step).
 
 use serde::{Deserialize, Serialize};
 
@@ -72,6 +75,98 @@ impl ReplaySettings {
             ("stepping".into(), "sample to sample, step size carried".into()),
         ]
     }
+}
+
+/// The largest angle [rad] a simulated platform may reach (frame, precession and pendulum
+/// angles of Model A; the platform's angle relative to the body and the precession angle of
+/// Model B), checked once per sample interval. 1e3 rad is 160 turns: no rig turns that far
+/// (the precession locks at 80 deg, the frame is stopped by its suspension), but an unstable
+/// model grows exponentially and passes it within seconds of simulated time, where before it
+/// ran on for minutes with ever smaller steps. Beyond it a replay or stream ends with
+/// [`ReplayError::OutOfBounds`]. The same limit as the emulator's (`acquire::emulator`).
+pub const MAX_ANGLE_RAD: f64 = 1e3;
+
+/// Integrator steps a simulation may take per input sample, on top of [`STEPS_PER_SECOND`]
+/// ([`step_budget`]). A replay at the default tolerances takes one to two per sample.
+pub const STEPS_PER_SAMPLE: u64 = 1000;
+
+/// Integrator steps a simulation may take per second of simulated time: a mean step of 1 us,
+/// a hundred times shorter than the fastest mode of either model needs at rtol 1e-8 (and
+/// RK4 down to dt = 1 us).
+pub const STEPS_PER_SECOND: f64 = 1e6;
+
+/// Steps every simulation may take before its budget counts (the first samples' transients).
+pub const STEP_SLACK: u64 = 100_000;
+
+/// The step budget of a simulation through `samples` input samples spanning `span_s` seconds:
+/// [`STEP_SLACK`] + [`STEPS_PER_SAMPLE`] per sample + [`STEPS_PER_SECOND`] per second. A
+/// model that needs more (a divergent one inside [`MAX_ANGLE_RAD`], a stiff one, an RK4 step
+/// far below a microsecond) ends in [`ReplayError::StepBudget`] instead of hanging; the budget
+/// grows with the input, and is set on the stepper once per sample interval (a few flops,
+/// nothing inside the stepping loop: the stepper compares its count only on steps that do not
+/// end an interval). An RK4 step whose step count for the whole record already exceeds the
+/// budget is refused before any work ([`ReplayError::FixedStepTooSmall`]).
+pub fn step_budget(samples: u64, span_s: f64) -> u64 {
+    // Saturating float-to-integer conversion: a NaN or negative span counts as none.
+    let per_time = (span_s * STEPS_PER_SECOND) as u64;
+    STEP_SLACK
+        .saturating_add(samples.saturating_mul(STEPS_PER_SAMPLE))
+        .saturating_add(per_time)
+}
+
+/// Refuses an RK4 step that needs more steps over `t_s` than [`step_budget`] allows.
+fn check_fixed_step(integrator: Integrator, t_s: &[f64]) -> Result<()> {
+    let Integrator::Rk4 { dt_s } = integrator else {
+        return Ok(());
+    };
+    let span_s = t_s.last().copied().unwrap_or(0.0) - t_s.first().copied().unwrap_or(0.0);
+    let steps = span_s / dt_s;
+    let budget = step_budget(t_s.len() as u64, span_s);
+    if steps > budget as f64 {
+        return Err(ReplayError::FixedStepTooSmall {
+            dt_s,
+            span_s,
+            steps,
+            budget,
+        });
+    }
+    Ok(())
+}
+
+/// Ends a simulation whose angles left [`MAX_ANGLE_RAD`] (or are not finite) at time `t_s`.
+#[inline(always)]
+fn within_bounds<const K: usize>(t_s: f64, angles: [(&'static str, f64); K]) -> Result<()> {
+    // One compare per angle; NaN fails it too.
+    if angles.iter().all(|(_, v)| v.abs() <= MAX_ANGLE_RAD) {
+        return Ok(());
+    }
+    let (what, value) = angles
+        .into_iter()
+        .find(|(_, v)| v.is_nan() || v.abs() > MAX_ANGLE_RAD)
+        .unwrap_or(("state", f64::NAN));
+    Err(ReplayError::OutOfBounds {
+        t_s,
+        what,
+        value,
+        limit: MAX_ANGLE_RAD,
+    })
+}
+
+#[inline(always)]
+fn tandem_angles(x: &[f64; tandem::N]) -> [(&'static str, f64); 3] {
+    [
+        ("frame angle", x[0]),
+        ("precession angle", x[2]),
+        ("pendulum angle", x[4]),
+    ]
+}
+
+#[inline(always)]
+fn force_angles(x: &[f64; force::N]) -> [(&'static str, f64); 2] {
+    [
+        ("platform angle relative to the body", x[0]),
+        ("precession angle", x[2]),
+    ]
 }
 
 /// A sampled input: times [s] and values, checked once.
@@ -240,6 +335,7 @@ fn replay_slots<const M: usize>(
 ) -> Result<TandemReplay> {
     debug_assert!(M >= model.state_slots() && M <= tandem::N);
     let (t_s, phi0_rad) = (input.t_s, input.v);
+    check_fixed_step(settings.integrator, t_s)?;
     let mut stepper = Stepper::<M>::new(settings.integrator)?;
     let mut x = initial_tandem(model, settings.initial, phi0_rad[0]);
     let mut xm: [f64; M] = std::array::from_fn(|j| x[j]);
@@ -274,8 +370,10 @@ fn replay_slots<const M: usize>(
             continuous,
         };
         let tb = t_s[i + 1];
+        stepper.set_step_budget(step_budget(i as u64 + 1, tb - t_s[0]));
         stepper.advance_to(&Slots::<M>(driven), ta, tb, &mut xm)?;
         x[..M].copy_from_slice(&xm);
+        within_bounds(tb, tandem_angles(&x))?;
         out.push(tb, model, &x, &driven.input(tb));
         if i % 65_536 == 65_535 {
             progress(i + 1);
@@ -336,6 +434,9 @@ pub struct TandemStream {
     interpolation: Interpolation,
     x: [f64; tandem::N],
     last: (f64, f64),
+    /// The first sample's time and the samples pushed since, for the [`step_budget`].
+    t0_s: f64,
+    pushed: u64,
 }
 
 impl TandemStream {
@@ -351,6 +452,8 @@ impl TandemStream {
             interpolation: settings.interpolation,
             x,
             last: (t0_s, phi0_rad),
+            t0_s,
+            pushed: 0,
         })
     }
 
@@ -369,7 +472,9 @@ impl TandemStream {
     }
 
     /// Integrates to the next sample (time `t_s` > the last, base angle `phi0_rad`) and returns
-    /// the outputs there.
+    /// the outputs there. A model that diverges ends in [`ReplayError::OutOfBounds`] or
+    /// [`ReplayError::StepBudget`] (the bounds of a replay, [`MAX_ANGLE_RAD`] and
+    /// [`step_budget`]), so a source driving it (the emulator) can stop.
     pub fn push(&mut self, t_s: f64, phi0_rad: f64) -> Result<tandem::TandemOutputs> {
         let (ta, va) = self.last;
         if t_s.partial_cmp(&ta) != Some(std::cmp::Ordering::Greater) {
@@ -397,7 +502,11 @@ impl TandemStream {
             slope_rad_per_s: slope,
             continuous: self.interpolation == Interpolation::Linear,
         };
+        self.pushed += 1;
+        self.stepper
+            .set_step_budget(step_budget(self.pushed, t_s - self.t0_s));
         self.stepper.advance_to(&driven, ta, t_s, &mut self.x)?;
+        within_bounds(t_s, tandem_angles(&self.x))?;
         self.last = (t_s, phi0_rad);
         Ok(self.model.outputs(&self.x, &driven.input(t_s)))
     }
@@ -422,6 +531,9 @@ pub struct ForceStream {
     x: [f64; force::N],
     last: (f64, f64),
     prev_rate: Option<f64>,
+    /// The first sample's time and the samples pushed since, for the [`step_budget`].
+    t0_s: f64,
+    pushed: u64,
 }
 
 impl ForceStream {
@@ -435,6 +547,8 @@ impl ForceStream {
             x: [0.0; force::N],
             last: (t0_s, phi_b_rad),
             prev_rate: None,
+            t0_s,
+            pushed: 0,
         })
     }
 
@@ -448,7 +562,8 @@ impl ForceStream {
         }
     }
 
-    /// Integrates to the next sample and returns the outputs there.
+    /// Integrates to the next sample and returns the outputs there; a divergent model ends as
+    /// [`TandemStream::push`] says.
     pub fn push(&mut self, t_s: f64, phi_b_rad: f64) -> Result<ForceOutputs> {
         let (ta, pa) = self.last;
         if t_s.partial_cmp(&ta) != Some(std::cmp::Ordering::Greater) {
@@ -486,7 +601,11 @@ impl ForceStream {
             model: &self.model,
             input,
         };
+        self.pushed += 1;
+        self.stepper
+            .set_step_budget(step_budget(self.pushed, t_s - self.t0_s));
         self.stepper.advance_to(&driven, ta, t_s, &mut self.x)?;
+        within_bounds(t_s, force_angles(&self.x))?;
         self.last = (t_s, phi_b_rad);
         Ok(self.outputs_at(&input(t_s)))
     }
@@ -522,6 +641,7 @@ pub fn replay_force(
         Some(m) => Some(Sampled::new(t_s, m, "disturbance torque")?),
         None => None,
     };
+    check_fixed_step(settings.integrator, t_s)?;
     let model = Force::new(params.clone());
     let mut stepper = Stepper::new(settings.integrator)?;
     let mut out = ForceReplay::default();
@@ -565,7 +685,9 @@ pub fn replay_force(
             m_d_n_m: ma + mslope * (t - ta),
         };
         let driven = DrivenForce { model: &model, input };
+        stepper.set_step_budget(step_budget(i as u64 + 1, t_s[i + 1] - t_s[0]));
         stepper.advance_to(&driven, ta, t_s[i + 1], &mut x)?;
+        within_bounds(t_s[i + 1], force_angles(&x))?;
         record(&mut out, t_s[i + 1], &x, &input(t_s[i + 1]));
     }
     out.stats = stepper.stats;
@@ -672,6 +794,126 @@ mod tests {
                 .to_string()
                 .contains("h_n_m_s")
         );
+    }
+
+    /// Model A with the compensation gain reversed: a real pole at +28.9 /s (`replay modes`).
+    fn unstable_tandem() -> TandemParams {
+        TandemParams {
+            k_c_n_m_per_rad: -500.0,
+            ..TandemParams::default()
+        }
+    }
+
+    /// Model B with the unloading loop's proportional gain reversed.
+    fn unstable_force() -> ForceParams {
+        ForceParams {
+            k_p_n_m_per_rad: -50.0,
+            ..ForceParams::default()
+        }
+    }
+
+    #[test]
+    fn an_unstable_model_ends_at_the_angle_bound_at_once() {
+        let (t, v) = noisy_base(60_000);
+        let s = ReplaySettings::default();
+        let started = std::time::Instant::now();
+        let err = replay_tandem(&unstable_tandem(), &s, &t, &v).unwrap_err();
+        let ReplayError::OutOfBounds { t_s, value, .. } = err else {
+            panic!("{err:?}")
+        };
+        assert!(
+            t_s < 10.0 && (value.is_nan() || value.abs() > MAX_ANGLE_RAD),
+            "{t_s} {value}"
+        );
+        let line = err.to_string();
+        assert!(line.starts_with("simulation diverged at t = "), "{line}");
+        assert!(
+            line.contains("(the model is unstable)") && !line.contains('\n'),
+            "{line}"
+        );
+        let err = replay_force(&unstable_force(), &s, &t, &v, None).unwrap_err();
+        assert!(matches!(err, ReplayError::OutOfBounds { .. }), "{err:?}");
+        // The streams the emulator drives end the same way.
+        let mut tandem = TandemStream::new(&unstable_tandem(), &s, t[0], v[0]).unwrap();
+        let e = (1..t.len()).find_map(|i| tandem.push(t[i], v[i]).err()).unwrap();
+        assert!(matches!(e, ReplayError::OutOfBounds { .. }), "{e:?}");
+        let mut force = ForceStream::new(&unstable_force(), &s, t[0], v[0]).unwrap();
+        let e = (1..t.len()).find_map(|i| force.push(t[i], v[i]).err()).unwrap();
+        assert!(matches!(e, ReplayError::OutOfBounds { .. }), "{e:?}");
+        assert!(started.elapsed().as_secs() < 30, "{:?}", started.elapsed());
+    }
+
+    #[test]
+    fn a_fixed_step_beyond_the_budget_is_refused_before_any_work() {
+        let (t, v) = noisy_base(2000);
+        let s = ReplaySettings {
+            integrator: Integrator::Rk4 { dt_s: 1e-12 },
+            ..ReplaySettings::default()
+        };
+        let err = replay_tandem(&TandemParams::default(), &s, &t, &v).unwrap_err();
+        assert!(
+            matches!(err, ReplayError::FixedStepTooSmall { budget, .. } if budget == step_budget(2000, t[1999])),
+            "{err:?}"
+        );
+        assert!(err.to_string().starts_with("a fixed step of 1e-12 s needs 1.999e12 steps for 1.999 s of input, beyond the budget of 4099000 steps"), "{err}");
+        let err = replay_force(&ForceParams::default(), &s, &t, &v, None).unwrap_err();
+        assert!(matches!(err, ReplayError::FixedStepTooSmall { .. }), "{err:?}");
+        // A stream does not know its length: its first interval is over the budget already.
+        let mut stream = TandemStream::new(&TandemParams::default(), &s, t[0], v[0]).unwrap();
+        let err = stream.push(t[1], v[1]).unwrap_err();
+        assert!(matches!(err, ReplayError::StepBudget { .. }), "{err:?}");
+        let mut stream = ForceStream::new(&ForceParams::default(), &s, t[0], v[0]).unwrap();
+        assert!(matches!(
+            stream.push(t[1], v[1]),
+            Err(ReplayError::StepBudget { .. })
+        ));
+        // A microsecond step is within it.
+        let fine = ReplaySettings {
+            integrator: Integrator::Rk4 { dt_s: 1e-6 },
+            ..ReplaySettings::default()
+        };
+        replay_tandem(&TandemParams::default(), &fine, &t[..200], &v[..200]).unwrap();
+    }
+
+    #[test]
+    fn the_adaptive_stepper_stops_at_its_step_budget() {
+        // A budget of nothing past the slack: tolerances that need many steps per interval
+        // exhaust it, and the count is checked inside an interval, not only after it.
+        let (t, v) = noisy_base(100);
+        let mut st = Stepper::<{ tandem::N }>::new(Integrator::Tsit5 {
+            rtol: 1e-14,
+            atol: 1e-18,
+        })
+        .unwrap();
+        st.set_step_budget(50);
+        let model = Tandem::new(TandemParams::default());
+        let mut x = initial_tandem(&model, InitialCondition::Rest, v[0]);
+        let input = Sampled::new(&t, &v, "base angle").unwrap();
+        let err = (0..t.len() - 1)
+            .find_map(|i| {
+                let (ta, va, slope) = input.segment(i, Interpolation::Linear);
+                let driven = SampledTandem {
+                    model: &model,
+                    t0_s: ta,
+                    phi0_rad: va,
+                    slope_rad_per_s: slope,
+                    continuous: true,
+                };
+                st.advance_to(&driven, ta, t[i + 1], &mut x).err()
+            })
+            .unwrap();
+        assert!(
+            matches!(err, ReplayError::StepBudget { budget: 50, .. }),
+            "{err:?}"
+        );
+        assert!(st.stats.steps + st.stats.rejected <= 52, "{:?}", st.stats);
+        assert_eq!(step_budget(0, 0.0), STEP_SLACK);
+        assert_eq!(
+            step_budget(10, 1.0),
+            STEP_SLACK + 10 * STEPS_PER_SAMPLE + 1_000_000
+        );
+        assert_eq!(step_budget(u64::MAX, f64::INFINITY), u64::MAX);
+        assert_eq!(step_budget(0, f64::NAN), STEP_SLACK);
     }
 
     #[test]

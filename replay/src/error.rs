@@ -46,6 +46,46 @@ pub enum ReplayError {
         to: u64,
         missing: u64,
     },
+    /// Parameters, each within range, whose combination the model's arithmetic cannot carry;
+    /// `key` is the most extreme of them (`tune::Plant::try_poles`).
+    #[error("parameter {key} = {value:e}: the model's arithmetic cannot carry it with the others")]
+    Unrepresentable {
+        key: String,
+        value: f64,
+        #[source]
+        source: Box<ReplayError>,
+    },
+    /// A computed quantity that overflowed (`report::modes`).
+    #[error("{what} overflows")]
+    Overflow { what: &'static str },
+    /// A matrix (or polynomial) the eigenvalue solver cannot carry (`linear::try_eigenvalues`).
+    #[error("eigenvalues cannot be computed: {reason}")]
+    Eigenvalues { reason: String },
+    /// A simulated angle beyond `engine::MAX_ANGLE_RAD` (or not finite): the model diverges.
+    #[error(
+        "simulation diverged at t = {t_s} s: the {what} is {value:.3e} rad, beyond ±{limit:e} rad (the model is unstable)"
+    )]
+    OutOfBounds {
+        t_s: f64,
+        what: &'static str,
+        value: f64,
+        limit: f64,
+    },
+    /// The integrator took more steps than the simulation's budget (`engine::step_budget`).
+    #[error(
+        "simulation stopped at t = {t_s} s after {budget} integrator steps, its budget for the input so far (the model is unstable or too stiff)"
+    )]
+    StepBudget { t_s: f64, budget: u64 },
+    /// A fixed step that needs more steps for the whole input than the budget allows.
+    #[error(
+        "a fixed step of {dt_s:e} s needs {steps:.3e} steps for {span_s} s of input, beyond the budget of {budget} steps"
+    )]
+    FixedStepTooSmall {
+        dt_s: f64,
+        span_s: f64,
+        steps: f64,
+        budget: u64,
+    },
     #[error("simulation diverged at t = {t_s} s (state {state})")]
     Diverged { t_s: f64, state: String },
     #[error(
@@ -63,6 +103,9 @@ pub enum ReplayError {
     /// A gain of one model asked of the other (`tune::Plant::check_gains`).
     #[error("{gain} is a gain of the {model} model")]
     WrongModelGain { gain: &'static str, model: &'static str },
+    /// A gain named twice in one list (`tune::Plant::check_gains`).
+    #[error("{gain} is named twice (each gain once)")]
+    RepeatedGain { gain: &'static str },
     /// A value range `LOW:HIGH` that is not one (`tune::parse_range`).
     #[error("{}", if *.unordered { "need LOW < HIGH" } else { "expected LOW:HIGH" })]
     Range { text: String, unordered: bool },

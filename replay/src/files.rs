@@ -110,10 +110,70 @@ pub fn refuse_existing(path: &Path, overwrite: bool) -> Result<()> {
     Ok(())
 }
 
-/// Writes `text` to `path`, refusing an existing file unless `overwrite`.
+/// An output being written: under a temporary name in its own directory
+/// (`.NAME.PID.tmp`), renamed to its name by [`Staged::commit`] only once it is complete. A
+/// write that fails (a full disk, a replay that diverges) leaves nothing behind: dropping an
+/// uncommitted `Staged` deletes the temporary, so a rerun is not refused as "already exists".
+/// Every file `replay` writes goes through it.
+#[derive(Debug)]
+pub struct Staged {
+    target: PathBuf,
+    tmp: PathBuf,
+    overwrite: bool,
+    committed: bool,
+}
+
+impl Staged {
+    /// Refuses an existing `target` unless `overwrite`, and names the temporary beside it
+    /// (its directory created if missing).
+    pub fn new(target: &Path, overwrite: bool) -> Result<Self> {
+        refuse_existing(target, overwrite)?;
+        let dir = target.parent().filter(|p| !p.as_os_str().is_empty());
+        if let Some(dir) = dir {
+            std::fs::create_dir_all(dir).map_err(io_at(dir))?;
+        }
+        let name = target
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_default();
+        let tmp_name = format!(".{name}.{}.tmp", std::process::id());
+        Ok(Self {
+            target: target.to_path_buf(),
+            tmp: dir.map_or_else(|| PathBuf::from(&tmp_name), |d| d.join(&tmp_name)),
+            overwrite,
+            committed: false,
+        })
+    }
+
+    /// Where to write.
+    pub fn path(&self) -> &Path {
+        &self.tmp
+    }
+
+    /// Renames the complete temporary to the target (refusing a target that appeared
+    /// meanwhile unless `overwrite`).
+    pub fn commit(mut self) -> Result<()> {
+        refuse_existing(&self.target, self.overwrite)?;
+        std::fs::rename(&self.tmp, &self.target).map_err(io_at(&self.target))?;
+        self.committed = true;
+        Ok(())
+    }
+}
+
+impl Drop for Staged {
+    fn drop(&mut self) {
+        if !self.committed {
+            // Nothing to do if it was never made (or is a directory, which is not ours).
+            let _ = std::fs::remove_file(&self.tmp);
+        }
+    }
+}
+
+/// Writes `text` to `path`, refusing an existing file unless `overwrite` (through [`Staged`]).
 pub fn write_new_file(path: &Path, text: &str, overwrite: bool) -> Result<()> {
-    refuse_existing(path, overwrite)?;
-    std::fs::write(path, text).map_err(io_at(path))
+    let staged = Staged::new(path, overwrite)?;
+    std::fs::write(staged.path(), text).map_err(io_at(path))?;
+    staged.commit()
 }
 
 /// Hears how far a replay is: samples to do, and samples done.
@@ -166,6 +226,10 @@ pub struct ReplaySummary {
     pub span_s: f64,
     pub wall_s: f64,
     pub lock_flag_samples: u64,
+    /// The input's integrity note (`Recording::integrity_note`: TRUNCATED, DAMAGED or
+    /// RECOVERED), also recorded in the output's provenance as `input_integrity`; the binary
+    /// prints it as a warning. None for a whole input.
+    pub integrity: Option<String>,
 }
 
 impl std::fmt::Display for ReplaySummary {
@@ -345,10 +409,11 @@ pub fn replay_recording(
 
     // Write: frames aligned with the input's, then provenance with the hash of what was written.
     let run = rec.metadata::<RunInfo>()?.unwrap_or_default();
+    let staged = Staged::new(&job.output, o.overwrite)?;
     let mut w = WriterOptions::new()
-        .overwrite(o.overwrite)
+        .overwrite(true)
         .flush_interval(None)
-        .create(&job.output)?;
+        .create(staged.path())?;
     w.write_metadata(&RunInfo {
         run_id: format!("{}-sim-{}", run.run_id, o.model.name()),
         tool: "replay".into(),
@@ -395,6 +460,10 @@ pub fn replay_recording(
     settings_map.insert("input_topic".into(), topic.clone());
     settings_map.insert("input_field".into(), field.clone());
     settings_map.insert("allow_gaps".into(), o.allow_gaps.to_string());
+    let integrity = rec.integrity_note();
+    if let Some(note) = &integrity {
+        settings_map.insert("input_integrity".into(), note.clone());
+    }
     w.write_metadata(&Provenance {
         input_file: job.input.display().to_string(),
         input_sha256: datasets::file_sha256(&job.input)?,
@@ -406,6 +475,8 @@ pub fn replay_recording(
         tool_version: env!("CARGO_PKG_VERSION").into(),
     })?;
     let summary = w.finish()?;
+    drop(w);
+    staged.commit()?;
     Ok(ReplaySummary {
         frames: summary.frames,
         topic: spec.topic,
@@ -415,6 +486,7 @@ pub fn replay_recording(
         span_s: t.last().copied().unwrap_or(0.0),
         wall_s,
         lock_flag_samples: simulated.lock_flag_samples,
+        integrity,
     })
 }
 
@@ -450,10 +522,11 @@ pub fn write_series(path: &Path, o: &Outcome, overwrite: bool) -> Result<u64> {
         .map(|(n, u, _)| Field::new(n, u, &o.name))
         .collect();
     let layout = ChannelLayout::new(topic::SIM_SCENARIO, topic::SIM_SCENARIO_SCHEMA, fields)?;
+    let staged = Staged::new(path, overwrite)?;
     let mut w = WriterOptions::new()
-        .overwrite(overwrite)
+        .overwrite(true)
         .flush_interval(None)
-        .create(path)?;
+        .create(staged.path())?;
     w.write_metadata(&RunInfo {
         run_id: o.name.clone(),
         note: o.description.clone(),
@@ -480,7 +553,10 @@ pub fn write_series(path: &Path, o: &Outcome, overwrite: bool) -> Result<u64> {
             },
         )?;
     }
-    Ok(w.finish()?.frames)
+    let frames = w.finish()?.frames;
+    drop(w);
+    staged.commit()?;
+    Ok(frames)
 }
 
 /// A tuning objective ([`tune::parse_objective`]), reading `rms:TABLE`'s spectrum with
@@ -596,6 +672,10 @@ pub fn stability_map(job: &MapJob<'_>) -> Result<MapOutcome> {
     plant.check_gains(&[gx, gy])?;
     let dir = &job.dir;
     std::fs::create_dir_all(dir).map_err(io_at(dir))?;
+    // All three refused before any work, not the last after the first two were written.
+    for name in ["map.parquet", "map.csv", "map.svg"] {
+        refuse_existing(&dir.join(name), job.overwrite)?;
+    }
     let t0 = Instant::now();
     plant.validate()?;
     let cells: Vec<Cell> = job
@@ -623,7 +703,9 @@ pub fn stability_map(job: &MapJob<'_>) -> Result<MapOutcome> {
         ("map.parquet", datasets::table::TableFormat::Parquet),
         ("map.csv", datasets::table::TableFormat::Csv),
     ] {
-        datasets::table::write_columns(&refs, &dir.join(name), format, job.overwrite)?;
+        let staged = Staged::new(&dir.join(name), job.overwrite)?;
+        datasets::table::write_columns(&refs, staged.path(), format, true)?;
+        staged.commit()?;
     }
     let svg_path = dir.join("map.svg");
     let svg = crate::heatmap::heat_map(plant, gx, gy, &job.xs, &job.ys, &cells, obj).map_err(|source| {
@@ -749,6 +831,17 @@ mod tests {
         datasets::synth::write_synth(path, &spec, false).unwrap();
     }
 
+    /// A 2 s synthetic run.mcap in `dir`, replayed into run.sim.mcap beside it.
+    fn synth_job(dir: &Path) -> ReplayJob {
+        let input = dir.join("run.mcap");
+        synth(&input, 2.0);
+        ReplayJob {
+            input,
+            params: None,
+            output: dir.join("run.sim.mcap"),
+        }
+    }
+
     fn options() -> ReplayOptions {
         ReplayOptions {
             model: Model::Tandem,
@@ -805,13 +898,7 @@ mod tests {
     #[test]
     fn a_replay_writes_the_vocabulary_layout_and_refuses_to_overwrite() {
         let dir = tempfile::tempdir().unwrap();
-        let input = dir.path().join("run.mcap");
-        synth(&input, 2.0);
-        let job = ReplayJob {
-            input: input.clone(),
-            params: None,
-            output: dir.path().join("run.sim.mcap"),
-        };
+        let job = synth_job(dir.path());
         let s = replay_recording(&job, &options(), &()).unwrap();
         assert_eq!(
             (s.topic, s.model, s.lock_flag_samples),
@@ -850,6 +937,95 @@ mod tests {
             matches!(e, FilesError::NoChannel { ref field, .. } if field == "body_angle_rad"),
             "{e:?}"
         );
+    }
+
+    /// The temporary a [`Staged`] output of this process writes first.
+    fn temp_of(target: &Path) -> PathBuf {
+        let name = target.file_name().unwrap().to_string_lossy();
+        target.with_file_name(format!(".{name}.{}.tmp", std::process::id()))
+    }
+
+    fn listing(dir: &Path) -> Vec<String> {
+        let mut names: Vec<String> = std::fs::read_dir(dir)
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .collect();
+        names.sort();
+        names
+    }
+
+    #[test]
+    fn a_failed_write_leaves_nothing_a_rerun_would_refuse() {
+        let dir = tempfile::tempdir().unwrap();
+        let job = synth_job(dir.path());
+        // A full disk: the temporary is a link to /dev/full, every write fails.
+        let tmp = temp_of(&job.output);
+        std::os::unix::fs::symlink("/dev/full", &tmp).unwrap();
+        let e = replay_recording(&job, &options(), &()).unwrap_err();
+        assert!(
+            datasets::error_line(&e).contains("No space left on device"),
+            "{e:?}"
+        );
+        assert_eq!(listing(dir.path()), ["run.mcap"], "no output, no temporary");
+        // A temporary that cannot be made (a directory in its place): refused, not replaced.
+        std::fs::create_dir(&tmp).unwrap();
+        replay_recording(&job, &options(), &()).unwrap_err();
+        assert!(!job.output.exists());
+        std::fs::remove_dir(&tmp).unwrap();
+        // The rerun is not refused as existing, and leaves only its output.
+        replay_recording(&job, &options(), &()).unwrap();
+        assert_eq!(listing(dir.path()), ["run.mcap", "run.sim.mcap"]);
+        // The same path for the other outputs.
+        let text = dir.path().join("p.toml");
+        std::os::unix::fs::symlink("/dev/full", temp_of(&text)).unwrap();
+        write_new_file(&text, "[tandem]\n", false).unwrap_err();
+        assert!(!text.exists() && !temp_of(&text).exists());
+        write_new_file(&text, "[tandem]\n", false).unwrap();
+        assert!(matches!(
+            write_new_file(&text, "", false),
+            Err(FilesError::Data(DatasetError::OutputExists { .. }))
+        ));
+        let file = ParamFile::load_or_default(None).unwrap();
+        let outcome = &run_scenarios("tandem-tilt", &file).unwrap()[0];
+        let series = dir.path().join("tilt.mcap");
+        std::os::unix::fs::symlink("/dev/full", temp_of(&series)).unwrap();
+        write_series(&series, outcome, false).unwrap_err();
+        assert!(!series.exists() && !temp_of(&series).exists());
+    }
+
+    #[test]
+    fn a_cut_off_input_is_replayed_with_its_note_in_the_provenance() {
+        let dir = tempfile::tempdir().unwrap();
+        let input = dir.path().join("run.mcap");
+        // The emulated example, cut in the middle of its chunks.
+        let example = Path::new(env!("CARGO_MANIFEST_DIR")).join("../datasets/examples/emulated-60s.mcap");
+        let bytes = std::fs::read(example).unwrap();
+        std::fs::write(&input, &bytes[..bytes.len() / 2]).unwrap();
+        let job = ReplayJob {
+            input: input.clone(),
+            params: None,
+            output: dir.path().join("run.sim.mcap"),
+        };
+        let s = replay_recording(&job, &options(), &()).unwrap();
+        let note = s.integrity.clone().unwrap();
+        assert!(note.contains("TRUNCATED") && !note.contains('\n'), "{note}");
+        let prov: Provenance = Recording::open(&job.output).unwrap().require_metadata().unwrap();
+        assert_eq!(prov.settings.get("input_integrity"), Some(&note));
+        // A whole input has neither.
+        std::fs::remove_file(&input).unwrap();
+        synth(&input, 2.0);
+        let whole = replay_recording(
+            &job,
+            &ReplayOptions {
+                overwrite: true,
+                ..options()
+            },
+            &(),
+        )
+        .unwrap();
+        assert_eq!(whole.integrity, None);
+        let prov: Provenance = Recording::open(&job.output).unwrap().require_metadata().unwrap();
+        assert!(!prov.settings.contains_key("input_integrity"));
     }
 
     #[test]

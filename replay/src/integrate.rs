@@ -265,6 +265,9 @@ pub struct Stepper<const N: usize> {
     /// ln of the last accepted error (Hairer's facold), for the PI controller.
     ln_errold: f64,
     carry: Option<Carry<N>>,
+    /// Steps (accepted and rejected) the stepper may have taken in all (see
+    /// [`Stepper::set_step_budget`]); `u64::MAX` until set.
+    max_steps: u64,
     pub stats: Stats,
 }
 
@@ -276,12 +279,23 @@ impl<const N: usize> Stepper<N> {
             h: None,
             ln_errold: 1e-4f64.ln(),
             carry: None,
+            max_steps: u64::MAX,
             stats: Stats::default(),
         })
     }
 
     pub fn method(&self) -> Integrator {
         self.method
+    }
+
+    /// Caps the steps (accepted and rejected, counted in [`Stepper::stats`] from the start)
+    /// at `max_steps`: past it an interval ends in [`ReplayError::StepBudget`]. The adaptive
+    /// pairs check it only on a step that does not end an interval, and RK4 once per interval
+    /// before it steps, so the common case (one step per interval) pays nothing for it. The
+    /// one unchecked step per interval cannot outrun a budget that grows by more than one step
+    /// per interval, as `engine::step_budget` does.
+    pub fn set_step_budget(&mut self, max_steps: u64) {
+        self.max_steps = max_steps;
     }
 
     /// Integrates `x` from `t0` to `t1` (> t0), calling `observe` with every accepted step.
@@ -334,6 +348,12 @@ impl<const N: usize> Stepper<N> {
         observe: &mut impl FnMut(&DenseStep<N>),
     ) -> Result<()> {
         let n = ((t1 - t0) / dt * (1.0 - 1e-12)).ceil().max(1.0) as u64;
+        if self.stats.steps.saturating_add(n) > self.max_steps {
+            return Err(ReplayError::StepBudget {
+                t_s: t0,
+                budget: self.max_steps,
+            });
+        }
         let h = (t1 - t0) / n as f64;
         let mut k1 = [0.0; N];
         let mut k2 = [0.0; N];
@@ -550,6 +570,12 @@ impl<const N: usize> Stepper<N> {
                 }
                 if steps_here > 50_000_000 {
                     return Err(ReplayError::StepUnderflow { t_s: t, h_s: hs });
+                }
+                if self.stats.steps + self.stats.rejected > self.max_steps {
+                    return Err(ReplayError::StepBudget {
+                        t_s: t,
+                        budget: self.max_steps,
+                    });
                 }
             } else {
                 fac = (fac11 / 0.9).min(10.0);

@@ -4,6 +4,7 @@
 use nalgebra::{Complex, DMatrix, DVector};
 use serde::Serialize;
 
+use crate::error::{ReplayError, Result};
 use crate::params::{ForceParams, TandemParams, VerticalSensor};
 
 pub type C64 = Complex<f64>;
@@ -47,15 +48,22 @@ impl Poly {
             .rev()
             .fold(C64::new(0.0, 0.0), |acc, &c| acc * s + c)
     }
-    /// Roots, as the eigenvalues of the companion matrix.
+    /// Roots, as the eigenvalues of the companion matrix (a polynomial the eigenvalue solver
+    /// cannot carry: one root at +inf, see [`Poly::try_roots`]).
     pub fn roots(&self) -> Vec<C64> {
+        self.try_roots()
+            .unwrap_or_else(|_| vec![C64::new(f64::INFINITY, 0.0)])
+    }
+
+    /// Roots, as the eigenvalues of the companion matrix ([`try_eigenvalues`]).
+    pub fn try_roots(&self) -> Result<Vec<C64>> {
         let mut c = self.0.clone();
         while c.len() > 1 && c.last() == Some(&0.0) {
             c.pop();
         }
         let n = c.len() - 1;
         if n == 0 {
-            return Vec::new();
+            return Ok(Vec::new());
         }
         let lead = c[n];
         let mut m = DMatrix::<f64>::zeros(n, n);
@@ -65,7 +73,7 @@ impl Poly {
         for i in 0..n {
             m[(i, n - 1)] = -c[i] / lead;
         }
-        sorted(m.complex_eigenvalues().iter().copied().collect())
+        try_eigenvalues(&m)
     }
 }
 
@@ -133,8 +141,43 @@ pub fn is_stable(poles: &[C64]) -> bool {
     stability_margin(poles).1
 }
 
+/// The eigenvalues of `a`, sorted (see [`try_eigenvalues`], which says why when there are
+/// none; here a failure gives one pole at +inf, which every stability test reads as unstable).
 pub fn eigenvalues(a: &DMatrix<f64>) -> Vec<C64> {
-    sorted(a.complex_eigenvalues().iter().copied().collect())
+    try_eigenvalues(a).unwrap_or_else(|_| vec![C64::new(f64::INFINITY, 0.0)])
+}
+
+/// Iterations the Schur decomposition may take per row before [`try_eigenvalues`] gives up:
+/// the QR iteration converges in a handful per eigenvalue (Golub & Van Loan: about two), so
+/// this only ends one that never would (entries near overflow).
+const SCHUR_ITERATIONS_PER_ROW: usize = 1000;
+
+/// The eigenvalues of `a`, sorted, or [`ReplayError::Eigenvalues`] for a matrix the solver
+/// cannot carry: a non-finite entry, an entry whose square overflows, or an iteration that
+/// does not converge.
+pub fn try_eigenvalues(a: &DMatrix<f64>) -> Result<Vec<C64>> {
+    if let Some((i, &v)) = a
+        .iter()
+        .enumerate()
+        .find(|(_, v)| v.is_nan() || v.abs() > f64::MAX.sqrt())
+    {
+        return Err(ReplayError::Eigenvalues {
+            reason: format!(
+                "matrix entry ({}, {}) is {v:e}",
+                i % a.nrows().max(1) + 1,
+                i / a.nrows().max(1) + 1
+            ),
+        });
+    }
+    let schur = nalgebra::Schur::try_new(
+        a.clone(),
+        f64::EPSILON,
+        SCHUR_ITERATIONS_PER_ROW * a.nrows().max(1),
+    )
+    .ok_or_else(|| ReplayError::Eigenvalues {
+        reason: "the iteration does not converge".into(),
+    })?;
+    Ok(sorted(schur.complex_eigenvalues().iter().copied().collect()))
 }
 
 /// The Routh array's first column and its sign changes (= roots in the right half plane).
@@ -555,6 +598,40 @@ mod tests {
         assert!(!is_stable(&[C64::new(0.0, 3.0), C64::new(0.0, -3.0)]));
         assert!(!is_stable(&[C64::new(1e-3, 0.0)]));
         assert!(is_stable(&[]));
+    }
+
+    #[test]
+    fn a_matrix_the_solver_cannot_carry_is_refused_not_iterated_forever() {
+        // h = 1e308 once put infinities into the state space, and the Schur iteration on them
+        // never ended (`replay modes` hung).
+        let mut a = DMatrix::<f64>::identity(4, 4);
+        a[(1, 2)] = f64::INFINITY;
+        let e = try_eigenvalues(&a).unwrap_err();
+        assert!(matches!(e, ReplayError::Eigenvalues { .. }), "{e:?}");
+        assert_eq!(
+            e.to_string(),
+            "eigenvalues cannot be computed: matrix entry (2, 3) is inf"
+        );
+        a[(1, 2)] = 1e300;
+        assert!(try_eigenvalues(&a).is_err(), "its square overflows");
+        a[(1, 2)] = f64::NAN;
+        assert!(try_eigenvalues(&a).is_err());
+        // The infallible forms read such a model as unstable.
+        assert!(!is_stable(&eigenvalues(&a)));
+        assert!(!is_stable(&Poly(vec![1.0, f64::INFINITY, 1.0]).roots()));
+        assert!(Poly(vec![1.0, f64::NAN, 1.0]).try_roots().is_err());
+        // A carried matrix gives what it always did, bit for bit (what `modes` prints).
+        a[(1, 2)] = 3.0;
+        let tandem = TandemParams::default();
+        for m in [
+            a,
+            tandem_state_space(&tandem).a,
+            tandem_servo_state_space(&tandem).a,
+            force_state_space(&ForceParams::default()).a,
+        ] {
+            let old: Vec<C64> = sorted(m.complex_eigenvalues().iter().copied().collect());
+            assert_eq!(format!("{:?}", try_eigenvalues(&m).unwrap()), format!("{old:?}"));
+        }
     }
 
     #[test]

@@ -281,9 +281,19 @@ impl TandemParams {
             });
         }
         if self.k_prime() <= 0.0 && self.spring == SpringModel::Linear {
+            // The frame is top-heavy only when its mass sits above the axis (e < 0); otherwise
+            // it is the spring that is missing.
+            let (key, reason) = if self.m_f_e_kg_m < 0.0 {
+                ("m_f_e_kg_m", "k + m_f g e must be > 0 (top-heavy frame)")
+            } else {
+                (
+                    "k_n_m_per_rad",
+                    "k + m_f g e must be > 0 (no restoring stiffness)",
+                )
+            };
             return Err(ReplayError::Param {
-                key: "m_f_e_kg_m".into(),
-                reason: "k + m_f g e must be > 0 (top-heavy frame)".into(),
+                key: key.into(),
+                reason: reason.into(),
             });
         }
         Ok(())
@@ -385,11 +395,47 @@ fn prefix_key(e: ReplayError, prefix: &str) -> ReplayError {
     }
 }
 
+/// The largest magnitude a parameter may have, and (but for zero) the smallest: the models
+/// multiply and divide a few parameters and square the results (state-space entries,
+/// characteristic polynomials, the eigenvalue solver's norms), and inside 1e-100..1e100 every
+/// such product stays finite, where a value like h = 1e308 makes `modes` and `tune` compute
+/// infinities (and the eigenvalue iteration never converge). No parameter of a real rig comes
+/// near either bound in SI units.
+pub const MAX_MAGNITUDE: f64 = 1e100;
+
+/// `source` (a computation on `params` that overflowed or did not converge) as the fault of
+/// the parameter farthest from 1 in magnitude, which is the one to look at first: each lies
+/// inside [`MAX_MAGNITUDE`], so it is their combination that the arithmetic cannot carry.
+pub(crate) fn blame_extreme<T: Serialize>(params: &T, source: ReplayError) -> ReplayError {
+    let table = toml::Table::try_from(params).unwrap_or_default();
+    let extreme = table
+        .iter()
+        .filter_map(|(k, v)| Some((k, v.as_float()?)))
+        .filter(|(_, v)| *v != 0.0)
+        .max_by(|a, b| a.1.abs().log10().abs().total_cmp(&b.1.abs().log10().abs()));
+    match extreme {
+        Some((key, value)) => ReplayError::Unrepresentable {
+            key: key.clone(),
+            value,
+            source: Box::new(source),
+        },
+        None => source,
+    }
+}
+
 fn check(key: &str, v: f64, ok: bool, reason: &str) -> Result<()> {
     if !v.is_finite() {
         return Err(ReplayError::Param {
             key: key.into(),
             reason: format!("{v} is not a finite number"),
+        });
+    }
+    if v != 0.0 && !(v.abs() <= MAX_MAGNITUDE && v.abs() >= 1.0 / MAX_MAGNITUDE) {
+        return Err(ReplayError::Param {
+            key: key.into(),
+            reason: format!(
+                "{v:e} is beyond what the model's arithmetic carries (|value| from 1e-100 to 1e100, or 0)"
+            ),
         });
     }
     if !ok {
@@ -491,6 +537,26 @@ mod tests {
         assert!((p.k_theta() - 432.0).abs() < 1e-9, "{}", p.k_theta());
         p.validate().unwrap();
         ForceParams::default().validate().unwrap();
+    }
+
+    #[test]
+    fn a_missing_spring_and_an_unrepresentable_value_blame_their_own_key() {
+        // k = 0 with the mass on the axis: the spring is missing, not the frame top-heavy.
+        let err = ParamFile::parse("[tandem]\nk_n_m_per_rad = 0\n").unwrap_err();
+        let line = format!("{err}");
+        assert!(line.starts_with("parameter k_n_m_per_rad: "), "{line}");
+        let err = ParamFile::parse("[tandem]\nk_n_m_per_rad = 1.0\nm_f_e_kg_m = -1.0\n").unwrap_err();
+        assert!(format!("{err}").starts_with("parameter m_f_e_kg_m: "), "{err}");
+        // Magnitudes whose products overflow are refused, naming the key.
+        for (text, key) in [
+            ("[tandem]\nh_n_m_s = 1e308\n", "h_n_m_s"),
+            ("[tandem]\nj_f_kg_m2 = 1e-200\n", "j_f_kg_m2"),
+            ("[force]\nk_p_n_m_per_rad = -1e101\n", "k_p_n_m_per_rad"),
+        ] {
+            let line = ParamFile::parse(text).unwrap_err().to_string();
+            assert!(line.starts_with(&format!("parameter {key}: ")), "{line}");
+            assert!(line.contains("arithmetic"), "{line}");
+        }
     }
 
     #[test]

@@ -9,9 +9,9 @@ use std::path::Path;
 use vocab::{Band, Model};
 
 use crate::calibrate::Calibration;
-use crate::error::Result;
+use crate::error::{ReplayError, Result};
 use crate::linear;
-use crate::params::{ParamFile, SpringModel, TandemParams};
+use crate::params::{ParamFile, TandemParams};
 use crate::scenario::Outcome;
 use crate::tune::{Cell, Gain, Objective, Plant, Tuned};
 
@@ -51,9 +51,10 @@ pub fn modes(model: Model, file: &ParamFile, source: &str) -> Result<Report> {
             let p = file.force.clone().unwrap_or_default();
             p.validate()?;
             let p3 = linear::force_p3(&p);
-            let roots = p3.roots();
+            let roots = Plant::Force(p.clone()).try_poles()?;
             let m = linear::modes(&roots);
             let routh = linear::routh(&p3);
+            carried(&p, &p3, &routh)?;
             let (kp_max, f_c) = linear::force_kp_max(&p);
             let stable = linear::is_stable(&roots);
             let json = serde_json::json!({
@@ -85,16 +86,28 @@ fn verdict(stable: bool) -> &'static str {
     if stable { "STABLE" } else { "UNSTABLE" }
 }
 
+/// Refuses a characteristic polynomial or Routh column that overflowed (parameters each in
+/// range whose products are not), naming the most extreme parameter.
+fn carried<T: serde::Serialize>(p: &T, poly: &linear::Poly, routh: &linear::Routh) -> Result<()> {
+    let finite = |v: &[f64]| v.iter().all(|x| x.is_finite());
+    if finite(&poly.0) && finite(&routh.first_column) {
+        return Ok(());
+    }
+    Err(crate::params::blame_extreme(
+        p,
+        ReplayError::Overflow {
+            what: "the characteristic polynomial's Routh table",
+        },
+    ))
+}
+
 fn tandem_modes(p: &TandemParams, label: &str, source: &str) -> Result<Report> {
     p.validate()?;
-    let ss = match p.spring {
-        SpringModel::Servo => linear::tandem_servo_state_space(p),
-        _ => linear::tandem_state_space(p),
-    };
-    let eig = linear::eigenvalues(&ss.a);
+    let eig = Plant::Tandem(p.clone()).try_poles()?;
     let m = linear::modes(&eig);
     let delta = linear::tandem_polys(p).delta;
     let routh = linear::routh(&delta);
+    carried(p, &delta, &routh)?;
     let (lhs, rhs) = linear::tandem_stability_rule(p);
     let stable = linear::is_stable(&eig);
     let json = serde_json::json!({

@@ -112,9 +112,12 @@ impl Plant {
         }
     }
 
-    /// Refuses gains of the other model.
+    /// Refuses gains of the other model, and a gain named twice.
     pub fn check_gains(&self, gains: &[Gain]) -> Result<()> {
-        for &g in gains {
+        for (i, &g) in gains.iter().enumerate() {
+            if gains[..i].contains(&g) {
+                return Err(ReplayError::RepeatedGain { gain: g.name() });
+            }
             let ok = matches!(self, Plant::Tandem(_)) == g.tandem();
             if !ok {
                 let model = if g.tandem() { "tandem" } else { "force" };
@@ -136,7 +139,8 @@ impl Plant {
         }
     }
 
-    /// The poles of the linearized model.
+    /// The poles of the linearized model (one pole at +inf, i.e. unstable, where the eigenvalue
+    /// solver cannot carry the model: `linear::try_eigenvalues`).
     pub fn poles(&self) -> Vec<C64> {
         match self {
             Plant::Tandem(_) => linear::eigenvalues(&self.state_space().a),
@@ -175,11 +179,27 @@ impl Plant {
         ss.a.clone().lu().solve(&rhs).map(|x| x[2])
     }
 
+    /// The poles, or the error of a model the eigenvalue solver cannot carry, naming the
+    /// parameter most likely at fault (`linear::try_eigenvalues`).
+    pub fn try_poles(&self) -> Result<Vec<C64>> {
+        match self {
+            Plant::Tandem(p) => {
+                linear::try_eigenvalues(&self.state_space().a).map_err(|e| crate::params::blame_extreme(p, e))
+            }
+            Plant::Force(p) => linear::force_p3(p)
+                .try_roots()
+                .map_err(|e| crate::params::blame_extreme(p, e)),
+        }
+    }
+
+    /// The parameters are physical ([`TandemParams::validate`], [`ForceParams::validate`])
+    /// and the linear model's arithmetic carries them ([`Plant::try_poles`]).
     pub fn validate(&self) -> Result<()> {
         match self {
-            Plant::Tandem(p) => p.validate(),
-            Plant::Force(p) => p.validate(),
+            Plant::Tandem(p) => p.validate()?,
+            Plant::Force(p) => p.validate()?,
         }
+        self.try_poles().map(drop)
     }
 }
 

@@ -464,3 +464,149 @@ fn tune_takes_an_excitation_spectrum_from_a_table() {
         "no column \"psd_nope\"",
     );
 }
+
+/// Runs `replay` and fails the test if it has not ended within `secs` (a hang is a failure,
+/// not a stuck test run).
+fn replay_within(secs: u64, args: &[&str]) -> Output {
+    let child = Command::new(env!("CARGO_BIN_EXE_replay"))
+        .args(args)
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let id = child.id();
+    let (tx, rx) = std::sync::mpsc::channel();
+    std::thread::Builder::new()
+        .name("replay-wait".into())
+        .spawn(move || {
+            let _ = tx.send(child.wait_with_output());
+        })
+        .unwrap();
+    match rx.recv_timeout(std::time::Duration::from_secs(secs)) {
+        Ok(o) => o.unwrap(),
+        Err(_) => {
+            let _ = Command::new("kill").arg(id.to_string()).status();
+            panic!("replay {args:?} still running after {secs} s");
+        }
+    }
+}
+
+#[track_caller]
+fn assert_one_line(out: &Output, needle: &str) {
+    assert_fails(out, needle);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(stderr.lines().count(), 1, "{stderr}");
+}
+
+#[test]
+fn unstable_and_unrepresentable_models_end_at_once_with_one_line() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = dir.path().join("run.mcap");
+    synth(&run, 60.0, 4);
+    let out = dir.path().join("u.sim.mcap");
+    let unstable = dir.path().join("unstable.toml");
+    std::fs::write(&unstable, "[tandem]\nk_c_n_m_per_rad = -500\n").unwrap();
+    let o = replay_within(60, &[p(&run), "--params", p(&unstable), "--out", p(&out)]);
+    assert_one_line(&o, "simulation diverged at t = ");
+    assert_one_line(&o, "(the model is unstable)");
+    assert!(!out.exists(), "a failed replay writes nothing");
+    let o = replay_within(
+        60,
+        &[p(&run), "--integrator", "rk4", "--dt", "1e-12", "--out", p(&out)],
+    );
+    assert_one_line(&o, "a fixed step of 1e-12 s needs 6.000e13 steps");
+    assert_one_line(&o, "(use a larger --dt)");
+    let huge = dir.path().join("huge.toml");
+    std::fs::write(&huge, "[tandem]\nh_n_m_s = 1e308\n").unwrap();
+    for args in [
+        vec!["modes", "--params", p(&huge)],
+        vec!["tune", "--params", p(&huge)],
+        vec![
+            "tune",
+            "--params",
+            p(&huge),
+            "--map",
+            "kc,kk",
+            "--steps",
+            "4",
+            "--out",
+            p(&dir.path().join("m")),
+        ],
+    ] {
+        assert_one_line(&replay_within(60, &args), "parameter h_n_m_s: 1e308 is beyond");
+    }
+    // Each in range, together beyond the arithmetic: the most extreme one is named.
+    let combo = dir.path().join("combo.toml");
+    std::fs::write(&combo, "[tandem]\nh_n_m_s = 1e90\nj_o_kg_m2 = 1e-100\n").unwrap();
+    assert_one_line(
+        &replay_within(60, &["modes", "--params", p(&combo)]),
+        "parameter j_o_kg_m2 = 1e-100: the model's arithmetic cannot carry it with the others: ",
+    );
+    // k = 0 is a missing spring, not a top-heavy frame.
+    let k0 = dir.path().join("k0.toml");
+    std::fs::write(&k0, "[tandem]\nk_n_m_per_rad = 0\n").unwrap();
+    assert_one_line(
+        &replay(&["modes", "--params", p(&k0)]),
+        "parameter k_n_m_per_rad: ",
+    );
+    // One gain twice is refused before any work.
+    let map = dir.path().join("map2");
+    assert_one_line(
+        &replay(&["tune", "--map", "kc,kc", "--out", p(&map)]),
+        "kc is named twice",
+    );
+    assert!(!map.exists());
+}
+
+#[test]
+fn fifos_are_refused_at_once_and_a_batch_goes_on() {
+    let dir = tempfile::tempdir().unwrap();
+    let runs = dir.path().join("runs");
+    std::fs::create_dir(&runs).unwrap();
+    synth(&runs.join("a.mcap"), 2.0, 1);
+    let fifo = runs.join("f.mcap");
+    assert!(Command::new("mkfifo").arg(&fifo).status().unwrap().success());
+    let o = replay_within(30, &[p(&fifo), "--out", p(&dir.path().join("f.sim.mcap"))]);
+    assert_one_line(&o, "f.mcap: is a FIFO");
+    let o = replay_within(60, &["--batch", p(&runs)]);
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{stderr}");
+    assert_eq!(
+        stderr.lines().collect::<Vec<_>>(),
+        [
+            format!("replay: {}: is a FIFO, not a recording file", fifo.display()).as_str(),
+            "replay: 1 of 2 replays failed"
+        ]
+    );
+    assert!(runs.join("a.sim.mcap").exists(), "the other input is replayed");
+}
+
+#[test]
+fn a_cut_off_input_is_replayed_with_a_one_line_warning() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = dir.path().join("cut.mcap");
+    let example = Path::new(env!("CARGO_MANIFEST_DIR")).join("../datasets/examples/emulated-60s.mcap");
+    let bytes = std::fs::read(example).unwrap();
+    std::fs::write(&run, &bytes[..bytes.len() / 2]).unwrap();
+    let out = dir.path().join("cut.sim.mcap");
+    let o = replay(&[p(&run), "--out", p(&out)]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    let lines: Vec<&str> = stderr.lines().collect();
+    assert_eq!(lines.len(), 1, "{stderr}");
+    assert!(
+        lines[0].starts_with(&format!("replay: warning: {}: TRUNCATED after ", run.display())),
+        "{stderr}"
+    );
+    let prov: Provenance = Recording::open(&out).unwrap().require_metadata().unwrap();
+    assert!(prov.settings["input_integrity"].contains("TRUNCATED"));
+    // A whole input: no warning.
+    let whole = dir.path().join("whole.mcap");
+    synth(&whole, 2.0, 9);
+    let o = replay(&[p(&whole)]);
+    assert!(
+        o.status.success() && o.stderr.is_empty(),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+}

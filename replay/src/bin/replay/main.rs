@@ -159,8 +159,10 @@ fn hint(e: &(dyn std::error::Error + 'static)) -> Option<String> {
     if let Some(DatasetError::OutputExists { .. }) = data {
         return Some("use --force to overwrite".into());
     }
-    if let Some(ReplayError::Gap { .. }) = model {
-        return Some("pass --allow-gaps to replay across it".into());
+    match model {
+        Some(ReplayError::Gap { .. }) => return Some("pass --allow-gaps to replay across it".into()),
+        Some(ReplayError::FixedStepTooSmall { .. }) => return Some("use a larger --dt".into()),
+        _ => {}
     }
     None
 }
@@ -311,7 +313,12 @@ fn replay_files(a: &RunArgs) -> anyhow::Result<()> {
     let mut failed = 0;
     for (job, r) in &results {
         match r {
-            Ok(summary) => out(&format!("{summary}\n"))?,
+            Ok(summary) => {
+                if let Some(note) = &summary.integrity {
+                    eprintln!("replay: warning: {note}");
+                }
+                out(&format!("{summary}\n"))?;
+            }
             Err(e) => {
                 failed += 1;
                 eprintln!("replay: {}", named(&job.input, e));
