@@ -67,6 +67,25 @@ impl<'a> Cursor<'a> {
         let n = usize::try_from(self.u64()?).ok()?;
         self.take(n)
     }
+    fn skip(&mut self, n: usize) -> bool {
+        self.take(n).is_some()
+    }
+    fn string(&mut self) -> bool {
+        self.bytes_u32().is_some()
+    }
+    /// A map of strings: its byte length, then key and value strings that fill it exactly.
+    fn string_map(&mut self) -> bool {
+        let Some(inner) = self.bytes_u32() else {
+            return false;
+        };
+        let mut m = Cursor { buf: inner };
+        while !m.buf.is_empty() {
+            if !(m.string() && m.string()) {
+                return false;
+            }
+        }
+        true
+    }
 }
 
 impl<'a> Chunk<'a> {
@@ -181,6 +200,51 @@ fn read_bounded(
         ));
     }
     Ok(std::mem::take(scratch))
+}
+
+/// Parses a record with `mcap::parse_record` after checking that every length-prefixed field
+/// fits in the record's body: the parser allocates a string's declared length before reading
+/// it, so a damaged length asked for gigabytes (found by the `recording` fuzz target).
+pub(crate) fn parse_record(op: u8, body: &[u8]) -> Result<mcap::records::Record<'_>, String> {
+    check_record(op, body)?;
+    mcap::parse_record(op, body).map_err(|e| e.to_string())
+}
+
+/// Every variable-length field of a record of opcode `op` fits in `body` (MCAP spec, records).
+pub(crate) fn check_record(op: u8, body: &[u8]) -> Result<(), String> {
+    let mut c = Cursor { buf: body };
+    let fits = match op {
+        // Header: profile, library.
+        0x01 => c.string() && c.string(),
+        // Schema: id, name, encoding, data.
+        0x03 => c.skip(2) && c.string() && c.string() && c.bytes_u32().is_some(),
+        // Channel: id, schema id, topic, message encoding, metadata.
+        0x04 => c.skip(4) && c.string() && c.string() && c.string_map(),
+        // Chunk: times, uncompressed size and CRC, compression, records.
+        0x06 => c.skip(28) && c.string() && c.bytes_u64().is_some(),
+        // Message index: channel id, records.
+        0x07 => c.skip(2) && c.bytes_u32().is_some(),
+        // Chunk index: 4 times and offsets, message index offsets, its length, compression.
+        0x08 => c.skip(32) && c.bytes_u32().is_some() && c.skip(8) && c.string(),
+        // Attachment: log and create time, name, media type, data.
+        0x09 => c.skip(16) && c.string() && c.string() && c.bytes_u64().is_some(),
+        // Attachment index: offset, length, times, data size, name, media type.
+        0x0A => c.skip(40) && c.string() && c.string(),
+        // Statistics: counts and times, then the channel message counts.
+        0x0B => c.skip(42) && c.bytes_u32().is_some(),
+        // Metadata: name, map.
+        0x0C => c.string() && c.string_map(),
+        // Metadata index: offset, length, name.
+        0x0D => c.skip(16) && c.string(),
+        // Footer, message, summary offset, data end, unknown: no
+        // length the parser allocates by.
+        _ => true,
+    };
+    if fits {
+        Ok(())
+    } else {
+        Err(format!("record 0x{op:02x}: a length inside it runs past its end"))
+    }
 }
 
 /// Gives a buffer taken by [`Chunk::decompress`] back to be reused.
@@ -365,6 +429,36 @@ mod tests {
         );
         let dec = zstd::stream::read::Decoder::with_buffer(&packed[..]).unwrap();
         assert!(read_bounded(dec, plain.len() as u64 - 1, &mut Vec::new(), "zstd").is_err());
+    }
+
+    #[test]
+    fn a_record_whose_string_runs_past_its_end_is_refused_before_parsing() {
+        // Metadata "run" with one pair, then the same with the name's length damaged (the
+        // fuzz target's out-of-memory: the parser would allocate 3.7 GB for it).
+        let mut body = Vec::new();
+        body.extend_from_slice(&3u32.to_le_bytes());
+        body.extend_from_slice(b"run");
+        let mut map = Vec::new();
+        for s in ["k", "v"] {
+            map.extend_from_slice(&(s.len() as u32).to_le_bytes());
+            map.extend_from_slice(s.as_bytes());
+        }
+        body.extend_from_slice(&(map.len() as u32).to_le_bytes());
+        body.extend_from_slice(&map);
+        assert!(parse_record(0x0C, &body).is_ok());
+        let mut bad = body.clone();
+        bad[0..4].copy_from_slice(&3_680_987_506u32.to_le_bytes());
+        assert!(
+            parse_record(0x0C, &bad)
+                .unwrap_err()
+                .contains("runs past its end")
+        );
+        let mut bad = body.clone();
+        bad[11] = 200; // the first key's length, inside the map
+        assert!(check_record(0x0C, &bad).is_err());
+        for cut in 0..body.len() {
+            assert!(check_record(0x0C, &body[..cut]).is_err(), "cut {cut}");
+        }
     }
 
     #[test]

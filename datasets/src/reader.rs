@@ -157,7 +157,15 @@ impl Recording {
         if &map[..MAGIC.len()] != MAGIC {
             return Err(DatasetError::NotMcap { path });
         }
-        match mcap::Summary::read(&map) {
+        // The summary's records are checked before mcap's parser reads them (see
+        // chunk::parse_record); a summary that fails the check is read as if it were absent.
+        let summary_ok = summary_records_fit(&map);
+        let summary = if summary_ok {
+            mcap::Summary::read(&map)
+        } else {
+            Ok(None)
+        };
+        match summary {
             Ok(Some(summary)) if summary.stats.is_some() => Self::from_summary(path, map, &summary),
             _ => Self::scan(path, map),
         }
@@ -189,10 +197,12 @@ impl Recording {
         chunks.sort_by_key(|c| c.offset);
         let mut metadata = Vec::new();
         for index in &summary.metadata_indexes {
+            check_indexed(&map, index.offset, &path)?;
             metadata.push(mcap::read::metadata(&map, index).at(&path)?);
         }
         let mut attachments = Vec::new();
         for index in &summary.attachment_indexes {
+            check_indexed(&map, index.offset, &path)?;
             let a = mcap::read::attachment(&map, index).at(&path)?;
             attachments.push(AttachmentData {
                 name: a.name,
@@ -285,7 +295,7 @@ impl Recording {
                 offset: pos as u64,
                 reason,
             };
-            match mcap::parse_record(op, &map[body.clone()]) {
+            match chunk::parse_record(op, &map[body.clone()]) {
                 Ok(Record::Chunk { .. }) => {
                     // Only a chunk that decodes to the end (size and CRC checked) counts.
                     let decoded = Chunk::parse(&map[body.clone()]).and_then(|chunk| {
@@ -297,7 +307,7 @@ impl Recording {
                                 let m = Message::parse(rec)?;
                                 inner.push(Inner::Message(m.channel_id, m.log_time));
                             } else {
-                                let rec = mcap::parse_record(op, rec).map_err(|e| e.to_string())?;
+                                let rec = chunk::parse_record(op, rec)?;
                                 inner.push(Inner::Other(rec.into_owned()));
                             }
                         }
@@ -552,6 +562,45 @@ fn channel_info(ch: &mcap::Channel<'_>, frames: u64) -> Result<ChannelInfo> {
         layout,
         frames,
     })
+}
+
+/// The record an index points at fits its own lengths (before mcap's parser reads it).
+fn check_indexed(map: &[u8], offset: u64, path: &Path) -> Result<()> {
+    let damaged = |reason: String| DatasetError::Damaged {
+        path: path.to_path_buf(),
+        offset,
+        reason,
+    };
+    let pos = usize::try_from(offset).map_err(|_| damaged("index offset beyond the file".into()))?;
+    let (op, body) =
+        record_at(map, pos).ok_or_else(|| damaged("index points past the end of the file".into()))?;
+    chunk::check_record(op, &map[body]).map_err(damaged)
+}
+
+/// Every record between the footer's summary start and the footer fits its own lengths.
+pub(crate) fn summary_records_fit(map: &[u8]) -> bool {
+    // The footer: opcode, length, summary start, summary offset start, CRC; then the magic.
+    let footer_len = 1 + 8 + 8 + 8 + 4;
+    let Some(footer) = map.len().checked_sub(MAGIC.len() + footer_len) else {
+        return false;
+    };
+    let start = u64::from_le_bytes(map[footer + 9..footer + 17].try_into().unwrap_or([0; 8]));
+    if start == 0 {
+        return true;
+    }
+    let Ok(mut pos) = usize::try_from(start) else {
+        return false;
+    };
+    while pos < footer {
+        let Some((op, body)) = record_at(map, pos) else {
+            return false;
+        };
+        if chunk::check_record(op, &map[body.clone()]).is_err() {
+            return false;
+        }
+        pos = body.end;
+    }
+    true
 }
 
 /// What a chunk held, for the linear scan: messages counted, other records added.

@@ -167,7 +167,7 @@ fn decode_chunk(body: &[u8]) -> Option<Vec<Record<'static>>> {
     chunk::records(&records)
         .map(|r| {
             let (op, body) = r.ok()?;
-            mcap::parse_record(op, body).ok().map(Record::into_owned)
+            chunk::parse_record(op, body).ok().map(Record::into_owned)
         })
         .collect()
 }
@@ -196,7 +196,12 @@ pub fn recover(input: &Path, output: &Path, overwrite: bool) -> Result<RecoveryR
             reason: "must not be the input file".into(),
         });
     }
-    let original_count = match mcap::Summary::read(&map) {
+    let summary = if crate::reader::summary_records_fit(&map) {
+        mcap::Summary::read(&map)
+    } else {
+        Ok(None)
+    };
+    let original_count = match summary {
         Ok(Some(s)) => s.stats.map(|s| s.message_count),
         _ => None,
     };
@@ -254,7 +259,7 @@ pub fn recover(input: &Path, output: &Path, overwrite: bool) -> Result<RecoveryR
                 None => rb.report.chunks_damaged += 1,
             }
         } else {
-            match mcap::parse_record(op, &map[body.clone()]) {
+            match chunk::parse_record(op, &map[body.clone()]) {
                 Ok(r) => rb.record(r.into_owned())?,
                 Err(_) => rb.report.records_damaged += 1,
             }
