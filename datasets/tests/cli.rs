@@ -309,3 +309,27 @@ fn a_fifo_or_a_directory_is_refused_at_once_never_opened() {
         "{text}"
     );
 }
+
+#[test]
+fn an_export_of_a_cut_off_recording_says_so() {
+    let dir = tempfile::tempdir().unwrap();
+    let whole = dir.path().join("whole.mcap");
+    assert!(
+        datasets(&["synth", "--out", p(&whole), "--seconds", "120"])
+            .status
+            .success()
+    );
+    let bytes = std::fs::read(&whole).unwrap();
+    let cut = dir.path().join("cut.mcap");
+    std::fs::write(&cut, &bytes[..bytes.len() / 2]).unwrap();
+    let out = datasets(&["export", p(&cut), "--csv", p(&dir.path().join("cut.csv"))]);
+    assert!(out.status.success());
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        stderr.starts_with("datasets: warning: ") && stderr.contains("TRUNCATED after"),
+        "{stderr}"
+    );
+    assert_eq!(stderr.lines().count(), 1, "{stderr}");
+    let out = datasets(&["export", p(&whole), "--csv", p(&dir.path().join("whole.csv"))]);
+    assert!(out.status.success() && out.stderr.is_empty());
+}

@@ -745,6 +745,9 @@ pub struct CalibrateOutcome {
     /// The emulator's truth, when the run was emulated as a tandem rig.
     pub truth: Option<TandemParams>,
     pub wall_s: f64,
+    /// The recording's integrity note (TRUNCATED, DAMAGED or RECOVERED), for the binary to
+    /// warn with: a calibration on part of a run must say so.
+    pub integrity: Option<String>,
 }
 
 /// Reads the fields of `job` from the recording (gap-free, advancing device times), and
@@ -800,6 +803,7 @@ pub fn calibrate_recording(job: &CalibrateJob) -> Result<CalibrateOutcome> {
         frames: n,
         truth: truth_of(&rec),
         wall_s,
+        integrity: rec.integrity_note(),
     })
 }
 

@@ -193,6 +193,10 @@ fn run(cli: Cli) -> anyhow::Result<Outcome> {
                 None => default_topic(&rec)?,
             };
             let cols = rec.read_columns(&topic, TimeRange::ALL)?;
+            // An export of part of a run must say so (datasets info shows the state too).
+            if let Some(note) = rec.integrity_note() {
+                eprintln!("datasets: warning: {note}");
+            }
             let mut df = cols
                 .to_dataframe()
                 .with_context(|| format!("{}: building the table", file.display()))?;

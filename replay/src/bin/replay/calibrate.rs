@@ -81,6 +81,9 @@ pub fn run(a: &CalibrateArgs) -> anyhow::Result<()> {
         }
         e => e.into(),
     })?;
+    if let Some(note) = &c.integrity {
+        eprintln!("replay: warning: {note}");
+    }
     let r = CalibrationReport {
         file: &a.file,
         calibration: &c.calibration,
