@@ -107,16 +107,7 @@ fn spectra_and_frf_recover_the_synthetic_system() {
 fn metrics_pass_and_fail_against_tolerances() {
     let dir = tempfile::tempdir().unwrap();
     let run = dir.path().join("run.mcap");
-    write_synth(
-        &run,
-        &SynthSpec {
-            seconds: 60.0,
-            frame_noise_std_rad: 1e-4,
-            ..SynthSpec::default()
-        },
-        false,
-    )
-    .unwrap();
+    common::noisy_run(&run);
     // The "simulation" here is the measurement itself renamed: fit 100 %, FRF error 0.
     let sim = dir.path().join("sim.mcap");
     common::fake_sim(&run, &sim, 1.0);

@@ -8,44 +8,37 @@ mod common;
 use std::path::Path;
 use std::process::Command;
 
-use datasets::synth::{SynthSpec, write_synth};
-
 fn p(path: &Path) -> &str {
     path.to_str().unwrap()
+}
+
+/// `analyze report RUN --sim SIM --tolerances TOL --out OUT`, ready for more arguments.
+fn report_command(run: &Path, sim: &Path, tol: &Path, out: &Path) -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_analyze"));
+    c.args([
+        "report",
+        p(run),
+        "--sim",
+        p(sim),
+        "--tolerances",
+        p(tol),
+        "--out",
+        p(out),
+    ]);
+    c
 }
 
 #[test]
 fn report_files_tables_and_browser_rendering() {
     let dir = tempfile::tempdir().unwrap();
     let run = dir.path().join("run.mcap");
-    write_synth(
-        &run,
-        &SynthSpec {
-            seconds: 60.0,
-            frame_noise_std_rad: 1e-4,
-            ..SynthSpec::default()
-        },
-        false,
-    )
-    .unwrap();
+    common::noisy_run(&run);
     let sim = dir.path().join("sim.mcap");
     common::fake_sim(&run, &sim, 1.1);
     let tol = dir.path().join("tol.toml");
     std::fs::write(&tol, "[tolerances]\nmax_frf_error = 0.2\nmin_fit_percent = 80\n").unwrap();
     let out = dir.path().join("report");
-    let o = Command::new(env!("CARGO_BIN_EXE_analyze"))
-        .args([
-            "report",
-            p(&run),
-            "--sim",
-            p(&sim),
-            "--tolerances",
-            p(&tol),
-            "--out",
-            p(&out),
-        ])
-        .output()
-        .unwrap();
+    let o = report_command(&run, &sim, &tol, &out).output().unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert!(String::from_utf8_lossy(&o.stdout).contains("verdict PASS"));
 
@@ -169,17 +162,7 @@ fn a_report_refuses_any_existing_output_and_says_it_is_on_a_cut_recording() {
     std::fs::write(&tol, "[tolerances]\nmin_fit_percent = 99\n").unwrap();
     let out = dir.path().join("report");
     let report = |extra: &[&str]| {
-        Command::new(env!("CARGO_BIN_EXE_analyze"))
-            .args([
-                "report",
-                p(&half),
-                "--sim",
-                p(&sim),
-                "--tolerances",
-                p(&tol),
-                "--out",
-                p(&out),
-            ])
+        report_command(&half, &sim, &tol, &out)
             .args(extra)
             .output()
             .unwrap()

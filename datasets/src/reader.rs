@@ -460,16 +460,19 @@ impl Recording {
         &self.attachments
     }
 
-    /// Streams the frames of `topic` whose `log_time` is in `range`, in file order.
-    pub fn frames(&self, topic: &str, range: TimeRange) -> Result<FrameIter<'_>> {
-        let channel = self.channel(topic)?;
-        let chunks = self
-            .chunks
+    /// The chunks whose time span overlaps `range`, in file order.
+    fn chunks_in(&self, range: TimeRange) -> Vec<ChunkRef> {
+        self.chunks
             .iter()
             .filter(|c| range.overlaps(c.first_ns, c.last_ns))
             .copied()
-            .collect::<Vec<_>>()
-            .into_iter();
+            .collect()
+    }
+
+    /// Streams the frames of `topic` whose `log_time` is in `range`, in file order.
+    pub fn frames(&self, topic: &str, range: TimeRange) -> Result<FrameIter<'_>> {
+        let channel = self.channel(topic)?;
+        let chunks = self.chunks_in(range).into_iter();
         Ok(FrameIter {
             recording: self,
             channel,
@@ -507,12 +510,7 @@ impl Recording {
     /// read ends with the same check of the summary's frame count.
     pub fn column_batches(&self, topic: &str, range: TimeRange) -> Result<ColumnBatches<'_>> {
         let channel = self.channel(topic)?;
-        let chunks = self
-            .chunks
-            .iter()
-            .filter(|c| range.overlaps(c.first_ns, c.last_ns))
-            .copied()
-            .collect();
+        let chunks = self.chunks_in(range);
         Ok(ColumnBatches {
             recording: self,
             channel,

@@ -57,18 +57,7 @@ fn frames_in(path: &Path) -> usize {
 }
 
 fn python_reads_in_full(path: &Path) -> usize {
-    let script = concat!(env!("CARGO_MANIFEST_DIR"), "/../tools/pycheck/mcap_dump.py");
-    let out = std::process::Command::new(std::env::var("PYTHON").unwrap_or_else(|_| "python3".into()))
-        .arg(script)
-        .arg(path)
-        .output()
-        .expect("python3 runs");
-    assert!(
-        out.status.success(),
-        "python mcap reader failed: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let v = python_dump(path, "python mcap reader failed");
     assert_doctor_passes(path);
     v["messages"].as_array().unwrap().len()
 }
@@ -166,12 +155,17 @@ fn truncated_files_read_to_their_last_complete_chunk_and_recover() {
     assert_eq!(recovered_checked, 3);
 }
 
+/// The 8000-frame sample in `dir` (as `run.mcap`), and its bytes to damage.
+fn sample_bytes(dir: &Path) -> (Expected, Vec<u8>) {
+    let path = dir.join("run.mcap");
+    let expected = write_sample(&path, 8_000, 32 * 1024);
+    (expected, std::fs::read(&path).unwrap())
+}
+
 #[test]
 fn a_damaged_chunk_is_skipped_and_counted_and_reading_it_is_an_error() {
     let dir = tempfile::tempdir().unwrap();
-    let path = dir.path().join("run.mcap");
-    let expected = write_sample(&path, 8_000, 32 * 1024);
-    let mut bytes = std::fs::read(&path).unwrap();
+    let (expected, mut bytes) = sample_bytes(dir.path());
     let chunks = chunk_table(&bytes);
     let victim = chunks.len() / 2;
     let (end, lost) = chunks[victim];
@@ -208,9 +202,7 @@ fn a_damaged_chunk_is_skipped_and_counted_and_reading_it_is_an_error() {
 #[test]
 fn a_damaged_record_length_is_passed_by_resynchronizing_on_the_next_chunk() {
     let dir = tempfile::tempdir().unwrap();
-    let path = dir.path().join("run.mcap");
-    let expected = write_sample(&path, 8_000, 32 * 1024);
-    let mut bytes = std::fs::read(&path).unwrap();
+    let (expected, mut bytes) = sample_bytes(dir.path());
     let chunks = chunk_starts(&bytes);
     let (start, _, lost) = chunks[chunks.len() / 3];
     // Corrupt the victim chunk's record length: the framing of the file is broken there.

@@ -13,18 +13,7 @@ fn python_mcap_reader_decodes_every_frame_and_record_exactly() {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("run.mcap");
     let expected = write_sample(&path, 5_000, 32 * 1024);
-    let script = concat!(env!("CARGO_MANIFEST_DIR"), "/../tools/pycheck/mcap_dump.py");
-    let out = std::process::Command::new(std::env::var("PYTHON").unwrap_or_else(|_| "python3".into()))
-        .arg(script)
-        .arg(&path)
-        .output()
-        .expect("python3 runs");
-    assert!(
-        out.status.success(),
-        "python: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let v = python_dump(&path, "python");
     assert_doctor_passes(&path);
 
     // Frames: python yields file order; compare as a set in (log_time, topic) order.
@@ -70,22 +59,14 @@ fn python_mcap_reader_decodes_every_frame_and_record_exactly() {
 
     // Metadata records, key for key, as the Rust mapping writes them.
     let map = |m: std::collections::BTreeMap<String, String>| serde_json::to_value(m).unwrap();
-    assert_eq!(
-        v["metadata"]["run"],
-        map(datasets::to_map(&expected.run).unwrap())
-    );
-    assert_eq!(
-        v["metadata"]["rig"],
-        map(datasets::to_map(&expected.rig).unwrap())
-    );
-    assert_eq!(
-        v["metadata"]["health"],
-        map(datasets::to_map(&expected.health).unwrap())
-    );
-    assert_eq!(
-        v["metadata"]["provenance"],
-        map(datasets::to_map(&expected.provenance).unwrap())
-    );
+    for (key, record) in [
+        ("run", datasets::to_map(&expected.run).unwrap()),
+        ("rig", datasets::to_map(&expected.rig).unwrap()),
+        ("health", datasets::to_map(&expected.health).unwrap()),
+        ("provenance", datasets::to_map(&expected.provenance).unwrap()),
+    ] {
+        assert_eq!(v["metadata"][key], map(record), "{key}");
+    }
     assert_eq!(v["metadata"]["run"]["operator"], "Jana");
     assert_eq!(v["metadata"]["rig"]["sample_rate_hz"], "1000.0");
 

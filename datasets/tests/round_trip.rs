@@ -4,8 +4,17 @@
 
 mod common;
 
+use std::path::Path;
+
 use common::*;
 use datasets::{Completeness, DatasetError, Frame, Recording, TimeRange, WriterOptions};
+
+/// The sample recording of `n` frames written in `dir` and opened.
+fn open_sample(dir: &Path, n: u64, chunk_size: u64) -> Recording {
+    let path = dir.join("run.mcap");
+    write_sample(&path, n, chunk_size);
+    Recording::open(&path).unwrap()
+}
 
 #[test]
 fn frames_metadata_and_attachments_round_trip_bit_for_bit() {
@@ -38,9 +47,7 @@ fn frames_metadata_and_attachments_round_trip_bit_for_bit() {
 #[test]
 fn column_batches_concatenate_to_the_columns_and_equal_the_frame_stream() {
     let dir = tempfile::tempdir().unwrap();
-    let path = dir.path().join("run.mcap");
-    write_sample(&path, 20_000, 16 * 1024);
-    let rec = Recording::open(&path).unwrap();
+    let rec = open_sample(dir.path(), 20_000, 16 * 1024);
     for topic in ["/rig/samples", "/sim/tandem"] {
         for range in [
             TimeRange::ALL,
@@ -77,9 +84,7 @@ fn column_batches_concatenate_to_the_columns_and_equal_the_frame_stream() {
 #[test]
 fn columns_and_time_ranges_select_exactly() {
     let dir = tempfile::tempdir().unwrap();
-    let path = dir.path().join("run.mcap");
-    write_sample(&path, 10_000, 16 * 1024);
-    let rec = Recording::open(&path).unwrap();
+    let rec = open_sample(dir.path(), 10_000, 16 * 1024);
     let all = rec.read_columns("/rig/samples", TimeRange::ALL).unwrap();
     assert_eq!(all.len(), 10_000);
     assert_eq!(
@@ -100,9 +105,7 @@ fn columns_and_time_ranges_select_exactly() {
 #[test]
 fn missing_channel_names_the_file_and_the_channels_there_are() {
     let dir = tempfile::tempdir().unwrap();
-    let path = dir.path().join("run.mcap");
-    write_sample(&path, 10, 1 << 20);
-    let rec = Recording::open(&path).unwrap();
+    let rec = open_sample(dir.path(), 10, 1 << 20);
     let err = rec.frames("/rig/nope", TimeRange::ALL).unwrap_err().to_string();
     assert!(
         err.contains("run.mcap") && err.contains("/rig/nope") && err.contains("/sim/tandem"),

@@ -477,24 +477,7 @@ impl TandemStream {
     /// [`step_budget`]), so a source driving it (the emulator) can stop.
     pub fn push(&mut self, t_s: f64, phi0_rad: f64) -> Result<tandem::TandemOutputs> {
         let (ta, va) = self.last;
-        if t_s.partial_cmp(&ta) != Some(std::cmp::Ordering::Greater) {
-            return Err(ReplayError::NonMonotonic {
-                index: 0,
-                prev_s: ta,
-                t_s,
-            });
-        }
-        if !phi0_rad.is_finite() {
-            return Err(ReplayError::NonFinite {
-                index: 0,
-                channel: "base angle",
-                value: phi0_rad,
-            });
-        }
-        let slope = match self.interpolation {
-            Interpolation::Linear => (phi0_rad - va) / (t_s - ta),
-            Interpolation::ZeroOrderHold => 0.0,
-        };
+        let slope = next_slope(self.last, self.interpolation, t_s, phi0_rad, "base angle")?;
         let driven = SampledTandem {
             model: &self.model,
             t0_s: ta,
@@ -510,6 +493,36 @@ impl TandemStream {
         self.last = (t_s, phi0_rad);
         Ok(self.model.outputs(&self.x, &driven.input(t_s)))
     }
+}
+
+/// The input's rate from the last pushed sample `(time, value)` to the next one under
+/// `interpolation` (0 for a hold), once the next time is later and its value finite.
+fn next_slope(
+    last: (f64, f64),
+    interpolation: Interpolation,
+    t_s: f64,
+    value: f64,
+    channel: &'static str,
+) -> Result<f64> {
+    let (ta, va) = last;
+    if t_s.partial_cmp(&ta) != Some(std::cmp::Ordering::Greater) {
+        return Err(ReplayError::NonMonotonic {
+            index: 0,
+            prev_s: ta,
+            t_s,
+        });
+    }
+    if !value.is_finite() {
+        return Err(ReplayError::NonFinite {
+            index: 0,
+            channel,
+            value,
+        });
+    }
+    Ok(match interpolation {
+        Interpolation::Linear => (value - va) / (t_s - ta),
+        Interpolation::ZeroOrderHold => 0.0,
+    })
 }
 
 /// What the force stabilizer's sensors see at one instant.
@@ -566,24 +579,7 @@ impl ForceStream {
     /// [`TandemStream::push`] says.
     pub fn push(&mut self, t_s: f64, phi_b_rad: f64) -> Result<ForceOutputs> {
         let (ta, pa) = self.last;
-        if t_s.partial_cmp(&ta) != Some(std::cmp::Ordering::Greater) {
-            return Err(ReplayError::NonMonotonic {
-                index: 0,
-                prev_s: ta,
-                t_s,
-            });
-        }
-        if !phi_b_rad.is_finite() {
-            return Err(ReplayError::NonFinite {
-                index: 0,
-                channel: "body angle",
-                value: phi_b_rad,
-            });
-        }
-        let rate = match self.interpolation {
-            Interpolation::Linear => (phi_b_rad - pa) / (t_s - ta),
-            Interpolation::ZeroOrderHold => 0.0,
-        };
+        let rate = next_slope(self.last, self.interpolation, t_s, phi_b_rad, "body angle")?;
         match self.prev_rate {
             // The platform starts at rest in space: relative rate minus the body rate.
             None => self.x[1] = -rate,

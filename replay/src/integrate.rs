@@ -703,14 +703,19 @@ mod tests {
         (x, s.stats, dense_err)
     }
 
+    /// The larger error of position and velocity/w of [`run`]'s oscillator at t = 2 s.
+    fn error_at_2s(x: [f64; 2]) -> f64 {
+        let w = 2.0 * std::f64::consts::PI * 3.0;
+        (x[0] - (w * 2.0).cos())
+            .abs()
+            .max((x[1] / w + (w * 2.0).sin()).abs())
+    }
+
     #[test]
     fn dopri5_meets_its_tolerance_and_dense_output_is_accurate() {
-        let w = 2.0 * std::f64::consts::PI * 3.0;
         for rtol in [1e-6, 1e-9, 1e-12] {
             let (x, stats, dense) = run(Integrator::Dopri5 { rtol, atol: rtol }, 2.0, 1);
-            let err = (x[0] - (w * 2.0).cos())
-                .abs()
-                .max((x[1] / w + (w * 2.0).sin()).abs());
+            let err = error_at_2s(x);
             // 6 periods; the global error stays within a modest multiple of rtol.
             assert!(err < 200.0 * rtol, "rtol {rtol}: err {err:e} ({stats:?})");
             assert!(dense < 500.0 * rtol, "rtol {rtol}: dense err {dense:e}");
@@ -722,9 +727,7 @@ mod tests {
         let w = 2.0 * std::f64::consts::PI * 3.0;
         for rtol in [1e-6, 1e-9, 1e-12] {
             let (x, stats, dense) = run(Integrator::Tsit5 { rtol, atol: rtol }, 2.0, 1);
-            let err = (x[0] - (w * 2.0).cos())
-                .abs()
-                .max((x[1] / w + (w * 2.0).sin()).abs());
+            let err = error_at_2s(x);
             assert!(err < 200.0 * rtol, "rtol {rtol}: err {err:e} ({stats:?})");
             // The cubic Hermite between steps of a 5th-order method: error ~ (w h)^4 / 384.
             let h = 2.0 / stats.steps as f64;

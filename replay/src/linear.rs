@@ -504,16 +504,23 @@ pub fn tandem_passive_hz(p: &TandemParams) -> f64 {
 
 // ---------------------------------------------------------------- Model B
 
-/// Section 3.4 state space (K-A), x = [alpha, alpha', beta, beta'], u = [omega_b, M_d],
-/// y = [alpha, beta].
-pub fn force_state_space(p: &ForceParams) -> StateSpace {
-    let (jx, jo, h) = (p.j_x(), p.j_o_kg_m2, p.h_n_m_s);
-    let (ct, cb, kp, kd) = (
+/// (J_x, J_o, H, c_theta, c_beta, k_p, k_d) of Model B, in SI units.
+fn force_coefficients(p: &ForceParams) -> (f64, f64, f64, f64, f64, f64, f64) {
+    (
+        p.j_x(),
+        p.j_o_kg_m2,
+        p.h_n_m_s,
         p.c_theta_n_m_s_per_rad,
         p.c_beta_n_m_s_per_rad,
         p.k_p_n_m_per_rad,
         p.k_d_n_m_s_per_rad,
-    );
+    )
+}
+
+/// Section 3.4 state space (K-A), x = [alpha, alpha', beta, beta'], u = [omega_b, M_d],
+/// y = [alpha, beta].
+pub fn force_state_space(p: &ForceParams) -> StateSpace {
+    let (jx, jo, h, ct, cb, kp, kd) = force_coefficients(p);
     #[rustfmt::skip]
     let a = DMatrix::from_row_slice(4, 4, &[
         0.0, 1.0, 0.0, 0.0,
@@ -528,13 +535,7 @@ pub fn force_state_space(p: &ForceParams) -> StateSpace {
 
 /// P3(s) of K-A (and K-B with its gains); K-C has its own cubic.
 pub fn force_p3(p: &ForceParams) -> Poly {
-    let (jx, jo, h) = (p.j_x(), p.j_o_kg_m2, p.h_n_m_s);
-    let (ct, cb, kp, kd) = (
-        p.c_theta_n_m_s_per_rad,
-        p.c_beta_n_m_s_per_rad,
-        p.k_p_n_m_per_rad,
-        p.k_d_n_m_s_per_rad,
-    );
+    let (jx, jo, h, ct, cb, kp, kd) = force_coefficients(p);
     match p.controller {
         crate::params::Controller::Direct => Poly::from_high(&[
             jx * jo,
@@ -561,12 +562,7 @@ pub fn force_disturbance_response(p: &ForceParams, f_hz: f64) -> (C64, C64) {
 
 /// The largest stable k_p (K-A) and the crossing frequency there [Hz].
 pub fn force_kp_max(p: &ForceParams) -> (f64, f64) {
-    let (jx, jo, h) = (p.j_x(), p.j_o_kg_m2, p.h_n_m_s);
-    let (ct, cb, kd) = (
-        p.c_theta_n_m_s_per_rad,
-        p.c_beta_n_m_s_per_rad,
-        p.k_d_n_m_s_per_rad,
-    );
+    let (jx, jo, h, ct, cb, _, kd) = force_coefficients(p);
     let a2 = jx * cb + jo * ct;
     let a1 = ct * cb + h * h + h * kd;
     let kp_max = a2 * a1 / (jx * jo * h);

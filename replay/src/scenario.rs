@@ -49,6 +49,22 @@ pub struct Outcome {
     pub series: Series,
 }
 
+/// The base angle and the simulated frame and precession angles of a tandem scenario.
+fn tandem_series(t: Vec<f64>, phi: Vec<f64>, sim: engine::TandemReplay) -> Series {
+    Series {
+        t_s: t,
+        channels: vec![
+            ("base_angle_rad".into(), "rad".into(), phi),
+            ("frame_angle_rad".into(), "rad".into(), sim.frame_angle_rad),
+            (
+                "precession_angle_rad".into(),
+                "rad".into(),
+                sim.precession_angle_rad,
+            ),
+        ],
+    }
+}
+
 fn row(quantity: &str, unit: &str, simulated: f64, analytic: Option<f64>) -> Row {
     Row {
         quantity: quantity.into(),
@@ -335,18 +351,7 @@ pub fn tandem_sine(
         .filter(|w| ((w[1] - w[0]) * fs).abs() <= p.v_eps_rad_per_s)
         .count() as f64
         / (q2.len() - 1).max(1) as f64;
-    let series = Series {
-        t_s: t,
-        channels: vec![
-            ("base_angle_rad".into(), "rad".into(), phi),
-            ("frame_angle_rad".into(), "rad".into(), sim.frame_angle_rad),
-            (
-                "precession_angle_rad".into(),
-                "rad".into(),
-                sim.precession_angle_rad,
-            ),
-        ],
-    };
+    let series = tandem_series(t, phi, sim);
     Ok((a1 / amp_deg.to_radians(), a2.to_degrees(), stuck, series))
 }
 
@@ -438,18 +443,7 @@ fn tandem_tilt(p: &TandemParams) -> Result<Outcome> {
                 Some((p.k_n_m_per_rad * tilt / p.k_c_n_m_per_rad).to_degrees()),
             ),
         ],
-        series: Series {
-            t_s: t,
-            channels: vec![
-                ("base_angle_rad".into(), "rad".into(), phi),
-                ("frame_angle_rad".into(), "rad".into(), sim.frame_angle_rad),
-                (
-                    "precession_angle_rad".into(),
-                    "rad".into(),
-                    sim.precession_angle_rad,
-                ),
-            ],
-        },
+        series: tandem_series(t, phi, sim),
     })
 }
 

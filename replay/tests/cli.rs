@@ -37,6 +37,35 @@ fn synth(path: &Path, seconds: f64, seed: u64) {
     datasets::synth::write_synth(path, &spec, false).unwrap();
 }
 
+/// Writes a `/rig/samples` recording of `fields` at 1 kHz from t = 1 s, one frame for each
+/// device counter value in `seqs`, the values from `values(t)`.
+fn write_rig(
+    path: &Path,
+    fields: Vec<Field>,
+    seqs: impl Iterator<Item = u64>,
+    values: impl Fn(f64) -> Vec<f64>,
+) {
+    let layout = ChannelLayout::new("/rig/samples", "gyrorig/msg/RigSamples", fields).unwrap();
+    let mut w = WriterOptions::new().create(path).unwrap();
+    let ch = w.add_channel(&layout).unwrap();
+    for s in seqs {
+        let t = s as f64 * 1e-3;
+        let ns = 1_000_000_000 + s * 1_000_000;
+        w.write_frame(
+            ch,
+            &Frame {
+                seq: s,
+                device_time_s: t,
+                log_time_ns: ns,
+                publish_time_ns: ns,
+                values: &values(t),
+            },
+        )
+        .unwrap();
+    }
+    w.finish().unwrap();
+}
+
 #[test]
 fn replay_writes_simulated_channels_with_provenance_and_is_reproducible() {
     let dir = tempfile::tempdir().unwrap();
@@ -140,30 +169,12 @@ fn bad_inputs_are_one_line_errors() {
     let dir = tempfile::tempdir().unwrap();
     // A recording with a gap in the device counter.
     let gap = dir.path().join("gap.mcap");
-    let layout = ChannelLayout::new(
-        "/rig/samples",
-        "gyrorig/msg/RigSamples",
+    write_rig(
+        &gap,
         vec![Field::new("base_angle_rad", "rad", "")],
-    )
-    .unwrap();
-    let mut w = WriterOptions::new().create(&gap).unwrap();
-    let ch = w.add_channel(&layout).unwrap();
-    for s in (0..500u64).chain(510..1000) {
-        let t = s as f64 * 1e-3;
-        let ns = 1_000_000_000 + s * 1_000_000;
-        w.write_frame(
-            ch,
-            &Frame {
-                seq: s,
-                device_time_s: t,
-                log_time_ns: ns,
-                publish_time_ns: ns,
-                values: &[0.01 * (30.0 * t).sin()],
-            },
-        )
-        .unwrap();
-    }
-    w.finish().unwrap();
+        (0..500u64).chain(510..1000),
+        |t| vec![0.01 * (30.0 * t).sin()],
+    );
     // The library says what happened; the binary adds the flag that gets past it.
     let o = replay(&[p(&gap), "--out", p(&dir.path().join("g.sim.mcap"))]);
     assert_fails(&o, "device counter jumps from 499 to 510");
@@ -276,34 +287,15 @@ fn scenarios_print_results_and_write_series() {
 fn two_axis_replays_each_axis_as_its_own_tandem() {
     let dir = tempfile::tempdir().unwrap();
     let run = dir.path().join("bed.mcap");
-    let layout = ChannelLayout::new(
-        "/rig/samples",
-        "gyrorig/msg/RigSamples",
+    write_rig(
+        &run,
         vec![
             Field::new("base_angle_outer_rad", "rad", "outer"),
             Field::new("base_angle_inner_rad", "rad", "inner"),
         ],
-    )
-    .unwrap();
-    let mut w = WriterOptions::new().create(&run).unwrap();
-    let ch = w.add_channel(&layout).unwrap();
-    for s in 0..3000u64 {
-        let t = s as f64 * 1e-3;
-        let ns = 1_000_000_000 + s * 1_000_000;
-        let v = [0.01 * (35.0 * t).sin(), 0.02 * (50.0 * t).cos()];
-        w.write_frame(
-            ch,
-            &Frame {
-                seq: s,
-                device_time_s: t,
-                log_time_ns: ns,
-                publish_time_ns: ns,
-                values: &v,
-            },
-        )
-        .unwrap();
-    }
-    w.finish().unwrap();
+        0..3000u64,
+        |t| vec![0.01 * (35.0 * t).sin(), 0.02 * (50.0 * t).cos()],
+    );
     let two = dir.path().join("two.mcap");
     let o = replay(&[p(&run), "--model", "two-axis", "--out", p(&two)]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
@@ -365,18 +357,11 @@ fn tune_writes_a_parameter_file_that_replay_uses_and_a_map() {
     assert!(String::from_utf8_lossy(&modes.stdout).contains("STABLE"));
 
     let map = dir.path().join("map");
-    let o = replay(&[
-        "tune",
-        "--map",
-        "kp,kd",
-        "--model",
-        "force",
-        "--steps",
-        "40",
-        "--json",
-        "--out",
-        p(&map),
-    ]);
+    let tune_map = |extra: &[&str]| {
+        let base = ["tune", "--map", "kp,kd", "--model", "force", "--steps", "40"];
+        replay(&[&base[..], extra].concat())
+    };
+    let o = tune_map(&["--json", "--out", p(&map)]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     assert_eq!(v["cells"], 1600);
@@ -392,17 +377,7 @@ fn tune_writes_a_parameter_file_that_replay_uses_and_a_map() {
     assert_eq!(csv.lines().count(), 1601);
     assert!(map.join("map.parquet").exists());
     // Not again without --force.
-    let o = replay(&[
-        "tune",
-        "--map",
-        "kp,kd",
-        "--model",
-        "force",
-        "--steps",
-        "40",
-        "--out",
-        p(&map),
-    ]);
+    let o = tune_map(&["--out", p(&map)]);
     assert_fails(&o, "exists");
 
     assert_fails(

@@ -17,6 +17,23 @@ fn defaults() -> TandemParams {
     TandemParams::default()
 }
 
+/// A Dopri5 stepper at `rtol`/`atol`, and `model` with the base held still.
+fn unforced(
+    model: &Tandem,
+    rtol: f64,
+    atol: f64,
+) -> (
+    Stepper<{ replay::tandem::N }>,
+    DrivenTandem<'_, impl Fn(f64) -> TandemInput>,
+) {
+    let s = Stepper::new(Integrator::Dopri5 { rtol, atol }).unwrap();
+    let sys = DrivenTandem {
+        model,
+        input: |_: f64| TandemInput::default(),
+    };
+    (s, sys)
+}
+
 #[test]
 fn delta6_coefficients_and_routh_column() {
     let polys = linear::tandem_polys(&defaults());
@@ -188,15 +205,7 @@ fn hurwitz_violation_goes_unstable() {
     let model = Tandem::new(p);
     let mut x = model.rest_state(0.0);
     x[2] = 1e-4;
-    let mut s = Stepper::new(Integrator::Dopri5 {
-        rtol: 1e-9,
-        atol: 1e-12,
-    })
-    .unwrap();
-    let sys = DrivenTandem {
-        model: &model,
-        input: |_| TandemInput::default(),
-    };
+    let (mut s, sys) = unforced(&model, 1e-9, 1e-12);
     let mut peak = |x: &mut [f64; 8], a: f64, b: f64| {
         let mut m: f64 = 0.0;
         s.advance(&sys, a, b, x, &mut |st| m = m.max(st.at(st.t1())[2].abs()))
@@ -299,15 +308,7 @@ fn energy_is_conserved_without_dissipation_feedback_and_input() {
     x[0] = 0.05;
     x[3] = 2.0; // large precession rate: the nonlinear terms matter
     let e0 = model.energy(&x, 0.0);
-    let mut s = Stepper::new(Integrator::Dopri5 {
-        rtol: 1e-12,
-        atol: 1e-14,
-    })
-    .unwrap();
-    let sys = DrivenTandem {
-        model: &model,
-        input: |_| TandemInput::default(),
-    };
+    let (mut s, sys) = unforced(&model, 1e-12, 1e-14);
     s.advance(&sys, 0.0, 5.0, &mut x, &mut |_| {}).unwrap();
     let drift = ((model.energy(&x, 0.0) - e0) / e0).abs();
     assert!(drift < 1e-9, "relative energy drift {drift:e}");
@@ -321,21 +322,18 @@ fn stiction_holds_small_excitation_and_releases_large() {
         friction: FrictionModel::Karnopp,
         ..defaults()
     };
-    // M_S = 0: the gyro works as without friction.
-    let free = TandemParams {
-        m_s_n_m: 0.0,
-        m_c_n_m: 0.0,
+    let with_friction = |m_s_n_m, m_c_n_m| TandemParams {
+        m_s_n_m,
+        m_c_n_m,
         ..base.clone()
     };
+    // M_S = 0: the gyro works as without friction.
+    let free = with_friction(0.0, 0.0);
     let (r, _) = sine_response(&free, 5.0, 0.5, dt, 12.0);
     assert_digits("0.0128", r, 0.0);
     // Fully stuck (0.02 deg, M_S = 0.1 N m): passive isolation only, |T0(5 Hz)| = 0.1760 once
     // the 1.9 Hz transient has decayed (40 s).
-    let stuck = TandemParams {
-        m_s_n_m: 0.1,
-        m_c_n_m: 0.08,
-        ..base.clone()
-    };
+    let stuck = with_friction(0.1, 0.08);
     let (r, q2) = sine_response(&stuck, 5.0, 0.02, dt, 40.0);
     assert_digits("0.1760", r, 1.0);
     assert!(q2 < 1e-6, "precession stuck: {q2} deg");
@@ -368,15 +366,7 @@ fn pneumatic_closed_valves_vibrate_at_the_air_spring_frequency() {
     let (p1, p2) = model.filled_pressures(x[0], 0.0);
     x[6] = p1;
     x[7] = p2;
-    let mut s = Stepper::new(Integrator::Dopri5 {
-        rtol: 1e-10,
-        atol: 1e-10,
-    })
-    .unwrap();
-    let sys = DrivenTandem {
-        model: &model,
-        input: |_| TandemInput::default(),
-    };
+    let (mut s, sys) = unforced(&model, 1e-10, 1e-10);
     let mut crossings = Vec::new();
     let mut prev = x[0];
     s.advance(&sys, 0.0, 6.0, &mut x, &mut |st| {

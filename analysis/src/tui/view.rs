@@ -73,6 +73,14 @@ fn block<'a>(d: &Dashboard, panel: Panel, title: Line<'a>) -> Block<'a> {
     }
 }
 
+/// Draws `panel`'s block with its title over `area` and returns the area inside it.
+fn titled_panel(d: &Dashboard, panel: Panel, area: Rect, buf: &mut Buffer) -> Rect {
+    let b = block(d, panel, Line::from(format!(" {} ", panel.title())));
+    let inner = b.inner(area);
+    b.render(area, buf);
+    inner
+}
+
 impl Widget for &Dashboard {
     fn render(self, area: Rect, buf: &mut Buffer) {
         if area.width < MIN_W || area.height < MIN_H {
@@ -195,13 +203,7 @@ impl Dashboard {
 
     fn traces(&self, area: Rect, buf: &mut Buffer) {
         let m = &self.measured;
-        let b = block(
-            self,
-            Panel::Traces,
-            Line::from(format!(" {} ", Panel::Traces.title())),
-        );
-        let inner = b.inner(area);
-        b.render(area, buf);
+        let inner = titled_panel(self, Panel::Traces, area, buf);
         if m.channels.is_empty() || m.t.is_empty() {
             Paragraph::new("waiting for samples…").render(inner, buf);
             return;
@@ -421,13 +423,7 @@ impl Dashboard {
     }
 
     fn health_panel(&self, area: Rect, buf: &mut Buffer) {
-        let b = block(
-            self,
-            Panel::Health,
-            Line::from(format!(" {} ", Panel::Health.title())),
-        );
-        let inner = b.inner(area);
-        b.render(area, buf);
+        let inner = titled_panel(self, Panel::Health, area, buf);
         let Some(h) = &self.health else {
             let m = &self.measured;
             let text = if m.frames > 0 {

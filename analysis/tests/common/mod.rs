@@ -5,6 +5,20 @@ use std::path::Path;
 
 use datasets::{ChannelLayout, Field, Frame, Recording, TimeRange, WriterOptions};
 
+/// A 60 s synthetic run with 1e-4 rad of frame-angle noise.
+pub fn noisy_run(path: &Path) {
+    datasets::synth::write_synth(
+        path,
+        &datasets::synth::SynthSpec {
+            seconds: 60.0,
+            frame_noise_std_rad: 1e-4,
+            ..Default::default()
+        },
+        false,
+    )
+    .unwrap();
+}
+
 /// A "simulation" that is the measured frame angle slightly scaled: known fit and FRF error.
 pub fn fake_sim(run: &Path, sim: &Path, gain: f64) {
     let cols = Recording::open(run)

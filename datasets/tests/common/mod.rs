@@ -210,6 +210,23 @@ pub fn sorted(
     frames
 }
 
+/// The independent Python reader's dump of `path` (tools/pycheck/mcap_dump.py) as JSON; a
+/// failure of the reader is reported as `what: STDERR`.
+pub fn python_dump(path: &Path, what: &str) -> serde_json::Value {
+    let script = concat!(env!("CARGO_MANIFEST_DIR"), "/../tools/pycheck/mcap_dump.py");
+    let out = std::process::Command::new(std::env::var("PYTHON").unwrap_or_else(|_| "python3".into()))
+        .arg(script)
+        .arg(path)
+        .output()
+        .expect("python3 runs");
+    assert!(
+        out.status.success(),
+        "{what}: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).unwrap()
+}
+
 /// `pymcap-cli doctor` (a separate implementation of the MCAP tooling) finds no error.
 pub fn assert_doctor_passes(path: &Path) {
     let out = std::process::Command::new("pymcap-cli")

@@ -232,12 +232,14 @@ fn play(
     let (mut origin, mut data0, mut offset) = (Instant::now(), m.t[i], 0.0);
     let mut last_health = Instant::now() - Duration::from_secs(1);
     let (mut gaps, mut missing) = (0u64, 0u64);
-    let step = |rows: &Rows, a: usize, b: usize, offset: f64| {
+    // Sends rows a..b of one source, times shifted by the loop's offset; false once closed.
+    let send_step = |source: Source, rows: &Rows, a: usize, b: usize, offset: f64| {
         let w = rows.width();
-        (
-            rows.t[a..b].iter().map(|t| t + offset).collect::<Vec<f64>>(),
-            rows.values[a * w..b * w].to_vec(),
-        )
+        tx.control(Event::Samples {
+            source,
+            t_s: rows.t[a..b].iter().map(|t| t + offset).collect::<Vec<f64>>(),
+            values: rows.values[a * w..b * w].to_vec(),
+        })
     };
     while !stop.load(Ordering::Relaxed) {
         std::thread::sleep(Duration::from_millis(20));
@@ -258,23 +260,11 @@ fn play(
                 }
             }
             // Measured first, then the model's same frames: the dashboard pairs them.
-            let (t, v) = step(m, i, j, offset);
-            if !tx.control(Event::Samples {
-                source: Source::Measured,
-                t_s: t,
-                values: v,
-            }) {
+            if !send_step(Source::Measured, m, i, j, offset) {
                 return;
             }
-            if let Some(s) = s {
-                let (t, v) = step(s, i, j, offset);
-                if !tx.control(Event::Samples {
-                    source: Source::Simulated,
-                    t_s: t,
-                    values: v,
-                }) {
-                    return;
-                }
+            if s.is_some_and(|s| !send_step(Source::Simulated, s, i, j, offset)) {
+                return;
             }
             i = j;
         }
