@@ -492,8 +492,13 @@ impl Recording {
     /// error, as [`Recording::frames`] would meet it.
     pub fn read_columns(&self, topic: &str, range: TimeRange) -> Result<Columns> {
         let channel = self.channel(topic)?;
+        // The summary's count is only a hint (a damaged one asked for a capacity overflow,
+        // found by the fuzz target): at most what the file could hold at a 16:1 compression
+        // of its frames; beyond that the columns grow as the frames come.
+        let record_len = (9 + 22 + channel.layout.message_len()) as u64;
+        let most = (self.map.len() as u64).saturating_mul(16) / record_len;
         let n = if range == TimeRange::ALL {
-            channel.frames as usize
+            channel.frames.min(most) as usize
         } else {
             0
         };
