@@ -503,8 +503,11 @@ impl Recording {
             0
         };
         let mut cols = Columns::with_capacity(&channel.layout, n);
-        for batch in self.column_batches(topic, range)? {
-            cols.append(batch?);
+        let mut batches = self.column_batches(topic, range)?;
+        while let Some(parts) = batches.next_parts() {
+            for part in parts? {
+                cols.append(part);
+            }
         }
         Ok(cols)
     }
@@ -758,10 +761,11 @@ impl std::fmt::Debug for ColumnBatches<'_> {
     }
 }
 
-impl Iterator for ColumnBatches<'_> {
-    type Item = Result<Columns>;
-
-    fn next(&mut self) -> Option<Self::Item> {
+impl ColumnBatches<'_> {
+    /// The next batch as the columns of its chunks, in file order and not yet joined (so
+    /// that `read_columns` copies each frame once, into its own columns); the first damaged
+    /// chunk in file order is the error.
+    fn next_parts(&mut self) -> Option<Result<Vec<Columns>>> {
         use rayon::prelude::*;
         if self.done {
             return None;
@@ -775,26 +779,34 @@ impl Iterator for ColumnBatches<'_> {
             return rec.check_count(self.channel, self.found).err().map(Err);
         }
         let end = (self.next + self.per_batch).min(self.chunks.len());
-        let parts: Vec<Result<Columns>> = self.chunks[self.next..end]
+        let parts: Result<Vec<Columns>> = self.chunks[self.next..end]
             .par_iter()
             .map_init(Vec::new, |scratch, c| {
                 chunk_columns(&rec.map, *c, self.channel, self.range, scratch, &rec.path)
             })
             .collect();
         self.next = end;
-        let total = parts.iter().map(|p| p.as_ref().map_or(0, Columns::len)).sum();
-        let mut cols = Columns::with_capacity(&self.channel.layout, total);
-        for part in parts {
-            match part {
-                Ok(p) => cols.append(p),
-                Err(e) => {
-                    self.done = true;
-                    return Some(Err(e));
-                }
-            }
+        match &parts {
+            Ok(p) => self.found += p.iter().map(|c| c.len() as u64).sum::<u64>(),
+            Err(_) => self.done = true,
         }
-        self.found += cols.len() as u64;
-        Some(Ok(cols))
+        Some(parts)
+    }
+}
+
+impl Iterator for ColumnBatches<'_> {
+    type Item = Result<Columns>;
+
+    fn next(&mut self) -> Option<Self::Item> {
+        let layout = &self.channel.layout;
+        self.next_parts().map(|parts| {
+            let parts = parts?;
+            let mut cols = Columns::with_capacity(layout, parts.iter().map(Columns::len).sum());
+            for p in parts {
+                cols.append(p);
+            }
+            Ok(cols)
+        })
     }
 }
 
