@@ -13,6 +13,7 @@ use std::io::Read;
 
 /// Opcode of a message record.
 pub(crate) const OP_MESSAGE: u8 = 0x05;
+pub(crate) const OP_MESSAGE_INDEX: u8 = 0x07;
 
 /// The most a zstd frame can expand: a 3-byte block header and one byte make an RLE block of
 /// up to 128 KiB (RFC 8878, 3.1.1.2), so at most 32 Ki out per byte in, plus one block for the

@@ -9,7 +9,7 @@ use std::path::{Path, PathBuf};
 
 use mcap::records::{self, Record};
 
-use crate::chunk::{self, Chunk, Message, OP_MESSAGE};
+use crate::chunk::{self, Chunk, Message, OP_MESSAGE, OP_MESSAGE_INDEX};
 use crate::error::{DatasetError, IoContext, Result};
 use crate::layout::{ChannelLayout, MESSAGE_ENCODING};
 use crate::meta::{self, MetadataRecord};
@@ -69,6 +69,9 @@ struct ChunkRef {
     end: usize,
     first_ns: u64,
     last_ns: u64,
+    /// Position of the chunk's message index offsets in [`Recording::message_indexes`]
+    /// (`usize::MAX` for a chunk found by the linear scan: no index).
+    index: usize,
 }
 
 /// How complete the file is.
@@ -124,6 +127,10 @@ pub struct Recording {
     completeness: Completeness,
     channels: Vec<ChannelInfo>,
     chunks: Vec<ChunkRef>,
+    /// Per chunk of the summary's chunk index: (channel id, file offset of the channel's message
+    /// index record after the chunk). The message index gives each chunk's frame count, so
+    /// that a full read can place every chunk's frames straight into their final columns.
+    message_indexes: Vec<Vec<(u16, u64)>>,
     metadata: Vec<records::Metadata>,
     attachments: Vec<AttachmentData>,
     time_bounds: Option<(u64, u64)>,
@@ -187,14 +194,21 @@ impl Recording {
         let mut chunks: Vec<ChunkRef> = summary
             .chunk_indexes
             .iter()
-            .map(|c| ChunkRef {
+            .enumerate()
+            .map(|(index, c)| ChunkRef {
                 offset: c.chunk_start_offset as usize,
                 end: (c.chunk_start_offset + c.chunk_length) as usize,
                 first_ns: c.message_start_time,
                 last_ns: c.message_end_time,
+                index,
             })
             .collect();
         chunks.sort_by_key(|c| c.offset);
+        let message_indexes = summary
+            .chunk_indexes
+            .iter()
+            .map(|c| c.message_index_offsets.iter().map(|(&k, &v)| (k, v)).collect())
+            .collect();
         let mut metadata = Vec::new();
         for index in &summary.metadata_indexes {
             check_indexed(&map, index.offset, &path)?;
@@ -222,6 +236,7 @@ impl Recording {
             completeness: Completeness::Complete,
             channels,
             chunks,
+            message_indexes,
             metadata,
             attachments,
             time_bounds,
@@ -335,6 +350,7 @@ impl Recording {
                         end: record_end,
                         first_ns: first,
                         last_ns: last,
+                        index: usize::MAX,
                     });
                 }
                 Ok(Record::Metadata(m)) => metadata.push(m),
@@ -362,6 +378,7 @@ impl Recording {
             completeness: completeness.unwrap_or(Completeness::Complete),
             channels,
             chunks,
+            message_indexes: Vec::new(),
             metadata,
             attachments,
             time_bounds,
@@ -487,18 +504,23 @@ impl Recording {
     }
 
     /// Reads the frames of `topic` in `range` into columns: the chunks are decompressed and
-    /// decoded in parallel, straight into columns, and joined in file order (the result does
-    /// not depend on the number of threads). The first damaged chunk in file order is the
-    /// error, as [`Recording::frames`] would meet it.
+    /// decoded in parallel, straight into columns (for a full read of an indexed file, straight
+    /// into their final place), in file order (the result does not depend on the number of
+    /// threads). The first damaged chunk in file order is the error, as [`Recording::frames`]
+    /// would meet it.
     pub fn read_columns(&self, topic: &str, range: TimeRange) -> Result<Columns> {
         let channel = self.channel(topic)?;
+        if range == TimeRange::ALL
+            && let Some(counts) = self.chunk_counts(channel)
+            && let Some(cols) = self.read_placed(channel, &counts)?
+        {
+            return Ok(cols);
+        }
         // The summary's count is only a hint (a damaged one asked for a capacity overflow,
         // found by the fuzz target): at most what the file could hold at a 16:1 compression
         // of its frames; beyond that the columns grow as the frames come.
-        let record_len = (9 + 22 + channel.layout.message_len()) as u64;
-        let most = (self.map.len() as u64).saturating_mul(16) / record_len;
         let n = if range == TimeRange::ALL {
-            channel.frames.min(most) as usize
+            channel.frames.min(self.most_frames(channel)) as usize
         } else {
             0
         };
@@ -510,6 +532,70 @@ impl Recording {
             }
         }
         Ok(cols)
+    }
+
+    /// The most frames of `channel` the file could hold at a 16:1 compression of its records.
+    fn most_frames(&self, channel: &ChannelInfo) -> u64 {
+        let record_len = (9 + 22 + channel.layout.message_len()) as u64;
+        (self.map.len() as u64).saturating_mul(16) / record_len
+    }
+
+    /// The frames of `channel` in each chunk, from the message index records after the chunks;
+    /// `None` unless every chunk has a readable index and the counts add up to the summary's
+    /// (then the caller reads without them).
+    fn chunk_counts(&self, channel: &ChannelInfo) -> Option<Vec<usize>> {
+        if channel.frames > self.most_frames(channel) {
+            return None;
+        }
+        let mut counts = Vec::with_capacity(self.chunks.len());
+        for c in &self.chunks {
+            let offsets = self.message_indexes.get(c.index)?;
+            let n = match offsets.iter().find(|(id, _)| *id == channel.mcap_id) {
+                None => 0,
+                Some(&(_, offset)) => {
+                    let (op, body) = record_at(&self.map, usize::try_from(offset).ok()?)?;
+                    let body = &self.map[body];
+                    let id = u16::from_le_bytes(body.get(..2)?.try_into().ok()?);
+                    let len = u32::from_le_bytes(body.get(2..6)?.try_into().ok()?) as usize;
+                    if op != OP_MESSAGE_INDEX
+                        || id != channel.mcap_id
+                        || len % 16 != 0
+                        || 6 + len > body.len()
+                    {
+                        return None;
+                    }
+                    len / 16
+                }
+            };
+            counts.push(n);
+        }
+        (counts.iter().map(|&n| n as u64).sum::<u64>() == channel.frames).then_some(counts)
+    }
+
+    /// A full read with each chunk's frames decoded in parallel into their final place in the
+    /// columns (no join). `Ok(None)` when a chunk holds another count of frames than its index
+    /// says before any damaged chunk (the caller then reads without the counts, and meets the
+    /// same errors).
+    fn read_placed(&self, channel: &ChannelInfo, counts: &[usize]) -> Result<Option<Columns>> {
+        use rayon::prelude::*;
+        let n: usize = counts.iter().sum();
+        let mut cols = Columns::zeroed(&channel.layout, n);
+        let mut parts = cols.split_mut(counts);
+        let results: Vec<Result<bool>> = self
+            .chunks
+            .par_iter()
+            .zip(parts.par_iter_mut())
+            .map_init(Vec::new, |scratch, (c, part)| {
+                fill_chunk(&self.map, *c, channel, part, scratch, &self.path)
+            })
+            .collect();
+        drop(parts);
+        for r in results {
+            if !r? {
+                return Ok(None);
+            }
+        }
+        Ok(Some(cols))
     }
 
     /// The frames of `topic` in `range` as a stream of column batches, a few chunks each
@@ -823,25 +909,72 @@ fn decode_chunk_at<'m>(
     Chunk::parse(body)?.decompress(scratch)
 }
 
-/// The frames of one channel in one chunk, decoded straight into columns.
-fn chunk_columns(
+/// Where a chunk's frames go: columns that grow ([`Columns`]) or a chunk's share of columns
+/// sized beforehand ([`ColumnsMut`]).
+trait FrameSink {
+    /// The chunk holds `bytes` bytes of records (before its frames come).
+    fn reserve(&mut self, bytes: usize, record_len: usize);
+    /// One frame; `false` when there is no room for it.
+    fn frame(&mut self, log_time_ns: u64, publish_time_ns: u64, view: crate::layout::FrameView<'_>) -> bool;
+}
+
+impl FrameSink for Columns {
+    fn reserve(&mut self, bytes: usize, record_len: usize) {
+        // At most this many of the chunk's records can be frames of one channel.
+        let n = bytes / record_len;
+        self.log_time_ns.reserve(n);
+        self.publish_time_ns.reserve(n);
+        self.seq.reserve(n);
+        self.device_time_s.reserve(n);
+        for f in &mut self.fields {
+            f.2.reserve(n);
+        }
+    }
+    fn frame(&mut self, log_time_ns: u64, publish_time_ns: u64, view: crate::layout::FrameView<'_>) -> bool {
+        self.push_view(log_time_ns, publish_time_ns, view);
+        true
+    }
+}
+
+impl FrameSink for ColumnsMut<'_> {
+    fn reserve(&mut self, _bytes: usize, _record_len: usize) {}
+    fn frame(&mut self, log_time_ns: u64, publish_time_ns: u64, view: crate::layout::FrameView<'_>) -> bool {
+        let k = self.filled;
+        if k == self.seq.len() {
+            return false;
+        }
+        self.log_time_ns[k] = log_time_ns;
+        self.publish_time_ns[k] = publish_time_ns;
+        self.seq[k] = view.seq();
+        self.device_time_s[k] = view.device_time_s();
+        for (i, col) in self.fields.iter_mut().enumerate() {
+            col[k] = view.value(i);
+        }
+        self.filled = k + 1;
+        true
+    }
+}
+
+/// The chunk at `chunk` decompressed into `scratch` and its frames of `channel` in `range`
+/// given to `sink` in order: `Ok(false)` if the sink had no room for one.
+fn decode_into(
     map: &[u8],
     chunk: ChunkRef,
     channel: &ChannelInfo,
     range: TimeRange,
     scratch: &mut Vec<u8>,
     path: &Path,
-) -> Result<Columns> {
+    sink: &mut impl FrameSink,
+) -> Result<bool> {
     let damaged = |reason: String| DatasetError::Damaged {
         path: path.to_path_buf(),
         offset: chunk.offset as u64,
         reason,
     };
     let records = decode_chunk_at(map, chunk, scratch).map_err(damaged)?;
-    // At most this many of the chunk's records can be frames of this channel (a message
-    // record is its 9-byte record head, a 22-byte message header and the frame).
-    let most = records.len() / (9 + 22 + channel.layout.message_len());
-    let mut cols = Columns::with_capacity(&channel.layout, most);
+    // A message record is its 9-byte record head, a 22-byte message header and the frame.
+    sink.reserve(records.len(), 9 + 22 + channel.layout.message_len());
+    let mut room = true;
     for r in chunk::records(&records) {
         let (op, body) = r.map_err(damaged)?;
         if op != OP_MESSAGE {
@@ -856,10 +989,96 @@ fn chunk_columns(
             offset: chunk.offset as u64,
             source: Box::new(e),
         })?;
-        cols.push_view(m.log_time, m.publish_time, view);
+        if !sink.frame(m.log_time, m.publish_time, view) {
+            room = false;
+            break;
+        }
     }
     chunk::recycle(records, scratch);
+    release(map, chunk);
+    Ok(room)
+}
+
+/// Tells the kernel that this process is done with the mapped pages of `chunk`: they stay in
+/// the page cache (for the next reader) but no longer count as this process's memory, so a
+/// pass over a 4 GB recording holds a few chunks of it, not all it has read (measured: a 24 h
+/// recording streamed through `analyze` had 2.96 GB resident, all of it mapped file).
+fn release(map: &[u8], chunk: ChunkRef) {
+    #[cfg(unix)]
+    if let Some(len) = chunk
+        .end
+        .checked_sub(chunk.offset)
+        .filter(|_| chunk.end <= map.len())
+    {
+        let start = map.as_ptr() as usize + chunk.offset;
+        // Whole pages inside the chunk only: a neighbour's pages stay.
+        // SAFETY: sysconf only reads a system constant.
+        #[allow(unsafe_code)]
+        let page = usize::try_from(unsafe { libc::sysconf(libc::_SC_PAGESIZE) })
+            .unwrap_or(4096)
+            .max(1);
+        let first = start.next_multiple_of(page);
+        let end = (start + len) / page * page;
+        if end > first {
+            // SAFETY: [first, end) lies inside the read-only private mapping of a file that
+            // this process never writes; MADV_DONTNEED on it only drops this process's page
+            // table entries, and a later read faults the same bytes back in from the file.
+            #[allow(unsafe_code)]
+            unsafe {
+                libc::madvise(first as *mut libc::c_void, end - first, libc::MADV_DONTNEED);
+            }
+        }
+    }
+}
+
+/// The frames of one channel in one chunk, decoded straight into columns.
+fn chunk_columns(
+    map: &[u8],
+    chunk: ChunkRef,
+    channel: &ChannelInfo,
+    range: TimeRange,
+    scratch: &mut Vec<u8>,
+    path: &Path,
+) -> Result<Columns> {
+    let mut cols = Columns::with_capacity(&channel.layout, 0);
+    decode_into(map, chunk, channel, range, scratch, path, &mut cols)?;
     Ok(cols)
+}
+
+/// Decodes the frames of `channel` in one chunk into `part`: `Ok(false)` unless the chunk
+/// holds exactly as many as `part` has room for (else its message index was wrong).
+fn fill_chunk(
+    map: &[u8],
+    chunk: ChunkRef,
+    channel: &ChannelInfo,
+    part: &mut ColumnsMut<'_>,
+    scratch: &mut Vec<u8>,
+    path: &Path,
+) -> Result<bool> {
+    let room = decode_into(map, chunk, channel, TimeRange::ALL, scratch, path, part)?;
+    Ok(room && part.filled == part.seq.len())
+}
+
+/// One chunk's share of [`Columns`], filled in place.
+struct ColumnsMut<'a> {
+    log_time_ns: &'a mut [u64],
+    publish_time_ns: &'a mut [u64],
+    seq: &'a mut [u64],
+    device_time_s: &'a mut [f64],
+    fields: Vec<&'a mut [f64]>,
+    /// Frames filled so far.
+    filled: usize,
+}
+
+/// `s` cut into consecutive pieces of the lengths `counts` (which add up to its length).
+fn split_counts<'a, T>(mut s: &'a mut [T], counts: &[usize]) -> Vec<&'a mut [T]> {
+    let mut out = Vec::with_capacity(counts.len());
+    for &n in counts {
+        let (head, tail) = std::mem::take(&mut s).split_at_mut(n);
+        out.push(head);
+        s = tail;
+    }
+    out
 }
 
 /// Frames of one channel as columns: one `Vec` per field plus the times and counter.
@@ -888,6 +1107,47 @@ impl Columns {
                 .map(|f| (f.name.clone(), f.unit.clone(), Vec::with_capacity(n)))
                 .collect(),
         }
+    }
+
+    /// `n` frames of zeros (the memory is only touched as it is filled).
+    fn zeroed(layout: &ChannelLayout, n: usize) -> Self {
+        Self {
+            topic: layout.topic.clone(),
+            log_time_ns: vec![0; n],
+            publish_time_ns: vec![0; n],
+            seq: vec![0; n],
+            device_time_s: vec![0.0; n],
+            fields: layout
+                .fields
+                .iter()
+                .map(|f| (f.name.clone(), f.unit.clone(), vec![0.0; n]))
+                .collect(),
+        }
+    }
+
+    /// The columns cut into consecutive parts of `counts` frames each (adding up to `len`).
+    fn split_mut(&mut self, counts: &[usize]) -> Vec<ColumnsMut<'_>> {
+        let mut fields: Vec<std::vec::IntoIter<&mut [f64]>> = self
+            .fields
+            .iter_mut()
+            .map(|f| split_counts(&mut f.2, counts).into_iter())
+            .collect();
+        split_counts(&mut self.log_time_ns, counts)
+            .into_iter()
+            .zip(split_counts(&mut self.publish_time_ns, counts))
+            .zip(split_counts(&mut self.seq, counts))
+            .zip(split_counts(&mut self.device_time_s, counts))
+            .map(
+                |(((log_time_ns, publish_time_ns), seq), device_time_s)| ColumnsMut {
+                    log_time_ns,
+                    publish_time_ns,
+                    seq,
+                    device_time_s,
+                    fields: fields.iter_mut().filter_map(Iterator::next).collect(),
+                    filled: 0,
+                },
+            )
+            .collect()
     }
 
     pub fn push(&mut self, frame: &RecordedFrame) {

@@ -192,3 +192,123 @@ fn not_mcap_and_foreign_schemas_are_clear_errors() {
     assert!(matches!(err, DatasetError::UnknownSchema { .. }), "{err}");
     assert!(err.to_string().contains("/rig/pose"), "{err}");
 }
+
+/// The file offsets of the message index records of `topic`'s channel, in chunk order.
+fn message_index_offsets(bytes: &[u8], topic: &str) -> Vec<usize> {
+    let summary = mcap::Summary::read(bytes).unwrap().unwrap();
+    let id = summary.channels.values().find(|c| c.topic == topic).unwrap().id;
+    let mut indexes: Vec<_> = summary.chunk_indexes.iter().collect();
+    indexes.sort_by_key(|c| c.chunk_start_offset);
+    indexes
+        .iter()
+        .filter_map(|c| c.message_index_offsets.get(&id).map(|&o| o as usize))
+        .collect()
+}
+
+#[test]
+fn a_wrong_message_index_count_changes_nothing_that_is_read() {
+    // A full read places each chunk's frames by the counts of the message indexes after the
+    // chunks. Counts that are wrong (one record shorter than it says) must not change a value:
+    // the read falls back to decoding without them.
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("run.mcap");
+    write_sample(&path, 20_000, 16 * 1024);
+    let good = Recording::open(&path).unwrap();
+    let expected = good.read_columns("/rig/samples", TimeRange::ALL).unwrap();
+    assert_eq!(expected.len(), 20_000);
+    let mut bytes = std::fs::read(&path).unwrap();
+    let offsets = message_index_offsets(&bytes, "/rig/samples");
+    assert!(offsets.len() > 3, "several chunks");
+    // The record: opcode, u64 length, u16 channel id, u32 byte length of 16-byte entries.
+    for &at in &offsets[1..3] {
+        let len = u32::from_le_bytes(bytes[at + 11..at + 15].try_into().unwrap());
+        bytes[at + 11..at + 15].copy_from_slice(&(len - 16).to_le_bytes());
+    }
+    let damaged = dir.path().join("damaged-index.mcap");
+    std::fs::write(&damaged, &bytes).unwrap();
+    let rec = Recording::open(&damaged).unwrap();
+    assert_eq!(
+        rec.read_columns("/rig/samples", TimeRange::ALL).unwrap(),
+        expected
+    );
+    // An index claiming more than the record holds, and one on another channel: the same.
+    let mut bytes = std::fs::read(&path).unwrap();
+    bytes[offsets[0] + 11..offsets[0] + 15].copy_from_slice(&u32::MAX.to_le_bytes());
+    bytes[offsets[2] + 9] ^= 0x40;
+    std::fs::write(&damaged, &bytes).unwrap();
+    let rec = Recording::open(&damaged).unwrap();
+    assert_eq!(
+        rec.read_columns("/rig/samples", TimeRange::ALL).unwrap(),
+        expected
+    );
+}
+
+#[test]
+fn counts_that_add_up_but_place_wrongly_read_as_without_them() {
+    // One chunk's index says one frame less and the summary's count agrees with the sum: the
+    // placed read finds the chunk fuller than its room, and the read without the counts then
+    // meets the summary's wrong count, as the frame stream does.
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("run.mcap");
+    write_sample(&path, 20_000, 16 * 1024);
+    let mut bytes = std::fs::read(&path).unwrap();
+    let at = message_index_offsets(&bytes, "/rig/samples")[1];
+    let len = u32::from_le_bytes(bytes[at + 11..at + 15].try_into().unwrap());
+    bytes[at + 11..at + 15].copy_from_slice(&(len - 16).to_le_bytes());
+    // The statistics record's count for the channel, one less; the summary CRC cleared (0: none).
+    let end = bytes.len() - 8;
+    let footer = end - 29;
+    let summary_start = u64::from_le_bytes(bytes[footer + 9..footer + 17].try_into().unwrap()) as usize;
+    let id = {
+        let s = mcap::Summary::read(&bytes).unwrap().unwrap();
+        s.channels
+            .values()
+            .find(|c| c.topic == "/rig/samples")
+            .unwrap()
+            .id
+    };
+    let mut pos = summary_start;
+    let mut patched = false;
+    while pos < footer {
+        let op = bytes[pos];
+        let len = u64::from_le_bytes(bytes[pos + 1..pos + 9].try_into().unwrap()) as usize;
+        let body = pos + 9;
+        if op == 0x0B {
+            let map_len = u32::from_le_bytes(bytes[body + 42..body + 46].try_into().unwrap()) as usize;
+            let mut e = body + 46;
+            while e < body + 46 + map_len {
+                if u16::from_le_bytes(bytes[e..e + 2].try_into().unwrap()) == id {
+                    let n = u64::from_le_bytes(bytes[e + 2..e + 10].try_into().unwrap());
+                    bytes[e + 2..e + 10].copy_from_slice(&(n - 1).to_le_bytes());
+                    patched = true;
+                }
+                e += 10;
+            }
+        }
+        pos = body + len;
+    }
+    assert!(patched, "the statistics record holds the channel's count");
+    bytes[end - 4..end].copy_from_slice(&0u32.to_le_bytes());
+    let damaged = dir.path().join("damaged-counts.mcap");
+    std::fs::write(&damaged, &bytes).unwrap();
+    let rec = Recording::open(&damaged).unwrap();
+    assert_eq!(rec.channel("/rig/samples").unwrap().frames, 19_999);
+    let err = rec.read_columns("/rig/samples", TimeRange::ALL).unwrap_err();
+    assert!(
+        matches!(
+            err,
+            DatasetError::CountMismatch {
+                summary: 19_999,
+                found: 20_000,
+                ..
+            }
+        ),
+        "{err}"
+    );
+    let streamed = rec
+        .frames("/rig/samples", TimeRange::ALL)
+        .unwrap()
+        .last()
+        .unwrap();
+    assert!(matches!(streamed, Err(DatasetError::CountMismatch { .. })));
+}
