@@ -2,7 +2,8 @@
 //! the message encodings compared, and the python `mcap` reader on the same file.
 //!
 //! Run: `cargo bench -p datasets --no-default-features --bench io` (add `-- --frames N` for
-//! another size, `-- --no-python` to skip the python baseline). Results: docs/BENCHMARKS.md.
+//! another size, `-- --no-python` to skip the python baseline, `-- --write-only` to time only
+//! the writer; the frames' values are made before the timed writes). Results: docs/BENCHMARKS.md.
 
 #![allow(clippy::unwrap_used, clippy::expect_used)] // a bench binary: fail loudly
 
@@ -58,14 +59,25 @@ fn options(args: &[String]) -> WriterOptions {
     o
 }
 
-fn write_file(path: &Path, n: u64, options: &WriterOptions) -> f64 {
+/// Every frame's values, made before any write is timed (making them costs more than writing
+/// them: ten sines a frame).
+fn all_values(n: u64) -> Vec<[f64; 10]> {
+    let mut rng = 0x9E37_79B9_7F4A_7C15u64;
+    (0..n)
+        .map(|i| {
+            let mut v = [0.0; 10];
+            values(i, &mut v, &mut rng);
+            v
+        })
+        .collect()
+}
+
+/// Writes the frames of `values` with `options`; the wall time from create to finish [s].
+fn write_file(path: &Path, values: &[[f64; 10]], options: &WriterOptions) -> f64 {
     let start = Instant::now();
     let mut w = options.clone().create(path).unwrap();
     let ch = w.add_channel(&layout()).unwrap();
-    let mut v = [0.0; 10];
-    let mut rng = 0x9E37_79B9_7F4A_7C15u64;
-    for i in 0..n {
-        values(i, &mut v, &mut rng);
+    for (i, v) in (0u64..).zip(values) {
         let t = T0 + i * 1_000_000;
         w.write_frame(
             ch,
@@ -74,7 +86,7 @@ fn write_file(path: &Path, n: u64, options: &WriterOptions) -> f64 {
                 device_time_s: i as f64 * 1e-3,
                 log_time_ns: t + 50_000,
                 publish_time_ns: t,
-                values: &v,
+                values: v,
             },
         )
         .unwrap();
@@ -181,8 +193,9 @@ fn main() {
     let path = dir.path().join("bench.mcap");
 
     println!("# datasets I/O benchmark: {n} frames of 10 channels (1 h at 1 kHz)");
+    let frames = all_values(n);
     let write_s = (0..3)
-        .map(|_| write_file(&path, n, &options(&args)))
+        .map(|_| write_file(&path, &frames, &options(&args)))
         .fold(f64::INFINITY, f64::min);
     let size = std::fs::metadata(&path).unwrap().len();
     println!(
@@ -192,6 +205,10 @@ fn main() {
         size as f64 / n as f64,
         size as f64 / 1e6
     );
+    if args.iter().any(|a| a == "--write-only") {
+        return;
+    }
+    drop(frames);
     let mut best = f64::INFINITY;
     let mut checksum = 0.0;
     for _ in 0..3 {

@@ -36,6 +36,7 @@ mod chunk;
 mod error;
 mod health;
 mod layout;
+mod mcap_write;
 mod meta;
 mod reader;
 mod recover;

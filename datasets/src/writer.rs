@@ -1,19 +1,27 @@
 //! The recording writer: options builder, channels, frames, metadata, attachments, periodic
 //! flush, idempotent `finish()`.
 //!
-//! Crash safety: the MCAP writer streams each chunk to the file as it fills, and `flush()`
-//! closes the current chunk. The writer flushes whenever the flush interval (default 1 s) has
-//! passed since the last flush, on each write and on [`RecordingWriter::tick`], so a process
-//! killed at any moment leaves every frame older than about one interval in complete chunks.
+//! Frames are encoded straight into the open chunk's records (see `mcap_write`); a full chunk
+//! is compressed by compressor threads while the next one fills, and written in file order (or
+//! compressed and written on the writing thread, with `compression_threads(0)`).
+//!
+//! Crash safety: every complete chunk is written to the file in order, and `flush()` closes the
+//! current chunk and returns once it and everything before it are handed to the operating
+//! system. The writer flushes whenever the flush interval (default 1 s) has passed since the
+//! last flush, checked on every 64th write and on each [`RecordingWriter::tick`] (which a
+//! writer fed slowly calls, as `acquire`'s logger does on every message and every 50 ms
+//! timeout), so a process killed at any moment leaves every frame older than about one
+//! interval in complete chunks.
 
-use std::borrow::Cow;
-use std::fs::File;
-use std::io::BufWriter;
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
 use crate::error::{DatasetError, IoContext, Result, create_output};
 use crate::layout::{ChannelLayout, MESSAGE_ENCODING, SCHEMA_ENCODING};
+use crate::mcap_write::{
+    self, AttachmentInfo, ChannelRecord, Codec, FileSink, OpenChunk, Pipeline, RecordKind, SchemaRecord,
+};
 use crate::meta::{self, MetadataRecord};
 
 /// Chunk compression.
@@ -41,7 +49,7 @@ impl Default for WriterOptions {
             chunk_size: 1 << 20,
             compression: Compression::Zstd,
             compression_level: 1,
-            compression_threads: 0,
+            compression_threads: 2,
             flush_interval: Some(Duration::from_secs(1)),
             overwrite: false,
         }
@@ -67,9 +75,11 @@ impl WriterOptions {
         self.compression_level = level;
         self
     }
-    /// zstd worker threads (default 0: compression runs on the writing thread, which measured
-    /// fastest, since every chunk ends a zstd frame and a worker cannot run ahead; an
-    /// acquisition also leaves the other cores to the port reader and the dashboard).
+    /// Where chunks are compressed and written: 0 on the writing thread; 1 on one thread of the
+    /// writer's own, which compresses and writes chunk N while the writing thread fills chunk
+    /// N+1; n > 1 on n compressor threads, and one more thread writes their chunks in file
+    /// order (default 2: zstd level 1 on one thread is slower than the writing thread). The
+    /// queues are bounded: memory stays at about 2n + 3 chunks.
     pub fn compression_threads(mut self, threads: u32) -> Self {
         self.compression_threads = threads;
         self
@@ -98,26 +108,34 @@ impl WriterOptions {
                 reason: "must be > 0".into(),
             });
         }
+        let codec =
+            match self.compression {
+                Compression::Zstd => Codec::Zstd(i32::try_from(self.compression_level).map_err(|_| {
+                    DatasetError::BadSetting {
+                        name: "compression_level",
+                        reason: format!("{} is not a zstd level", self.compression_level),
+                    }
+                })?),
+                Compression::Lz4 => Codec::Lz4(self.compression_level),
+                Compression::None => Codec::None,
+            };
         let file = create_output(&path, self.overwrite)?;
-        let compression = match self.compression {
-            Compression::Zstd => Some(mcap::Compression::Zstd),
-            Compression::Lz4 => Some(mcap::Compression::Lz4),
-            Compression::None => None,
-        };
-        let mcap_writer = mcap::WriteOptions::new()
-            .profile("ros2")
-            .library(concat!("gyrorig-datasets ", env!("CARGO_PKG_VERSION")))
-            .compression(compression)
-            .compression_level(self.compression_level)
-            .compression_threads(self.compression_threads)
-            .chunk_size(Some(self.chunk_size))
-            .create(BufWriter::with_capacity(1 << 16, file))
+        let header = mcap_write::header("ros2", concat!("gyrorig-datasets ", env!("CARGO_PKG_VERSION")));
+        let pipeline = FileSink::new(file, codec, &header)
+            .and_then(|sink| Pipeline::new(sink, self.compression_threads))
             .at(&path)?;
         Ok(RecordingWriter {
             path,
-            inner: Some(mcap_writer),
+            pipeline,
+            finished: false,
             failed: None,
             channels: Vec::new(),
+            schemas: Vec::new(),
+            mcap_channels: Vec::new(),
+            message_counts: Vec::new(),
+            bounds: None,
+            chunk: OpenChunk::default(),
+            chunk_size: usize::try_from(self.chunk_size).unwrap_or(usize::MAX),
             buf: Vec::new(),
             flush_interval: self.flush_interval,
             last_flush: Instant::now(),
@@ -156,9 +174,20 @@ pub struct WriteSummary {
 /// Writes one recording. Writes after `finish()` or after a failed write are refused.
 pub struct RecordingWriter {
     path: PathBuf,
-    inner: Option<mcap::Writer<BufWriter<File>>>,
+    pipeline: Pipeline,
+    finished: bool,
     failed: Option<String>,
+    /// Per [`ChannelId`]: its MCAP channel id and layout.
     channels: Vec<(u16, ChannelLayout)>,
+    schemas: Vec<SchemaRecord>,
+    /// The MCAP channels, ids 1, 2, ... in order.
+    mcap_channels: Vec<ChannelRecord>,
+    /// Messages per MCAP channel, in the order of `mcap_channels`.
+    message_counts: Vec<u64>,
+    /// Log time bounds of every message written.
+    bounds: Option<(u64, u64)>,
+    chunk: OpenChunk,
+    chunk_size: usize,
     buf: Vec<u8>,
     flush_interval: Option<Duration>,
     last_flush: Instant,
@@ -171,7 +200,7 @@ impl std::fmt::Debug for RecordingWriter {
         f.debug_struct("RecordingWriter")
             .field("path", &self.path)
             .field("frames_written", &self.frames_written)
-            .field("finished", &self.inner.is_none())
+            .field("finished", &self.finished)
             .finish_non_exhaustive()
     }
 }
@@ -195,41 +224,90 @@ impl RecordingWriter {
         self.channels.get(channel.0).map(|(_, l)| l)
     }
 
-    fn writer(&mut self) -> Result<&mut mcap::Writer<BufWriter<File>>> {
+    /// Refuses a write after a failure or after `finish()`; surfaces a failure of the
+    /// compressor thread (which poisons the writer).
+    fn ready(&mut self) -> Result<()> {
         if let Some(first_error) = &self.failed {
             return Err(DatasetError::WriterFailed {
                 first_error: first_error.clone(),
             });
         }
-        self.inner.as_mut().ok_or(DatasetError::WriterFinished)
-    }
-
-    /// Runs one MCAP operation; a failure poisons the writer.
-    fn guarded<T>(
-        &mut self,
-        op: impl FnOnce(&mut mcap::Writer<BufWriter<File>>) -> mcap::McapResult<T>,
-    ) -> Result<T> {
-        let writer = self.writer()?;
-        match op(writer) {
-            Ok(v) => Ok(v),
-            Err(e) => {
-                let err = Err::<T, _>(e).at(&self.path);
-                if let Err(e) = &err {
-                    self.failed = Some(crate::error_line(e));
-                }
-                err
-            }
+        if self.finished {
+            return Err(DatasetError::WriterFinished);
         }
+        let checked = self.pipeline.check();
+        self.poison_on(checked)
     }
 
-    /// Adds a channel (its schema, and its units as channel metadata).
+    /// A failed write poisons the writer: it is returned, and said in every later refusal.
+    fn poison_on<T>(&mut self, result: std::io::Result<T>) -> Result<T> {
+        let result = result.at(&self.path);
+        if let Err(e) = &result {
+            self.failed = Some(crate::error_line(e));
+        }
+        result
+    }
+
+    /// Hands the open chunk, if it holds any record, to the pipeline.
+    fn close_chunk(&mut self) -> Result<()> {
+        if self.chunk.is_empty() {
+            return Ok(());
+        }
+        let submitted = self.pipeline.submit_chunk(&mut self.chunk);
+        self.poison_on(submitted)
+    }
+
+    /// Adds a channel (its schema, and its units as channel metadata). A channel equal to one
+    /// added before (topic, schema and units) is written once; both ids write to it.
     pub fn add_channel(&mut self, layout: &ChannelLayout) -> Result<ChannelId> {
-        let schema_text = layout.schema_text();
-        let metadata = layout.channel_metadata();
-        let id = self.guarded(|w| {
-            let schema_id = w.add_schema(&layout.schema_name, SCHEMA_ENCODING, schema_text.as_bytes())?;
-            w.add_channel(schema_id, &layout.topic, MESSAGE_ENCODING, &metadata)
-        })?;
+        self.ready()?;
+        let schema = SchemaRecord {
+            id: 0,
+            name: layout.schema_name.clone(),
+            encoding: SCHEMA_ENCODING.to_owned(),
+            data: layout.schema_text().into_bytes(),
+        };
+        let schema_id = match self
+            .schemas
+            .iter()
+            .find(|s| (&s.name, &s.encoding, &s.data) == (&schema.name, &schema.encoding, &schema.data))
+        {
+            Some(s) => s.id,
+            None => {
+                let id = next_id(self.schemas.len(), mcap::McapError::TooManySchemas).at(&self.path)?;
+                let schema = SchemaRecord { id, ..schema };
+                self.chunk.push_schema(&schema);
+                self.schemas.push(schema);
+                id
+            }
+        };
+        let channel = ChannelRecord {
+            id: 0,
+            schema_id,
+            topic: layout.topic.clone(),
+            message_encoding: MESSAGE_ENCODING.to_owned(),
+            metadata: layout.channel_metadata(),
+        };
+        let same = |c: &&ChannelRecord| {
+            (c.schema_id, &c.topic, &c.message_encoding, &c.metadata)
+                == (
+                    channel.schema_id,
+                    &channel.topic,
+                    &channel.message_encoding,
+                    &channel.metadata,
+                )
+        };
+        let id = match self.mcap_channels.iter().find(same) {
+            Some(c) => c.id,
+            None => {
+                let id = next_id(self.mcap_channels.len(), mcap::McapError::TooManyChannels).at(&self.path)?;
+                let channel = ChannelRecord { id, ..channel };
+                self.chunk.push_channel(&channel);
+                self.mcap_channels.push(channel);
+                self.message_counts.push(0);
+                id
+            }
+        };
         self.channels.push((id, layout.clone()));
         Ok(ChannelId(self.channels.len() - 1))
     }
@@ -241,19 +319,33 @@ impl RecordingWriter {
         };
         let mcap_id = *mcap_id;
         layout.encode(frame.seq, frame.device_time_s, frame.values, &mut self.buf)?;
-        let header = mcap::records::MessageHeader {
-            channel_id: mcap_id,
-            sequence: frame.seq as u32,
-            log_time: frame.log_time_ns,
-            publish_time: frame.publish_time_ns,
-        };
-        let buf = std::mem::take(&mut self.buf);
-        let result = self.guarded(|w| w.write_to_known_channel(&header, &buf));
-        self.buf = buf;
-        result?;
+        self.ready()?;
+        // As the mcap crate does: a chunk closes before the first record past its target size.
+        if self.chunk.len() > self.chunk_size {
+            self.close_chunk()?;
+        }
+        let log_time = frame.log_time_ns;
+        self.chunk.push_message(
+            mcap_id,
+            frame.seq as u32,
+            log_time,
+            frame.publish_time_ns,
+            &self.buf,
+        );
+        self.message_counts[usize::from(mcap_id) - 1] += 1;
+        self.bounds = Some(match self.bounds {
+            None => (log_time, log_time),
+            Some((a, b)) => (a.min(log_time), b.max(log_time)),
+        });
         self.frames_written += 1;
         self.unflushed = true;
-        self.tick()
+        // The clock is read every 64th frame (a clock read cost an eighth of writing a frame):
+        // at 1 kHz, a flush comes at most 64 ms after its interval.
+        if self.frames_written % 64 == 0 {
+            self.tick()
+        } else {
+            Ok(())
+        }
     }
 
     /// Flushes if the flush interval has passed; call it when no frames arrive for a while.
@@ -266,54 +358,60 @@ impl RecordingWriter {
         Ok(())
     }
 
-    /// Closes the current chunk and hands everything to the operating system.
+    /// Closes the current chunk and returns once it and everything written before it are
+    /// handed to the operating system (waiting for the compressor thread).
     pub fn flush(&mut self) -> Result<()> {
-        self.guarded(|w| w.flush())?;
+        self.ready()?;
+        self.close_chunk()?;
+        let flushed = self.pipeline.flush();
+        self.poison_on(flushed)?;
         self.last_flush = Instant::now();
         self.unflushed = false;
         Ok(())
     }
 
+    /// Writes a record outside chunks (closing the open chunk first, as the mcap crate does).
+    fn write_indexed(&mut self, bytes: Vec<u8>, kind: RecordKind) -> Result<()> {
+        self.ready()?;
+        self.close_chunk()?;
+        let submitted = self.pipeline.submit_record(bytes, kind);
+        self.poison_on(submitted)
+    }
+
     /// Writes a typed metadata record.
     pub fn write_metadata<T: MetadataRecord>(&mut self, record: &T) -> Result<()> {
-        let metadata = mcap::records::Metadata {
-            name: T::NAME.to_owned(),
-            metadata: meta::to_map(record)?,
-        };
-        self.guarded(|w| w.write_metadata(&metadata))
+        let map: BTreeMap<String, String> = meta::to_map(record)?;
+        let bytes = mcap_write::metadata(T::NAME, &map);
+        self.write_indexed(bytes, RecordKind::Metadata(T::NAME.to_owned()))
     }
 
     /// Attaches a file's bytes (rig configuration, model parameters).
     pub fn attach(&mut self, name: &str, media_type: &str, data: &[u8], time_ns: u64) -> Result<()> {
-        let attachment = mcap::Attachment {
+        let info = AttachmentInfo {
             log_time: time_ns,
             create_time: time_ns,
             name: name.to_owned(),
             media_type: media_type.to_owned(),
-            data: Cow::Borrowed(data),
+            data_size: data.len() as u64,
         };
-        self.guarded(|w| w.attach(&attachment))
+        let bytes = mcap_write::attachment(&info, data);
+        self.write_indexed(bytes, RecordKind::Attachment(info))
     }
 
     /// Writes the summary and closes the file. Idempotent: later calls return the same summary.
     pub fn finish(&mut self) -> Result<WriteSummary> {
-        if let Some(mut writer) = self.inner.take() {
-            if let Some(first_error) = &self.failed {
-                return Err(DatasetError::WriterFailed {
-                    first_error: first_error.clone(),
-                });
-            }
-            let finished = writer.finish().at(&self.path);
-            let flushed = finished.and_then(|_| {
-                use std::io::Write;
-                let mut file = writer.into_inner();
-                file.flush().at(&self.path)?;
-                file.get_ref().sync_data().at(&self.path)
-            });
-            if let Err(e) = &flushed {
-                self.failed = Some(crate::error_line(e));
-            }
-            flushed?;
+        if !self.finished {
+            self.ready()?;
+            self.close_chunk()?;
+            self.finished = true;
+            let summary = mcap_write::Summary {
+                schemas: &self.schemas,
+                channels: &self.mcap_channels,
+                message_counts: &self.message_counts,
+                bounds: self.bounds,
+            };
+            let finished = self.pipeline.finish(&summary);
+            self.poison_on(finished)?;
         } else if let Some(first_error) = &self.failed {
             return Err(DatasetError::WriterFailed {
                 first_error: first_error.clone(),
@@ -326,10 +424,15 @@ impl RecordingWriter {
     }
 }
 
+/// The id after `count` ids handed out from 1, or `full` when u16 has none left.
+fn next_id(count: usize, full: mcap::McapError) -> std::result::Result<u16, mcap::McapError> {
+    u16::try_from(count + 1).map_err(|_| full)
+}
+
 impl Drop for RecordingWriter {
     fn drop(&mut self) {
         // The fallback for a writer that was not finished: an error here has nowhere to go.
-        if self.inner.is_some() && self.failed.is_none() {
+        if !self.finished && self.failed.is_none() {
             let _ = self.finish();
         }
     }
