@@ -11,8 +11,10 @@ use crate::error::{AnalysisError, Result};
 use crate::frf::{Frf, frf_band, psd_band};
 use crate::metrics::{self, Band, Tolerances};
 use crate::recording::{Integrity, Signals, not_all_zero};
-use crate::spectral::{C64, SpectralOptions, Welch, WelchSettings};
-use crate::validation::{Comparison, compare};
+use crate::spectral::{C64, CrossSpectra, SpectralOptions, Welch, WelchSettings};
+use crate::stream;
+use crate::validation::{Comparison, WholeRecord, compare, compare_whole};
+use datasets::Recording;
 
 /// A command's result in its two printed forms and as a table.
 #[derive(Debug, Clone)]
@@ -47,8 +49,38 @@ pub fn spectra(s: &Signals, fields: &[String], opts: &SpectralOptions) -> Result
     } else {
         fields.to_vec()
     };
-    let ws = opts.settings(s.fs_hz, s.columns.len())?;
+    let whole = in_memory(s, opts)?;
+    let s = whole.as_ref().unwrap_or(s);
+    let ws = opts.settings(s.fs_hz, s.frames)?;
     let welch = Welch::new(ws)?;
+    // Each field's auto spectra and RMS, from the columns or streamed through the recording.
+    let spectra: Vec<Result<(CrossSpectra, f64)>> = if s.streamed {
+        let index: Vec<Option<usize>> = names.iter().map(|n| s.field_index(n).ok()).collect();
+        let rec = Recording::open(&s.path)?;
+        let streamed = stream::auto_spectra(&rec, &s.columns.topic, &index, ws)?;
+        names
+            .iter()
+            .zip(streamed)
+            .map(|(name, r)| {
+                let (c, m) = r.ok_or_else(|| s.no_field(name))?;
+                if m.all_zero {
+                    return Err(AnalysisError::AllZero {
+                        channel: name.clone(),
+                    });
+                }
+                Ok((c?, metrics::rms_of_sum(m.sum_sq.0, s.frames)))
+            })
+            .collect()
+    } else {
+        names
+            .par_iter()
+            .map(|name| {
+                let x = s.field(name)?;
+                not_all_zero(x, name)?;
+                Ok((welch.cross(x, x)?, metrics::rms(x)))
+            })
+            .collect()
+    };
     let mut text = format!("{}\n{}\n", s.path.display(), s.note);
     let mut header = serde_json::Value::Object(serde_json::Map::new());
     integrity(&[s], &mut text, &mut header);
@@ -75,10 +107,9 @@ pub fn spectra(s: &Signals, fields: &[String], opts: &SpectralOptions) -> Result
     // Channels are independent: estimate them in parallel, report them in order.
     let results: Vec<Result<One>> = names
         .par_iter()
-        .map(|name| {
-            let x = s.field(name)?;
-            not_all_zero(x, name)?;
-            let c = welch.cross(x, x)?;
+        .zip(spectra)
+        .map(|(name, r)| {
+            let (c, rms) = r?;
             let frf = Frf::from_cross(&c, welch.window());
             let (lo, hi) = psd_band(&c.pxx, frf.edof, opts.level)?;
             let peak = c
@@ -93,7 +124,7 @@ pub fn spectra(s: &Signals, fields: &[String], opts: &SpectralOptions) -> Result
                 name,
                 c.segments,
                 frf.edof,
-                metrics::rms(x),
+                rms,
                 c.f_hz[peak.0],
                 format!("{unit}^2/Hz")
             );
@@ -208,12 +239,25 @@ pub fn frf(
     params: Option<&Path>,
     opts: &SpectralOptions,
 ) -> Result<Output> {
-    let (x, y) = (s.field(input)?, s.field(output)?);
-    not_all_zero(x, input)?;
-    not_all_zero(y, output)?;
-    let ws = opts.settings(s.fs_hz, s.columns.len())?;
-    let welch = Welch::new(ws)?;
-    let frf = Frf::from_cross(&welch.cross(x, y)?, welch.window());
+    let whole = in_memory(s, opts)?;
+    let s = whole.as_ref().unwrap_or(s);
+    let (ws, welch, cross) = if s.streamed {
+        let (xi, yi) = (s.field_index(input)?, s.field_index(output)?);
+        let p = run_pass(s, (xi, yi), None, opts, false, 0)?;
+        zero(p.t.x.all_zero, input)?;
+        zero(p.t.y.all_zero, output)?;
+        let ws = p.ws?;
+        (ws, Welch::new(ws)?, p.t.cross?)
+    } else {
+        let (x, y) = (s.field(input)?, s.field(output)?);
+        not_all_zero(x, input)?;
+        not_all_zero(y, output)?;
+        let ws = opts.settings(s.fs_hz, s.frames)?;
+        let welch = Welch::new(ws)?;
+        let cross = welch.cross(x, y)?;
+        (ws, welch, cross)
+    };
+    let frf = Frf::from_cross(&cross, welch.window());
     let (lo, hi, phase_hw) = frf_band(&frf.h1, &frf.coherence, frf.edof, opts.level)?;
     let source = params.map_or_else(|| "MODEL.md defaults".to_owned(), |p| p.display().to_string());
     let analytic = analytic_frf(&crate::recording::tandem_params(params)?, &frf.f_hz, &source)?;
@@ -291,7 +335,7 @@ pub fn measured_frf(
 ) -> Result<(WelchSettings, Welch, Frf)> {
     let (x, y) = (m.field(input)?, m.field(output)?);
     not_all_zero(x, input)?;
-    let ws = opts.settings(m.fs_hz, m.columns.len())?;
+    let ws = opts.settings(m.fs_hz, m.frames)?;
     let welch = Welch::new(ws)?;
     let meas = Frf::from_cross(&welch.cross(x, y)?, welch.window());
     Ok((ws, welch, meas))
@@ -323,8 +367,25 @@ pub fn metrics(
     tol: &Tolerances,
     opts: &SpectralOptions,
 ) -> Result<(Comparison, Output)> {
-    let (_, welch, meas) = measured_frf(m, input, output, opts)?;
-    let c = compare_recordings(m, s, input, output, &welch, &meas, tol)?;
+    let (m_whole, s_whole) = (in_memory(m, opts)?, in_memory(s, opts)?);
+    let (m, s) = (m_whole.as_ref().unwrap_or(m), s_whole.as_ref().unwrap_or(s));
+    let moved = crate::recording::in_step(m, s)?;
+    let (m, s) = moved.as_ref().map_or((m, s), |(m, s)| (m, s));
+    let c = if m.streamed || s.streamed {
+        let (xi, yi) = (m.field_index(input)?, m.field_index(output)?);
+        let ysi = s.field_index(output).ok();
+        let Pass { ws, mut t, centred } = run_pass(m, (xi, yi), ysi.map(|i| (s, i)), opts, true, 0)?;
+        zero(t.x.all_zero, input)?;
+        let welch = Welch::new(ws?)?;
+        let cross = std::mem::replace(&mut t.cross, Err(stream::no_settings()));
+        let meas = Frf::from_cross(&cross?, welch.window());
+        s.field(output)?;
+        let whole = whole_record(&mut t, centred.as_ref(), m, s)?;
+        compare_whole(whole, welch.window(), &meas, tol)?
+    } else {
+        let (_, welch, meas) = measured_frf(m, input, output, opts)?;
+        compare_recordings(m, s, input, output, &welch, &meas, tol)?
+    };
     let mut text = format!("{} against {}\n{}\n", m.path.display(), s.path.display(), m.note);
     let mut json = c.json();
     integrity(&[m, s], &mut text, &mut json);
@@ -339,6 +400,95 @@ pub fn metrics(
             .collect(),
     };
     Ok((c, out))
+}
+
+/// A streamed channel read whole into memory when the options cannot stream (the median
+/// average needs every segment at once); `None` when it is fine as it is.
+pub(crate) fn in_memory(s: &Signals, opts: &SpectralOptions) -> Result<Option<Signals>> {
+    if s.streamed && opts.average == crate::spectral::Average::Median {
+        return Ok(Some(crate::recording::load(&s.path, &s.columns.topic, false)?));
+    }
+    Ok(None)
+}
+
+/// The error of [`not_all_zero`] when `all_zero`.
+pub(crate) fn zero(all_zero: bool, name: &str) -> Result<()> {
+    if all_zero {
+        return Err(AnalysisError::AllZero {
+            channel: name.to_owned(),
+        });
+    }
+    Ok(())
+}
+
+/// A streamed pass of a transmission command: the settings (with their error, due after
+/// the checks that come before them) and what the pass computed.
+pub(crate) struct Pass {
+    pub ws: Result<WelchSettings>,
+    pub t: stream::Transmission,
+    pub centred: Option<stream::Centred>,
+}
+
+/// Goes through the recording of `m` (fields `x`, `y` by layout index) and, with `sim`, the
+/// simulated recording's field at its index in step; `centred`: a second pass for the sums
+/// about the means; `head` frames of the simulated fields kept.
+pub(crate) fn run_pass(
+    m: &Signals,
+    (x, y): (usize, usize),
+    sim: Option<(&Signals, usize)>,
+    opts: &SpectralOptions,
+    centred: bool,
+    head: usize,
+) -> Result<Pass> {
+    let ws = opts.settings(m.fs_hz, m.frames);
+    // Only settings an estimator can be made of go into the pass; any other error is met
+    // where the in-memory path meets it.
+    let usable = ws.as_ref().ok().filter(|w| Welch::new(**w).is_ok()).copied();
+    let rec = Recording::open(&m.path)?;
+    let sim_rec = sim.map(|(s, _)| Recording::open(&s.path)).transpose()?;
+    let sim_arg = sim
+        .zip(sim_rec.as_ref())
+        .map(|((s, i), r)| (r, s.columns.topic.as_str(), i, s.frames));
+    let (t, centred) = stream::transmission(
+        &rec,
+        &m.columns.topic,
+        (x, y),
+        m.frames,
+        sim_arg,
+        usable,
+        centred,
+        head,
+    )?;
+    Ok(Pass { ws, t, centred })
+}
+
+/// The comparison's whole-record values of a pass through `m` and `s`, once the simulated
+/// frames are known to be the measured ones (else the error of [`Signals::same_frames`]).
+pub(crate) fn whole_record(
+    t: &mut stream::Transmission,
+    centred: Option<&stream::Centred>,
+    m: &Signals,
+    s: &Signals,
+) -> Result<WholeRecord> {
+    {
+        let sim = t.sim.take().filter(|p| p.same_frames && s.frames == m.frames);
+        let (Some(sim), Some(c)) = (sim, centred) else {
+            return Err(m.frames_differ(s));
+        };
+        let n = m.frames;
+        let rms_x = metrics::rms_of_sum(c.x.0, n);
+        Ok(WholeRecord {
+            simulated_cross: sim.cross,
+            fit_percent: metrics::fit_percent_of_sums(sim.fit_num.0, sim.fit_den.0),
+            rms_attenuation_measured: metrics::attenuation_of(rms_x, metrics::rms_of_sum(c.y.0, n)),
+            rms_attenuation_simulated: metrics::attenuation_of(
+                rms_x,
+                metrics::rms_of_sum(sim.centred_ys.0, n),
+            ),
+            peak_measured: t.y.peak,
+            peak_simulated: sim.ys.peak,
+        })
+    }
 }
 
 /// Writes `table` as Parquet to `path` if given (an existing file is an error).

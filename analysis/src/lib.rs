@@ -13,7 +13,8 @@
 //!
 //! The numeric core knows no terminal and no file: slices in, vectors out. Around it, with the
 //! `cli` feature, an I/O shell: [`recording`] reads a channel of a recording and checks its
-//! sampling, [`commands`] computes what each `analyze` subcommand prints, and
+//! sampling, [`stream`] goes through a long recording chunk by chunk with the same results
+//! to the last bit, [`commands`] computes what each `analyze` subcommand prints, and
 //! [`report::gather`], [`report::build`] and [`report::write`] make the report's files. The
 //! terminal dashboard is [`tui`] (feature `tui`).
 //!
@@ -35,6 +36,8 @@ pub mod recording;
 pub mod report;
 pub mod sampling;
 pub mod spectral;
+#[cfg(feature = "cli")]
+pub mod stream;
 #[cfg(feature = "tui")]
 pub mod tui;
 pub mod validation;

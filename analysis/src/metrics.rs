@@ -23,13 +23,19 @@ pub fn nrmse_fit_percent(measured: &[f64], model: &[f64]) -> Result<f64> {
         return Err(AnalysisError::TooFewSamples { got: 0, nperseg: 1 });
     }
     let mean = measured.iter().sum::<f64>() / measured.len() as f64;
-    let num: f64 = measured
+    let num = measured
         .iter()
         .zip(model)
         .map(|(y, m)| (y - m).powi(2))
-        .sum::<f64>()
-        .sqrt();
-    let den: f64 = measured.iter().map(|y| (y - mean).powi(2)).sum::<f64>().sqrt();
+        .sum::<f64>();
+    let den = measured.iter().map(|y| (y - mean).powi(2)).sum::<f64>();
+    fit_percent_of_sums(num, den)
+}
+
+/// [`nrmse_fit_percent`] from its two sums: of (y - y_model)^2 and of (y - mean(y))^2 (a
+/// streamed record's, say).
+pub fn fit_percent_of_sums(num_sq: f64, den_sq: f64) -> Result<f64> {
+    let (num, den) = (num_sq.sqrt(), den_sq.sqrt());
     if den == 0.0 {
         return Err(AnalysisError::AllZero {
             channel: "measured signal (constant)".into(),
@@ -39,11 +45,12 @@ pub fn nrmse_fit_percent(measured: &[f64], model: &[f64]) -> Result<f64> {
 }
 
 pub fn rms(x: &[f64]) -> f64 {
-    if x.is_empty() {
-        0.0
-    } else {
-        (x.iter().map(|v| v * v).sum::<f64>() / x.len() as f64).sqrt()
-    }
+    rms_of_sum(x.iter().map(|v| v * v).sum::<f64>(), x.len())
+}
+
+/// [`rms`] of `n` values whose squares sum to `sum_sq`.
+pub fn rms_of_sum(sum_sq: f64, n: usize) -> f64 {
+    if n == 0 { 0.0 } else { (sum_sq / n as f64).sqrt() }
 }
 
 /// rms(output) / rms(input) with the means removed.
@@ -52,13 +59,18 @@ pub fn rms_attenuation(input: &[f64], output: &[f64]) -> Result<f64> {
         let m = x.iter().sum::<f64>() / x.len().max(1) as f64;
         rms(&x.iter().map(|v| v - m).collect::<Vec<_>>())
     };
-    let i = centred(input);
+    attenuation_of(centred(input), centred(output))
+}
+
+/// [`rms_attenuation`] from the two centred RMS values.
+pub fn attenuation_of(input_rms: f64, output_rms: f64) -> Result<f64> {
+    let i = input_rms;
     if i == 0.0 {
         return Err(AnalysisError::AllZero {
             channel: "input".into(),
         });
     }
-    Ok(centred(output) / i)
+    Ok(output_rms / i)
 }
 
 /// A frequency band [lo, hi] in Hz: the shared vocabulary's.

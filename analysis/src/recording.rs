@@ -12,18 +12,27 @@ use datasets::{Columns, Completeness, Health, Recording, TimeRange};
 use crate::error::{AnalysisError, Result};
 use crate::metrics::Tolerances;
 use crate::sampling;
+use crate::stream::{self, StreamMode};
 
 /// Tolerated deviation of the device time stamps from the counter's grid, as a fraction of the
 /// sampling interval.
 pub const SAMPLING_TOLERANCE: f64 = 0.05;
 
 /// A channel's columns with the sampling checked (or resampled), its rate and what the check
-/// found.
+/// found. Streamed ([`load_with`]), the columns hold only the first frames (the first 10 s, at
+/// most all of them) and the commands go through the recording again for the rest.
 #[derive(Debug, Clone)]
 pub struct Signals {
     /// The recording it came from.
     pub path: PathBuf,
+    /// Every frame, or when `streamed` the first ones.
     pub columns: Columns,
+    /// Frames in the channel (as read: all of them, or up to where a cut-off file ends).
+    pub frames: usize,
+    /// The columns are the first frames only: the rest is read again, chunk by chunk.
+    pub streamed: bool,
+    /// The columns were resampled onto a uniform grid (in memory: not what the file holds).
+    pub resampled: bool,
     /// Rate from the device counter over the device time span [Hz].
     pub fs_hz: f64,
     /// One line on the sampling (and the resampling, when done).
@@ -58,12 +67,17 @@ impl Integrity {
 impl Signals {
     /// The values of field `name`; the error lists the fields there are.
     pub fn field(&self, name: &str) -> Result<&[f64]> {
-        self.columns.field(name).ok_or_else(|| AnalysisError::NoField {
+        self.columns.field(name).ok_or_else(|| self.no_field(name))
+    }
+
+    /// The error of [`Signals::field`] for a field `name` that is not there.
+    pub fn no_field(&self, name: &str) -> AnalysisError {
+        AnalysisError::NoField {
             path: self.path.clone(),
             topic: self.columns.topic.clone(),
             field: name.to_owned(),
             fields: self.field_names(),
-        })
+        }
     }
 
     /// The field names in layout order.
@@ -80,16 +94,31 @@ impl Signals {
             .map_or("", |f| f.1.as_str())
     }
 
-    /// An error unless `simulated` holds the same frames (device counters) as these.
+    /// An error unless `simulated` holds the same frames (device counters) as these (both
+    /// in memory; streamed, the commands compare the counters as they go).
     pub fn same_frames(&self, simulated: &Signals) -> Result<()> {
         if self.columns.seq == simulated.columns.seq {
             Ok(())
         } else {
-            Err(AnalysisError::FramesDiffer {
-                measured: self.path.clone(),
-                simulated: simulated.path.clone(),
-            })
+            Err(self.frames_differ(simulated))
         }
+    }
+
+    /// The error of [`Signals::same_frames`].
+    pub fn frames_differ(&self, simulated: &Signals) -> AnalysisError {
+        AnalysisError::FramesDiffer {
+            measured: self.path.clone(),
+            simulated: simulated.path.clone(),
+        }
+    }
+
+    /// The layout index of field `name` (the error of [`Signals::field`] if there is none).
+    pub fn field_index(&self, name: &str) -> Result<usize> {
+        self.columns
+            .fields
+            .iter()
+            .position(|f| f.0 == name)
+            .ok_or_else(|| self.no_field(name))
     }
 }
 
@@ -116,6 +145,39 @@ pub fn load(path: &Path, topic: &str, resample: bool) -> Result<Signals> {
     let (rec, cols) = read_channel(path, topic, "analyze")?;
     let integrity = Integrity::of(&rec);
     let report = sampling::check(&cols.seq, &cols.device_time_s, SAMPLING_TOLERANCE)?;
+    checked(path, topic, report, integrity, resample, |fs_hz| {
+        Ok(resampled(&cols, fs_hz))
+    })
+    .map(|(report, columns, note, integrity)| Signals {
+        path: path.to_path_buf(),
+        frames: columns.as_ref().map_or(cols.len(), Columns::len),
+        resampled: columns.is_some(),
+        columns: columns.unwrap_or(cols),
+        streamed: false,
+        fs_hz: report.fs_hz,
+        note,
+        integrity,
+    })
+}
+
+/// What the sampling check decides, in memory or streamed: the report, the resampled columns
+/// (from `resample`, only when the sampling is not uniform and resampling was asked for), the
+/// note, and the integrity; or the error naming the channel.
+type Checked = (
+    sampling::SamplingReport,
+    Option<Columns>,
+    String,
+    Option<Integrity>,
+);
+
+fn checked(
+    path: &Path,
+    topic: &str,
+    report: sampling::SamplingReport,
+    integrity: Option<Integrity>,
+    resample: bool,
+    resampled: impl FnOnce(f64) -> Result<Columns>,
+) -> Result<Checked> {
     let mut note = format!(
         "sampling: {} frames at {:.4} Hz (device counter), max deviation {:.2e} s, {} gaps",
         report.samples,
@@ -123,9 +185,8 @@ pub fn load(path: &Path, topic: &str, resample: bool) -> Result<Signals> {
         report.max_deviation_s,
         report.gaps.len()
     );
-    let fs_hz = report.fs_hz;
     let columns = match report.require_uniform() {
-        Ok(()) => cols,
+        Ok(()) => None,
         Err(e) if !resample => {
             return Err(AnalysisError::InChannel {
                 path: path.to_path_buf(),
@@ -135,15 +196,68 @@ pub fn load(path: &Path, topic: &str, resample: bool) -> Result<Signals> {
         }
         Err(_) => {
             note += "; RESAMPLED onto a uniform grid (linear interpolation)";
-            resampled(&cols, fs_hz)
+            Some(resampled(report.fs_hz)?)
         }
     };
+    Ok((report, columns, note, integrity))
+}
+
+/// [`load`], the channel read whole into memory or streamed as `mode` decides (by the frame
+/// count in the recording's summary); the commands' results are the same either way. Streamed,
+/// the sampling is checked in one pass and only the first frames are kept (the first 10 s at
+/// the rate found, for the report's traces); a record that is to be resampled is read whole
+/// into memory whatever the mode (the resampling does not stream).
+pub fn load_with(path: &Path, topic: &str, resample: bool, mode: StreamMode) -> Result<Signals> {
+    let rec = Recording::open(path)?;
+    let ch = rec.channel(topic)?;
+    let (frames, fields, name) = (ch.frames, ch.layout.fields.len(), ch.topic.clone());
+    if frames < 2 || !mode.streams(frames, fields) {
+        drop(rec);
+        return load(path, topic, resample);
+    }
+    let head = |fs_hz: f64| (10.0 * fs_hz) as usize;
+    let guess = stream::last_frame_guess(&rec, topic)?.unwrap_or((0, f64::NAN));
+    let pass = match stream::check_sampling(&rec, topic, guess, SAMPLING_TOLERANCE, head)? {
+        Ok(p) => p,
+        Err(Some(last)) => match stream::check_sampling(&rec, topic, last, SAMPLING_TOLERANCE, head)? {
+            Ok(p) => p,
+            Err(_) => return load(path, topic, resample),
+        },
+        Err(None) => return load(path, topic, resample),
+    };
+    let integrity = Integrity::of(&rec);
+    let (report, columns, note, integrity) = checked(path, topic, pass.report, integrity, resample, |_| {
+        Ok(Columns::default())
+    })?;
+    if columns.is_some() {
+        // Not uniform, and to be resampled: in memory.
+        drop(rec);
+        return load(path, topic, resample);
+    }
+    let mut head = pass.head;
+    head.topic = name;
     Ok(Signals {
         path: path.to_path_buf(),
-        columns,
-        fs_hz,
+        columns: head,
+        frames: report.samples,
+        streamed: true,
+        resampled: false,
+        fs_hz: report.fs_hz,
         note,
         integrity,
+    })
+}
+
+/// A measured and a simulated channel that the commands can go through together: both
+/// streamed from their files, or both in memory. A streamed one beside one resampled in
+/// memory (which is not what its file holds) is read into memory too; `None` when they are
+/// fine as they are.
+pub fn in_step(m: &Signals, s: &Signals) -> Result<Option<(Signals, Signals)>> {
+    let whole = |x: &Signals| load(&x.path, &x.columns.topic, true);
+    Ok(match (m.streamed, s.streamed) {
+        (true, false) if s.resampled => Some((whole(m)?, s.clone())),
+        (false, true) if m.resampled => Some((m.clone(), whole(s)?)),
+        _ => None,
     })
 }
 

@@ -11,7 +11,9 @@ use crate::error::{AnalysisError, Result};
 #[cfg(feature = "cli")]
 mod build;
 #[cfg(feature = "cli")]
-pub use build::{Report, ReportData, ReportJob, SimulationData, Table, build, gather, outputs, write};
+pub use build::{
+    Report, ReportData, ReportJob, SimulationData, Table, build, gather, gather_with, outputs, write,
+};
 
 /// A curve on a plot.
 #[derive(Debug, Clone)]

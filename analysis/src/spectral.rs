@@ -12,7 +12,8 @@
 //!
 //! FFT plans, the window and all scratch are made once in [`Welch::new`]; segments are spread over
 //! all cores in fixed blocks whose partial sums are added in order, so results do not depend on
-//! the number of threads. [`WelchStream`] consumes samples as they come in bounded memory.
+//! the number of threads. [`WelchStream`] consumes samples as they come in bounded memory,
+//! adding in the same order: streamed, the estimate is `cross`'s bit for bit.
 
 use std::sync::Arc;
 
@@ -417,7 +418,6 @@ impl Welch {
         let (pxx, pyy, pxy) = match self.s.average {
             Average::Mean => {
                 // Fixed blocks of segments, summed in order: the same result on any core count.
-                const BLOCK: usize = 32;
                 let blocks: Vec<(Vec<f64>, Vec<f64>, Vec<C64>)> = (0..k.div_ceil(BLOCK))
                     .into_par_iter()
                     .map_init(
@@ -540,17 +540,56 @@ impl Welch {
     }
 }
 
-/// Streaming Welch (mean averaging): feed samples as they arrive; memory is one segment per
-/// signal plus the accumulators, whatever the length of the recording.
+/// The sums of |X|^2, |Y|^2 and conj(X) Y over a run of segments.
+type Sums = (Vec<f64>, Vec<f64>, Vec<C64>);
+
+/// Segments per block: [`Welch::cross`] sums each block of this many segments on its own and
+/// then the blocks in order; [`WelchStream`] adds in the same order.
+const BLOCK: usize = 32;
+
+/// Streaming Welch (mean averaging): feed paired samples as they come, in pieces of any
+/// length; memory is one segment per signal (plus the samples of the piece fed) and the sums,
+/// whatever the length of the recording. The sums are added in exactly the order of
+/// [`Welch::cross`] (blocks of 32 segments, each summed from zero, then the blocks in order),
+/// so the estimate over the whole record equals `cross` on it bit for bit, however it was cut
+/// into pieces ([`WelchStream::feed`], [`WelchStream::finish`]).
 pub struct WelchStream {
     welch: Welch,
-    sc: Scratch,
-    buf_x: std::collections::VecDeque<f64>,
-    buf_y: std::collections::VecDeque<f64>,
-    seg_x: Vec<f64>,
-    seg_y: Vec<f64>,
-    acc: (Vec<f64>, Vec<f64>, Vec<C64>),
+    /// Samples from the start of the next segment on (a segment may span pieces).
+    carry_x: Vec<f64>,
+    carry_y: Vec<f64>,
+    /// Samples fed in all.
+    seen: usize,
+    /// The first non-finite sample of each signal: (index, value).
+    bad_x: Option<(usize, f64)>,
+    bad_y: Option<(usize, f64)>,
+    /// The block being filled and its segments so far, and the sum of the full blocks.
+    block: Sums,
+    in_block: usize,
+    total: Sums,
     segments: usize,
+}
+
+impl std::fmt::Debug for WelchStream {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("WelchStream")
+            .field("settings", &self.welch.s)
+            .field("segments", &self.segments)
+            .finish_non_exhaustive()
+    }
+}
+
+fn zero_sums(bins: usize) -> Sums {
+    (vec![0.0; bins], vec![0.0; bins], vec![C64::new(0.0, 0.0); bins])
+}
+
+/// `total += part`, bin by bin.
+fn add_sums(total: &mut Sums, part: &Sums) {
+    for j in 0..total.0.len() {
+        total.0[j] += part.0[j];
+        total.1[j] += part.1[j];
+        total.2[j] += part.2[j];
+    }
 }
 
 impl WelchStream {
@@ -563,21 +602,26 @@ impl WelchStream {
         }
         let welch = Welch::new(settings)?;
         let bins = welch.bins();
-        let sc = welch.scratch();
-        let n = settings.nperseg;
         Ok(Self {
             welch,
-            sc,
-            buf_x: std::collections::VecDeque::with_capacity(n),
-            buf_y: std::collections::VecDeque::with_capacity(n),
-            seg_x: vec![0.0; n],
-            seg_y: vec![0.0; n],
-            acc: (vec![0.0; bins], vec![0.0; bins], vec![C64::new(0.0, 0.0); bins]),
+            carry_x: Vec::new(),
+            carry_y: Vec::new(),
+            seen: 0,
+            bad_x: None,
+            bad_y: None,
+            block: zero_sums(bins),
+            in_block: 0,
+            total: zero_sums(bins),
             segments: 0,
         })
     }
 
-    /// Feeds paired samples (non-finite samples are an error, and are not taken).
+    /// The estimator's settings.
+    pub fn settings(&self) -> &WelchSettings {
+        &self.welch.s
+    }
+
+    /// Feeds paired samples, refusing non-finite ones (an error, and nothing is taken).
     pub fn push(&mut self, x: &[f64], y: &[f64]) -> Result<()> {
         if x.len() != y.len() {
             return Err(AnalysisError::LengthMismatch {
@@ -587,58 +631,156 @@ impl WelchStream {
         }
         check_finite(x, "x")?;
         check_finite(y, "y")?;
+        self.feed(x, y)
+    }
+
+    /// Feeds paired samples as they are: a non-finite sample is remembered and, as in
+    /// [`Welch::cross`], an error of [`WelchStream::finish`] if a segment used it.
+    pub fn feed(&mut self, x: &[f64], y: &[f64]) -> Result<()> {
+        if x.len() != y.len() {
+            return Err(AnalysisError::LengthMismatch {
+                x: x.len(),
+                y: y.len(),
+            });
+        }
+        let first_bad = |v: &[f64], at: usize| v.iter().position(|a| !a.is_finite()).map(|i| (at + i, v[i]));
+        if self.bad_x.is_none() {
+            self.bad_x = first_bad(x, self.seen);
+        }
+        if self.bad_y.is_none() {
+            self.bad_y = first_bad(y, self.seen);
+        }
+        self.seen += x.len();
+        self.carry_x.extend_from_slice(x);
+        self.carry_y.extend_from_slice(y);
+        self.segments_ready();
+        Ok(())
+    }
+
+    /// Transforms and sums the segments that lie whole in the carried samples, block by block
+    /// (the blocks in parallel), and keeps the samples from the next segment's start on.
+    fn segments_ready(&mut self) {
         let n = self.welch.s.nperseg;
         let step = n - self.welch.s.noverlap();
-        for (&a, &b) in x.iter().zip(y) {
-            self.buf_x.push_back(a);
-            self.buf_y.push_back(b);
-            if self.buf_x.len() == n {
-                for (o, v) in self.seg_x.iter_mut().zip(&self.buf_x) {
-                    *o = *v;
+        if self.carry_x.len() < n {
+            return;
+        }
+        let ready = (self.carry_x.len() - n) / step + 1;
+        // Runs of segments (index into the carry, count), each within one block; the first
+        // continues the block being filled.
+        let mut runs = Vec::new();
+        let (mut i, mut in_block) = (0, self.in_block);
+        while i < ready {
+            let len = (BLOCK - in_block).min(ready - i);
+            runs.push((i, len));
+            i += len;
+            in_block = 0;
+        }
+        let bins = self.welch.bins();
+        let mut starts: Vec<Option<Sums>> = (0..runs.len()).map(|_| None).collect();
+        starts[0] = Some(std::mem::replace(&mut self.block, zero_sums(0)));
+        let (welch, cx, cy) = (&self.welch, &self.carry_x, &self.carry_y);
+        let run = |sc: &mut Scratch, (first, len): (usize, usize), start: Option<Sums>| {
+            let mut acc = start.unwrap_or_else(|| zero_sums(bins));
+            for i in first..first + len {
+                let r = i * step..i * step + n;
+                welch.transform(&cx[r.clone()], sc, false);
+                welch.transform(&cy[r], sc, true);
+                accumulate(&sc.spec_x, &sc.spec_y, &mut acc.0, &mut acc.1, &mut acc.2);
+            }
+            acc
+        };
+        let sums: Vec<Sums> = if runs.len() == 1 {
+            let mut sc = welch.scratch();
+            vec![run(&mut sc, runs[0], starts[0].take())]
+        } else {
+            runs.par_iter()
+                .zip(starts.into_par_iter())
+                .map_init(|| welch.scratch(), |sc, (r, start)| run(sc, *r, start))
+                .collect()
+        };
+        let last = runs.len() - 1;
+        for (k, (acc, (_, len))) in sums.into_iter().zip(&runs).enumerate() {
+            let filled = if k == 0 { self.in_block + len } else { *len };
+            self.segments += len;
+            if filled == BLOCK {
+                add_sums(&mut self.total, &acc);
+                self.in_block = 0;
+                if k == last {
+                    self.block = zero_sums(bins);
                 }
-                for (o, v) in self.seg_y.iter_mut().zip(&self.buf_y) {
-                    *o = *v;
-                }
-                let seg_x = std::mem::take(&mut self.seg_x);
-                let seg_y = std::mem::take(&mut self.seg_y);
-                self.welch.transform(&seg_x, &mut self.sc, false);
-                self.welch.transform(&seg_y, &mut self.sc, true);
-                self.seg_x = seg_x;
-                self.seg_y = seg_y;
-                accumulate(
-                    &self.sc.spec_x,
-                    &self.sc.spec_y,
-                    &mut self.acc.0,
-                    &mut self.acc.1,
-                    &mut self.acc.2,
-                );
-                self.segments += 1;
-                self.buf_x.drain(..step);
-                self.buf_y.drain(..step);
+            } else {
+                // Only the last run can leave its block unfilled.
+                self.block = acc;
+                self.in_block = filled;
             }
         }
-        Ok(())
+        self.carry_x.drain(..ready * step);
+        self.carry_y.drain(..ready * step);
     }
 
     pub fn segments(&self) -> usize {
         self.segments
     }
 
+    /// The sums of every segment so far, in [`Welch::cross`]'s order, averaged.
+    fn averaged(&self) -> Sums {
+        let mut total = self.total.clone();
+        if self.in_block > 0 {
+            add_sums(&mut total, &self.block);
+        }
+        let kf = self.segments as f64;
+        (
+            total.0.iter().map(|v| v / kf).collect(),
+            total.1.iter().map(|v| v / kf).collect(),
+            total.2.iter().map(|v| v / kf).collect(),
+        )
+    }
+
     /// The estimate so far (an error before the first full segment).
     pub fn estimate(&self) -> Result<CrossSpectra> {
         if self.segments == 0 {
             return Err(AnalysisError::TooFewSamples {
-                got: self.buf_x.len(),
+                got: self.seen,
                 nperseg: self.welch.s.nperseg,
             });
         }
-        let k = self.segments as f64;
-        Ok(self.welch.finish(
-            self.acc.0.iter().map(|v| v / k).collect(),
-            self.acc.1.iter().map(|v| v / k).collect(),
-            self.acc.2.iter().map(|v| v / k).collect(),
-            self.segments,
-        ))
+        let (pxx, pyy, pxy) = self.averaged();
+        Ok(self.welch.finish(pxx, pyy, pxy, self.segments))
+    }
+
+    /// The estimate over everything fed, with [`Welch::cross`]'s errors: too few samples, a
+    /// non-finite sample in a segment used (the first, of `x` before `y`), spectra that
+    /// overflowed. Fed the same samples, the result is `cross`'s bit for bit.
+    pub fn finish(&self) -> Result<CrossSpectra> {
+        let k = self.segments;
+        if k == 0 {
+            return Err(AnalysisError::TooFewSamples {
+                got: self.seen,
+                nperseg: self.welch.s.nperseg,
+            });
+        }
+        let (pxx, pyy, pxy) = self.averaged();
+        if !pxx.iter().chain(&pyy).all(|v| v.is_finite())
+            || !pxy.iter().all(|v| v.re.is_finite() && v.im.is_finite())
+        {
+            let step = self.welch.s.nperseg - self.welch.s.noverlap();
+            let used = (k - 1) * step + self.welch.s.nperseg;
+            for (bad, channel) in [(self.bad_x, "x"), (self.bad_y, "y")] {
+                if let Some((index, value)) = bad.filter(|b| b.0 < used) {
+                    return Err(AnalysisError::NonFinite {
+                        channel,
+                        index,
+                        value,
+                    });
+                }
+            }
+            return Err(AnalysisError::BadSetting {
+                name: "input",
+                reason: "the spectra overflowed (values too large to square)".into(),
+            });
+        }
+        Ok(self.welch.finish(pxx, pyy, pxy, k))
     }
 }
 
@@ -730,24 +872,108 @@ mod tests {
     }
 
     #[test]
-    fn streaming_equals_batch() {
+    fn streaming_equals_batch_bit_for_bit() {
         let x = noise(50_000, 1);
         let y: Vec<f64> = x.iter().zip(noise(50_000, 2)).map(|(a, b)| 0.5 * a + b).collect();
-        let s = WelchSettings {
-            nperseg: 500,
-            noverlap: Some(123),
-            ..WelchSettings::new(100.0, 500)
+        let base = WelchSettings::new(100.0, 500);
+        for (s, n) in [
+            // 105 segments: 3 full blocks of 32 and a partial one of 9
+            (
+                WelchSettings {
+                    noverlap: Some(123),
+                    ..base
+                },
+                50_000,
+            ),
+            // one partial block only, odd length
+            (
+                WelchSettings {
+                    nperseg: 4096,
+                    ..base
+                },
+                40_001,
+            ),
+            // exactly 64 segments: two full blocks, no partial one
+            (
+                WelchSettings {
+                    nperseg: 100,
+                    noverlap: Some(0),
+                    ..base
+                },
+                6_400,
+            ),
+            (
+                WelchSettings {
+                    nperseg: 256,
+                    nfft: Some(1000),
+                    detrend: Detrend::Linear,
+                    window: WindowKind::Hamming,
+                    scaling: Scaling::Spectrum,
+                    ..base
+                },
+                33_333,
+            ),
+        ] {
+            let (x, y) = (&x[..n], &y[..n]);
+            let batch = Welch::new(s).unwrap().cross(x, y).unwrap();
+            // pieces shorter than a segment, longer than a block of segments, and uneven
+            for piece in [1, 77, 777, 4095, 12_345, n] {
+                let mut st = WelchStream::new(s).unwrap();
+                for (a, b) in x.chunks(piece).zip(y.chunks(piece)) {
+                    st.feed(a, b).unwrap();
+                }
+                assert_eq!(st.finish().unwrap(), batch, "piece {piece}, {s:?}");
+                assert_eq!(st.estimate().unwrap(), batch);
+            }
+        }
+    }
+
+    #[test]
+    fn streaming_meets_the_errors_of_batch() {
+        let s = WelchSettings::new(100.0, 256);
+        let streamed = |x: &[f64], y: &[f64]| {
+            let mut st = WelchStream::new(s).unwrap();
+            for (a, b) in x.chunks(100).zip(y.chunks(100)) {
+                st.feed(a, b).unwrap();
+            }
+            st.finish()
         };
-        let batch = Welch::new(s).unwrap().cross(&x, &y).unwrap();
-        let mut st = WelchStream::new(s).unwrap();
-        for (a, b) in x.chunks(777).zip(y.chunks(777)) {
-            st.push(a, b).unwrap();
+        let w = Welch::new(s).unwrap();
+        let x = noise(2_000, 4);
+        for (bad_x, bad_y) in [
+            (Some(700), None),
+            (None, Some(5)),
+            (Some(900), Some(3)),
+            (Some(1_990), None),
+        ] {
+            let (mut a, mut b) = (x.clone(), x.clone());
+            if let Some(i) = bad_x {
+                a[i] = f64::NAN;
+            }
+            if let Some(i) = bad_y {
+                b[i] = f64::INFINITY;
+            }
+            // sample 1 990 lies beyond the last segment: not used, no error
+            let (batch, stream) = (w.cross(&a, &b), streamed(&a, &b));
+            assert_eq!(
+                format!("{:?}", batch.as_ref().map(|c| c.pxx.clone())),
+                format!("{:?}", stream.as_ref().map(|c| c.pxx.clone())),
+            );
         }
-        let stream = st.estimate().unwrap();
-        assert_eq!(stream.segments, batch.segments);
-        for (a, b) in stream.pxy.iter().zip(&batch.pxy) {
-            assert!((a - b).norm() <= 1e-12 * b.norm().max(1e-300), "{a} {b}");
-        }
+        let big: Vec<f64> = (0..2_000)
+            .map(|i| if i % 2 == 0 { 1e200 } else { -1e200 })
+            .collect();
+        assert_eq!(
+            w.cross(&big, &big).unwrap_err().to_string(),
+            streamed(&big, &big).unwrap_err().to_string()
+        );
+        assert_eq!(
+            w.cross(&x[..100], &x[..100]).unwrap_err().to_string(),
+            streamed(&x[..100], &x[..100]).unwrap_err().to_string()
+        );
+        let mut pushed = WelchStream::new(s).unwrap();
+        assert!(pushed.push(&[f64::NAN], &[0.0]).is_err());
+        assert_eq!(pushed.segments(), 0);
     }
 
     #[test]

@@ -5,7 +5,7 @@
 use crate::error::Result;
 use crate::frf::Frf;
 use crate::metrics::{self, Band, Check, Tolerances};
-use crate::spectral::Welch;
+use crate::spectral::{CrossSpectra, Welch};
 
 /// Coherence below which a bin is left out of the FRF error when the tolerances give none.
 pub const DEFAULT_MIN_COHERENCE: f64 = 0.5;
@@ -49,12 +49,41 @@ pub fn compare(
     measured: &Frf,
     tol: &Tolerances,
 ) -> Result<Comparison> {
+    let peak = |v: &[f64]| v.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+    let whole = WholeRecord {
+        simulated_cross: welch.cross(input, simulated_output),
+        fit_percent: metrics::nrmse_fit_percent(output, simulated_output),
+        rms_attenuation_measured: metrics::rms_attenuation(input, output),
+        rms_attenuation_simulated: metrics::rms_attenuation(input, simulated_output),
+        peak_measured: peak(output),
+        peak_simulated: peak(simulated_output),
+    };
+    compare_whole(whole, welch.window(), measured, tol)
+}
+
+/// What [`compare`] computes over the whole record, however it was computed (from slices, or
+/// streamed through a long recording), each with its error.
+#[derive(Debug)]
+pub struct WholeRecord {
+    /// Input against the simulated output.
+    pub simulated_cross: Result<CrossSpectra>,
+    pub fit_percent: Result<f64>,
+    pub rms_attenuation_measured: Result<f64>,
+    pub rms_attenuation_simulated: Result<f64>,
+    /// Largest |output|, measured and simulated.
+    pub peak_measured: f64,
+    pub peak_simulated: f64,
+}
+
+/// [`compare`] from the whole-record values (`window` the Welch estimator's), its errors in
+/// the same order.
+pub fn compare_whole(w: WholeRecord, window: &[f64], measured: &Frf, tol: &Tolerances) -> Result<Comparison> {
     let band = tol.band()?;
-    let simulated = Frf::from_cross(&welch.cross(input, simulated_output)?, welch.window());
+    let simulated = Frf::from_cross(&w.simulated_cross?, window);
     let min_coherence = tol.min_coherence.unwrap_or(DEFAULT_MIN_COHERENCE);
-    let fit_percent = metrics::nrmse_fit_percent(output, simulated_output)?;
-    let rms_attenuation_measured = metrics::rms_attenuation(input, output)?;
-    let rms_attenuation_simulated = metrics::rms_attenuation(input, simulated_output)?;
+    let fit_percent = w.fit_percent?;
+    let rms_attenuation_measured = w.rms_attenuation_measured?;
+    let rms_attenuation_simulated = w.rms_attenuation_simulated?;
     let (frf_error, frf_error_bins) = metrics::weighted_frf_error(
         &measured.f_hz,
         &measured.h1,
@@ -80,7 +109,6 @@ pub fn compare(
     if let Some(l) = tol.max_frf_error {
         checks.push(Check::at_most("coherence-weighted FRF error", frf_error, l));
     }
-    let peak = |v: &[f64]| v.iter().fold(0.0f64, |m, x| m.max(x.abs()));
     Ok(Comparison {
         fit_percent,
         rms_attenuation_measured,
@@ -93,8 +121,8 @@ pub fn compare(
         band_max_h1_measured,
         band_mean_h1_simulated,
         band_max_h1_simulated,
-        peak_measured: peak(output),
-        peak_simulated: peak(simulated_output),
+        peak_measured: w.peak_measured,
+        peak_simulated: w.peak_simulated,
         checks,
         simulated,
     })

@@ -8,13 +8,14 @@ use datasets::table::TableFormat;
 use datasets::{Provenance, Recording, RecordingInfo};
 
 use super::{Curve, Plot, Rendered, ReportInput, Section, Verdict};
-use crate::commands::{analytic_frf, compare_recordings};
+use crate::commands::{self, analytic_frf, compare_recordings};
 use crate::error::{AnalysisError, Result};
 use crate::frf::{Frf, frf_band, psd_band};
 use crate::metrics::{self, Band};
 use crate::recording::{self, Integrity, Signals, not_all_zero};
 use crate::spectral::{C64, CrossSpectra, SpectralOptions, Welch, WelchSettings};
-use crate::validation::Comparison;
+use crate::stream::StreamMode;
+use crate::validation::{Comparison, compare_whole};
 
 /// What a report is of: the files, the channel and fields, where it goes.
 #[derive(Debug, Clone)]
@@ -63,6 +64,9 @@ pub struct ReportData {
     pub analytic: Vec<C64>,
     pub params_source: String,
     pub recording_sha256: String,
+    /// rms(output) / rms(input) measured, means removed (`None`: the input is constant, an
+    /// error when the report is built).
+    pub rms_attenuation: Option<f64>,
 }
 
 /// A table the report writes as `STEM.parquet` and `STEM.csv`.
@@ -114,6 +118,18 @@ const PLOTS: [&str; 6] = ["base", "traces", "psd", "frf_magnitude", "frf_phase",
 /// Unless `force`, any file the report would write that exists already is an error first
 /// (the first of [`outputs`] found).
 pub fn gather(job: &ReportJob, opts: &SpectralOptions, resample: bool) -> Result<ReportData> {
+    gather_with(job, opts, resample, StreamMode::Auto)
+}
+
+/// [`gather`], each recording read whole or streamed as `mode` decides
+/// ([`recording::load_with`]); the report is the same either way. Streamed, only the traces'
+/// first 10 s are kept in memory.
+pub fn gather_with(
+    job: &ReportJob,
+    opts: &SpectralOptions,
+    resample: bool,
+    mode: StreamMode,
+) -> Result<ReportData> {
     if !job.force {
         let existing = outputs(job.sim.is_some())
             .into_iter()
@@ -125,13 +141,54 @@ pub fn gather(job: &ReportJob, opts: &SpectralOptions, resample: bool) -> Result
     }
     let tol = recording::read_tolerances(job.tolerances.as_deref())?;
     let band = tol.band()?;
-    let m = recording::load(&job.file, &job.topic, resample)?;
-    let (x, y) = (m.field(&job.input)?, m.field(&job.output)?);
-    not_all_zero(x, &job.input)?;
-    not_all_zero(y, &job.output)?;
-    let ws = opts.settings(m.fs_hz, m.columns.len())?;
-    let welch = Welch::new(ws)?;
-    let cross = welch.cross(x, y)?;
+    // The median average does not stream.
+    let mode = match opts.average {
+        crate::spectral::Average::Median => StreamMode::Never,
+        crate::spectral::Average::Mean => mode,
+    };
+    let m = recording::load_with(&job.file, &job.topic, resample, mode)?;
+    // The simulation is loaded here, its error kept for where the in-memory path meets it.
+    let mut sim_loaded = job
+        .sim
+        .as_ref()
+        .map(|path| recording::load_with(path, &job.sim_topic, resample, mode));
+    let mut m = m;
+    if let Some(Ok(s)) = sim_loaded.as_mut()
+        && let Some((m2, s2)) = recording::in_step(&m, s)?
+    {
+        (m, *s) = (m2, s2);
+    }
+    let streamed = m.streamed || matches!(&sim_loaded, Some(Ok(s)) if s.streamed);
+    let (ws, welch, cross, mut pass, rms_attenuation) = if streamed {
+        let (xi, yi) = (m.field_index(&job.input)?, m.field_index(&job.output)?);
+        let n_show = ((10.0 * m.fs_hz) as usize).min(m.frames);
+        let sim = match &sim_loaded {
+            Some(Ok(s)) => s.field_index(&job.output).ok().map(|i| (s, i)),
+            _ => None,
+        };
+        let commands::Pass { ws, mut t, centred } =
+            commands::run_pass(&m, (xi, yi), sim, opts, true, n_show)?;
+        commands::zero(t.x.all_zero, &job.input)?;
+        commands::zero(t.y.all_zero, &job.output)?;
+        let ws = ws?;
+        let welch = Welch::new(ws)?;
+        let cross = std::mem::replace(&mut t.cross, Err(crate::stream::no_settings()));
+        let rms = centred.as_ref().and_then(|c| {
+            let n = m.frames;
+            let rx = metrics::rms_of_sum(c.x.0, n);
+            metrics::attenuation_of(rx, metrics::rms_of_sum(c.y.0, n)).ok()
+        });
+        (ws, welch, cross?, Some((t, centred)), rms)
+    } else {
+        let (x, y) = (m.field(&job.input)?, m.field(&job.output)?);
+        not_all_zero(x, &job.input)?;
+        not_all_zero(y, &job.output)?;
+        let ws = opts.settings(m.fs_hz, m.frames)?;
+        let welch = Welch::new(ws)?;
+        let cross = welch.cross(x, y)?;
+        let rms = metrics::rms_attenuation(x, y).ok();
+        (ws, welch, cross, None, rms)
+    };
     let meas = Frf::from_cross(&cross, welch.window());
     let psd_input_band = psd_band(&cross.pxx, meas.edof, opts.level)?;
     let psd_output_band = psd_band(&cross.pyy, meas.edof, opts.level)?;
@@ -142,9 +199,24 @@ pub fn gather(job: &ReportJob, opts: &SpectralOptions, resample: bool) -> Result
     let mut sim = None;
     let mut params_source = "MODEL.md defaults".to_owned();
     let mut p = replay::params::TandemParams::default();
-    if let Some(path) = &job.sim {
-        let s = recording::load(path, &job.sim_topic, resample)?;
-        let comparison = compare_recordings(&m, &s, &job.input, &job.output, &welch, &meas, &tol)?;
+    if let (Some(path), Some(loaded)) = (&job.sim, sim_loaded) {
+        let mut s = loaded?;
+        let comparison = match pass.as_mut() {
+            Some((t, centred)) => {
+                m.field(&job.input)?;
+                m.field(&job.output)?;
+                s.field(&job.output)?;
+                // The traces' first frames, as the columns in memory would give them.
+                if let Some(head) = t.sim.as_mut().map(|p| std::mem::take(&mut p.head)) {
+                    for (col, h) in s.columns.fields.iter_mut().zip(head) {
+                        col.2 = h;
+                    }
+                }
+                let whole = commands::whole_record(t, centred.as_ref(), &m, &s)?;
+                compare_whole(whole, welch.window(), &meas, &tol)?
+            }
+            None => compare_recordings(&m, &s, &job.input, &job.output, &welch, &meas, &tol)?,
+        };
         let provenance = Recording::open(path)?.metadata::<Provenance>()?;
         if let Some(t) = provenance
             .as_ref()
@@ -182,6 +254,7 @@ pub fn gather(job: &ReportJob, opts: &SpectralOptions, resample: bool) -> Result
         analytic,
         params_source,
         recording_sha256: datasets::file_sha256(&job.file)?,
+        rms_attenuation,
     })
 }
 
@@ -292,7 +365,12 @@ pub fn build(d: &ReportData) -> Result<Report> {
             ),
             kv(
                 "RMS attenuation measured",
-                format!("{:.5}", metrics::rms_attenuation(x, y)?),
+                format!(
+                    "{:.5}",
+                    d.rms_attenuation.ok_or_else(|| AnalysisError::AllZero {
+                        channel: "input".into(),
+                    })?
+                ),
             ),
         ],
     };

@@ -15,6 +15,7 @@ use analysis::commands::{self, Output};
 use analysis::recording::{self, Integrity};
 use analysis::report::{self, ReportJob};
 use analysis::spectral::{Average, Detrend, Scaling, SpectralOptions};
+use analysis::stream::StreamMode;
 use clap::{Args, Parser, Subcommand, ValueEnum};
 use vocab::topic;
 
@@ -51,6 +52,13 @@ pub struct Transmission {
     pub output: String,
 }
 
+#[derive(Clone, Copy, ValueEnum)]
+enum StreamArg {
+    Auto,
+    Always,
+    Never,
+}
+
 #[derive(Args, Clone)]
 struct SpectralArgs {
     /// Segment length [samples] (default: 4096, or the largest power of two giving 8 segments).
@@ -73,9 +81,15 @@ struct SpectralArgs {
     /// Median averaging instead of the mean.
     #[arg(long)]
     median: bool,
-    /// Resample onto a uniform grid when the sampling is not uniform (otherwise an error).
+    /// Resample onto a uniform grid when the sampling is not uniform (otherwise an error);
+    /// a resampled record is held in memory whole.
     #[arg(long)]
     resample: bool,
+    /// Read the recording chunk by chunk (bounded memory) or whole: auto streams when the
+    /// channel's columns would take more than 1 GiB. The results are the same either way;
+    /// --median (every segment at once) and a --resample'd record are read whole.
+    #[arg(long, value_enum, default_value = "auto")]
+    stream: StreamArg,
     /// Confidence level of the bands.
     #[arg(long, default_value_t = 0.95)]
     level: f64,
@@ -112,9 +126,18 @@ impl SpectralArgs {
         }
     }
 
+    /// Whether to stream: the median average needs the whole record.
+    fn mode(&self) -> StreamMode {
+        match (self.median, self.stream) {
+            (true, _) | (false, StreamArg::Never) => StreamMode::Never,
+            (false, StreamArg::Auto) => StreamMode::Auto,
+            (false, StreamArg::Always) => StreamMode::Always,
+        }
+    }
+
     /// A channel of a recording, the sampling hint added to its error.
     fn load(&self, path: &std::path::Path, topic: &str) -> anyhow::Result<recording::Signals> {
-        recording::load(path, topic, self.resample).map_err(hint)
+        recording::load_with(path, topic, self.resample, self.mode()).map_err(hint)
     }
 
     /// Writes the table if `--parquet`, then prints the JSON or the text.
@@ -325,7 +348,8 @@ fn run(cli: Cli) -> anyhow::Result<Outcome> {
                 input,
                 output,
             };
-            let data = report::gather(&job, &spectral.options(), spectral.resample).map_err(hint)?;
+            let data = report::gather_with(&job, &spectral.options(), spectral.resample, spectral.mode())
+                .map_err(hint)?;
             let lost = warn(data.integrity());
             let r = report::build(&data)?;
             let rendered = report::render(&r.input)?;
