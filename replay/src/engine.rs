@@ -116,12 +116,21 @@ pub fn step_budget(samples: u64, span_s: f64) -> u64 {
 
 /// Refuses an RK4 step that needs more steps over `t_s` than [`step_budget`] allows.
 fn check_fixed_step(integrator: Integrator, t_s: &[f64]) -> Result<()> {
+    let span_s = t_s.last().copied().unwrap_or(0.0) - t_s.first().copied().unwrap_or(0.0);
+    check_fixed_step_over(integrator, t_s.len() as u64, span_s)
+}
+
+/// The check of an RK4 step that a whole-record replay makes before any work (refused:
+/// [`ReplayError::FixedStepTooSmall`]), for a record known only by its number of samples and
+/// the span from its first sample time to its last: what a replay that reads its record in
+/// batches ([`crate::stream`]) learns in a first pass over the times. Nothing to check for the
+/// adaptive integrators.
+pub fn check_fixed_step_over(integrator: Integrator, samples: u64, span_s: f64) -> Result<()> {
     let Integrator::Rk4 { dt_s } = integrator else {
         return Ok(());
     };
-    let span_s = t_s.last().copied().unwrap_or(0.0) - t_s.first().copied().unwrap_or(0.0);
     let steps = span_s / dt_s;
-    let budget = step_budget(t_s.len() as u64, span_s);
+    let budget = step_budget(samples, span_s);
     if steps > budget as f64 {
         return Err(ReplayError::FixedStepTooSmall {
             dt_s,
@@ -135,7 +144,7 @@ fn check_fixed_step(integrator: Integrator, t_s: &[f64]) -> Result<()> {
 
 /// Ends a simulation whose angles left [`MAX_ANGLE_RAD`] (or are not finite) at time `t_s`.
 #[inline(always)]
-fn within_bounds<const K: usize>(t_s: f64, angles: [(&'static str, f64); K]) -> Result<()> {
+pub(crate) fn within_bounds<const K: usize>(t_s: f64, angles: [(&'static str, f64); K]) -> Result<()> {
     // One compare per angle; NaN fails it too.
     if angles.iter().all(|(_, v)| v.abs() <= MAX_ANGLE_RAD) {
         return Ok(());
@@ -153,7 +162,7 @@ fn within_bounds<const K: usize>(t_s: f64, angles: [(&'static str, f64); K]) -> 
 }
 
 #[inline(always)]
-fn tandem_angles(x: &[f64; tandem::N]) -> [(&'static str, f64); 3] {
+pub(crate) fn tandem_angles(x: &[f64; tandem::N]) -> [(&'static str, f64); 3] {
     [
         ("frame angle", x[0]),
         ("precession angle", x[2]),
@@ -162,7 +171,7 @@ fn tandem_angles(x: &[f64; tandem::N]) -> [(&'static str, f64); 3] {
 }
 
 #[inline(always)]
-fn force_angles(x: &[f64; force::N]) -> [(&'static str, f64); 2] {
+pub(crate) fn force_angles(x: &[f64; force::N]) -> [(&'static str, f64); 2] {
     [
         ("platform angle relative to the body", x[0]),
         ("precession angle", x[2]),
@@ -297,7 +306,7 @@ pub fn replay_tandem_with_progress(
 /// the air-spring states of variants without them and stay zero, and integrating them cost 12 %
 /// of a linear-spring replay (docs/BENCHMARKS.md). The error norm counts only slots in use, so
 /// the steps and outputs are bit-identical to the 8-slot [`TandemStream`]'s.
-struct Slots<'a, const M: usize>(SampledTandem<'a>);
+pub(crate) struct Slots<'a, const M: usize>(pub(crate) SampledTandem<'a>);
 
 impl<const M: usize> Slots<'_, M> {
     #[inline(always)]

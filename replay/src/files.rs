@@ -318,15 +318,17 @@ pub fn plan_jobs(
     Ok(jobs)
 }
 
-/// Replays one recording: picks the excitation's channel and field, refuses a counter with
-/// gaps (unless allowed), simulates, and writes the simulated channel frame-aligned with the
-/// input's, the input's run and rig records, the parameters as `params.toml`, and the
-/// provenance with the SHA-256 of every message written.
-pub fn replay_recording(
-    job: &ReplayJob,
-    o: &ReplayOptions,
-    progress: &dyn Progress,
-) -> Result<ReplaySummary> {
+/// The recording a job replays, with the excitation's channel and field picked.
+struct Input {
+    rec: Recording,
+    topic: String,
+    field: String,
+}
+
+/// The first steps of every replay: refuses an existing output (unless `overwrite`), loads the
+/// parameter file, opens the recording and picks the excitation's channel (the option's, else
+/// the first `/excitation/` or other channel with the field) and field.
+fn open_input(job: &ReplayJob, o: &ReplayOptions) -> Result<(ParamFile, Input)> {
     refuse_existing(&job.output, o.overwrite)?;
     let file = ParamFile::load_or_default(job.params.as_deref())?;
     let rec = Recording::open(&job.input)?;
@@ -360,132 +362,290 @@ pub fn replay_recording(
             }
         }
     };
-    let cols = rec.read_columns(&topic, TimeRange::ALL)?;
+    Ok((file, Input { rec, topic, field }))
+}
+
+/// An input frame's counter and times, which its simulated frame carries.
+#[derive(Debug, Clone, Copy)]
+struct Stamp {
+    seq: u64,
+    device_time_s: f64,
+    log_time_ns: u64,
+    publish_time_ns: u64,
+}
+
+/// A replay's output as it is written (staged, so that an error anywhere leaves nothing):
+/// the run, rig and parameter records, the simulated channel's frames with the SHA-256 of
+/// every message, then the provenance.
+struct SimOutput {
+    staged: Staged,
+    w: datasets::RecordingWriter,
+    ch: datasets::ChannelId,
+    layout: ChannelLayout,
+    hasher: sha2::Sha256,
+    buf: Vec<u8>,
+}
+
+impl SimOutput {
+    fn create(job: &ReplayJob, o: &ReplayOptions, rec: &Recording, params_toml: &str) -> Result<Self> {
+        let layout = ChannelLayout::from_spec(&o.model.sim_layout())?;
+        let run = rec.metadata::<RunInfo>()?.unwrap_or_default();
+        let staged = Staged::new(&job.output, o.overwrite)?;
+        let mut w = WriterOptions::new()
+            .overwrite(true)
+            .flush_interval(None)
+            .create(staged.path())?;
+        w.write_metadata(&RunInfo {
+            run_id: format!("{}-sim-{}", run.run_id, o.model.name()),
+            tool: "replay".into(),
+            tool_version: env!("CARGO_PKG_VERSION").into(),
+            note: format!(
+                "{} replayed through the {} model",
+                job.input.display(),
+                o.model.name()
+            ),
+            ..run.clone()
+        })?;
+        if let Some(rig) = rec.metadata::<RigInfo>()? {
+            w.write_metadata(&rig)?;
+        }
+        w.attach(
+            "params.toml",
+            "application/toml",
+            params_toml.as_bytes(),
+            run.start_time_ns,
+        )?;
+        let ch = w.add_channel(&layout)?;
+        Ok(Self {
+            staged,
+            w,
+            ch,
+            layout,
+            hasher: sha2::Sha256::new(),
+            buf: Vec::new(),
+        })
+    }
+
+    /// The simulated frame of the input frame `at`.
+    fn frame(&mut self, at: &Stamp, values: &[f64]) -> Result<()> {
+        self.layout
+            .encode(at.seq, at.device_time_s, values, &mut self.buf)?;
+        self.hasher.update(&self.buf);
+        self.w.write_frame(
+            self.ch,
+            &Frame {
+                seq: at.seq,
+                device_time_s: at.device_time_s,
+                log_time_ns: at.log_time_ns,
+                publish_time_ns: at.publish_time_ns,
+                values,
+            },
+        )?;
+        Ok(())
+    }
+
+    /// Writes the provenance (settings, the input's hash and integrity note, the hash of the
+    /// frames written), closes the file and renames it to its name; returns the frames written
+    /// and the input's integrity note.
+    fn finish(
+        mut self,
+        job: &ReplayJob,
+        o: &ReplayOptions,
+        input: &Input,
+        params_toml: String,
+    ) -> Result<(u64, Option<String>)> {
+        let mut settings_map: BTreeMap<String, String> = o.settings.describe().into_iter().collect();
+        settings_map.insert("input_topic".into(), input.topic.clone());
+        settings_map.insert("input_field".into(), input.field.clone());
+        settings_map.insert("allow_gaps".into(), o.allow_gaps.to_string());
+        let integrity = input.rec.integrity_note();
+        if let Some(note) = &integrity {
+            settings_map.insert("input_integrity".into(), note.clone());
+        }
+        self.w.write_metadata(&Provenance {
+            input_file: job.input.display().to_string(),
+            input_sha256: datasets::file_sha256(&job.input)?,
+            model: o.model.name().into(),
+            parameters: params_toml,
+            solver: o.settings.integrator.describe(),
+            settings: settings_map,
+            output_sha256: datasets::hex(&self.hasher.finalize()),
+            tool_version: env!("CARGO_PKG_VERSION").into(),
+        })?;
+        let summary = self.w.finish()?;
+        drop(self.w);
+        self.staged.commit()?;
+        Ok((summary.frames, integrity))
+    }
+}
+
+/// The number of frames of `topic` and the span of their device times (last minus first),
+/// read through once: what the RK4 step's budget for the whole record needs before any work.
+fn record_span(rec: &Recording, topic: &str) -> Result<(u64, f64)> {
+    let (mut frames, mut first, mut last) = (0u64, None, 0.0);
+    for batch in rec.column_batches(topic, TimeRange::ALL)? {
+        let cols = batch?;
+        if let (Some(&a), Some(&b)) = (cols.device_time_s.first(), cols.device_time_s.last()) {
+            first.get_or_insert(a);
+            last = b;
+        }
+        frames += cols.len() as u64;
+    }
+    // As the whole-record replay computes it, from the times relative to the first.
+    Ok((
+        frames,
+        first.map_or(0.0, |f| {
+            let relative = |t: f64| t - f;
+            relative(last) - relative(f)
+        }),
+    ))
+}
+
+/// Column batches as [`read_ahead`] hands them on.
+type Batches<'a> = dyn Iterator<Item = datasets::Result<datasets::Columns>> + 'a;
+
+/// Hands `consume` the column batches of `topic` in file order, read one batch ahead on a
+/// thread of their own: decoding the next batch overlaps the work on this one, and at most
+/// three batches are in memory (the one worked on, the one waiting, the one being read). An
+/// error of `consume` stops the reading.
+fn read_ahead(
+    rec: &Recording,
+    topic: &str,
+    consume: &mut dyn FnMut(&mut Batches<'_>) -> Result<()>,
+) -> Result<()> {
+    let batches = rec.column_batches(topic, TimeRange::ALL)?;
+    std::thread::scope(|s| {
+        let (tx, rx) = std::sync::mpsc::sync_channel(1);
+        s.spawn(move || {
+            for batch in batches {
+                if tx.send(batch).is_err() {
+                    break;
+                }
+            }
+        });
+        let mut received = rx.into_iter();
+        let done = consume(&mut received);
+        // Hung up: a reader still sending stops at once.
+        drop(received);
+        done
+    })
+}
+
+/// Replays one recording: picks the excitation's channel and field, refuses a counter with
+/// gaps (unless allowed), simulates, and writes the simulated channel frame-aligned with the
+/// input's, the input's run and rig records, the parameters as `params.toml`, and the
+/// provenance with the SHA-256 of every message written.
+///
+/// The recording streams through ([`Recording::column_batches`], [`sim::SimStream`]): each
+/// batch of a few chunks is checked (the counter, the samples), simulated and written while
+/// the next is read ([`read_ahead`]), so memory stays that of a few batches however long the
+/// run. The output is the
+/// one a replay of the whole record in memory writes, bit for bit; an error midway (a gap, a
+/// damaged chunk, a diverging model) leaves no output, the output being staged.
+/// `ReplaySummary::wall_s` is the time spent integrating.
+pub fn replay_recording(
+    job: &ReplayJob,
+    o: &ReplayOptions,
+    progress: &dyn Progress,
+) -> Result<ReplaySummary> {
+    let (file, input) = open_input(job, o)?;
+    let (rec, topic) = (&input.rec, input.topic.as_str());
+    let channel = rec.channel(topic)?;
     let no_field = |field: &str, purpose| FilesError::NoField {
         input: job.input.clone(),
-        topic: topic.clone(),
+        topic: topic.to_owned(),
         field: field.to_owned(),
         purpose,
     };
-    let values = cols.field(&field).ok_or_else(|| no_field(&field, ""))?;
-    if !o.allow_gaps {
-        sim::check_contiguous(&cols.seq)?;
-    }
-    let t0 = cols.device_time_s.first().copied().unwrap_or(0.0);
-    let t: Vec<f64> = cols.device_time_s.iter().map(|t| t - t0).collect();
+    let index = |field: &str, purpose| {
+        channel
+            .layout
+            .field_index(field)
+            .ok_or_else(|| no_field(field, purpose))
+    };
+    let excitation = index(&input.field, "")?;
     let inner = match o.model {
-        Model::TwoAxis => Some(
-            cols.field(field::BASE_ANGLE_INNER_RAD)
-                .ok_or_else(|| no_field(field::BASE_ANGLE_INNER_RAD, " for the inner axis"))?,
-        ),
+        Model::TwoAxis => Some(index(field::BASE_ANGLE_INNER_RAD, " for the inner axis")?),
         _ => None,
     };
     let disturbance = match o.model {
-        Model::Force => rec
-            .channel(&topic)
-            .ok()
-            .and_then(|c| c.layout.field_index(field::DISTURBANCE_TORQUE_N_M))
-            .and_then(|_| cols.field(field::DISTURBANCE_TORQUE_N_M)),
+        Model::Force => channel.layout.field_index(field::DISTURBANCE_TORQUE_N_M),
         _ => None,
     };
-    progress.add_length(t.len() as u64);
-    let started = Instant::now();
-    let mut done = 0usize;
-    let mut on_progress = |n: usize| {
-        progress.advance((n - done) as u64);
-        done = n;
-    };
-    let drive = Drive {
-        t_s: &t,
-        excitation: values,
-        inner,
-        disturbance,
-    };
-    let simulated = sim::simulate(o.model, &file, &o.settings, &drive, &mut on_progress)?;
-    let wall_s = started.elapsed().as_secs_f64();
-    let spec = o.model.sim_layout();
-    let layout = ChannelLayout::from_spec(&spec)?;
-    let params_toml = simulated.params.to_toml();
-
-    // Write: frames aligned with the input's, then provenance with the hash of what was written.
-    let run = rec.metadata::<RunInfo>()?.unwrap_or_default();
-    let staged = Staged::new(&job.output, o.overwrite)?;
-    let mut w = WriterOptions::new()
-        .overwrite(true)
-        .flush_interval(None)
-        .create(staged.path())?;
-    w.write_metadata(&RunInfo {
-        run_id: format!("{}-sim-{}", run.run_id, o.model.name()),
-        tool: "replay".into(),
-        tool_version: env!("CARGO_PKG_VERSION").into(),
-        note: format!(
-            "{} replayed through the {} model",
-            job.input.display(),
-            o.model.name()
-        ),
-        ..run.clone()
-    })?;
-    if let Some(rig) = rec.metadata::<RigInfo>()? {
-        w.write_metadata(&rig)?;
+    if let crate::integrate::Integrator::Rk4 { .. } = o.settings.integrator {
+        let (frames, span_s) = record_span(rec, topic)?;
+        crate::engine::check_fixed_step_over(o.settings.integrator, frames, span_s)?;
     }
-    w.attach(
-        "params.toml",
-        "application/toml",
-        params_toml.as_bytes(),
-        run.start_time_ns,
-    )?;
-    let ch = w.add_channel(&layout)?;
-    let mut hasher = sha2::Sha256::new();
-    let mut buf = Vec::new();
-    let rows = &simulated.columns;
-    let mut frame = vec![0.0; rows.len()];
-    for i in 0..cols.len() {
-        for (v, col) in frame.iter_mut().zip(rows) {
-            *v = col[i];
-        }
-        layout.encode(cols.seq[i], cols.device_time_s[i], &frame, &mut buf)?;
-        hasher.update(&buf);
-        w.write_frame(
-            ch,
-            &Frame {
+    let mut stream = sim::SimStream::new(o.model, &file, &o.settings, disturbance.is_some())?;
+    let width = stream.width();
+    let params_toml = stream.params().to_toml();
+    let mut out = SimOutput::create(job, o, rec, &params_toml)?;
+    progress.add_length(channel.frames);
+
+    let mut gaps = sim::Contiguity::default();
+    let (mut t0, mut span_s, mut wall) = (None, 0.0, std::time::Duration::ZERO);
+    let (mut t, mut rows, mut unwritten) = (Vec::new(), Vec::new(), Vec::<Stamp>::new());
+    read_ahead(rec, topic, &mut |batches| {
+        for batch in batches {
+            let cols = batch?;
+            if cols.is_empty() {
+                continue;
+            }
+            if !o.allow_gaps {
+                gaps.check(&cols.seq)?;
+            }
+            let t0 = *t0.get_or_insert(cols.device_time_s[0]);
+            t.clear();
+            t.extend(cols.device_time_s.iter().map(|d| d - t0));
+            let column = |i: usize| cols.fields[i].2.as_slice();
+            let drive = Drive {
+                t_s: &t,
+                excitation: column(excitation),
+                inner: inner.map(column),
+                disturbance: disturbance.map(column),
+            };
+            rows.clear();
+            let started = Instant::now();
+            stream.push(&drive, &mut rows)?;
+            wall += started.elapsed();
+            // The frames simulated: the oldest unwritten input frames, then this batch's.
+            let stamp = |i: usize| Stamp {
                 seq: cols.seq[i],
                 device_time_s: cols.device_time_s[i],
                 log_time_ns: cols.log_time_ns[i],
                 publish_time_ns: cols.publish_time_ns[i],
-                values: &frame,
-            },
-        )?;
-    }
-    let mut settings_map: BTreeMap<String, String> = o.settings.describe().into_iter().collect();
-    settings_map.insert("input_topic".into(), topic.clone());
-    settings_map.insert("input_field".into(), field.clone());
-    settings_map.insert("allow_gaps".into(), o.allow_gaps.to_string());
-    let integrity = rec.integrity_note();
-    if let Some(note) = &integrity {
-        settings_map.insert("input_integrity".into(), note.clone());
-    }
-    w.write_metadata(&Provenance {
-        input_file: job.input.display().to_string(),
-        input_sha256: datasets::file_sha256(&job.input)?,
-        model: o.model.name().into(),
-        parameters: params_toml,
-        solver: o.settings.integrator.describe(),
-        settings: settings_map,
-        output_sha256: datasets::hex(&hasher.finalize()),
-        tool_version: env!("CARGO_PKG_VERSION").into(),
+            };
+            let produced = rows.len() / width;
+            for (k, values) in rows.chunks_exact(width).enumerate() {
+                let at = unwritten
+                    .get(k)
+                    .copied()
+                    .unwrap_or_else(|| stamp(k - unwritten.len()));
+                out.frame(&at, values)?;
+            }
+            let next = produced.saturating_sub(unwritten.len());
+            unwritten = unwritten
+                .iter()
+                .skip(produced)
+                .copied()
+                .chain((next..cols.len()).map(stamp))
+                .collect();
+            progress.advance(produced as u64);
+            span_s = t.last().copied().unwrap_or(span_s);
+        }
+        Ok(())
     })?;
-    let summary = w.finish()?;
-    drop(w);
-    staged.commit()?;
+    let lock_flag_samples = stream.finish()?;
+    let (frames, integrity) = out.finish(job, o, &input, params_toml)?;
     Ok(ReplaySummary {
-        frames: summary.frames,
-        topic: spec.topic,
+        frames,
+        topic: o.model.sim_layout().topic,
         output: job.output.clone(),
         model: o.model,
         solver: o.settings.integrator.describe(),
-        span_s: t.last().copied().unwrap_or(0.0),
-        wall_s,
-        lock_flag_samples: simulated.lock_flag_samples,
+        span_s,
+        wall_s: wall.as_secs_f64(),
+        lock_flag_samples,
         integrity,
     })
 }
@@ -1030,6 +1190,260 @@ mod tests {
         assert_eq!(whole.integrity, None);
         let prov: Provenance = Recording::open(&job.output).unwrap().require_metadata().unwrap();
         assert!(!prov.settings.contains_key("input_integrity"));
+    }
+
+    /// The replay as it was before it streamed, the reference: the whole channel read into
+    /// memory, the counter checked over it, [`sim::simulate`] on the whole arrays, the frames
+    /// written after (through the same output records).
+    fn replay_in_memory(job: &ReplayJob, o: &ReplayOptions) -> Result<ReplaySummary> {
+        let (file, input) = open_input(job, o)?;
+        let cols = input.rec.read_columns(&input.topic, TimeRange::ALL)?;
+        let values = cols.field(&input.field).unwrap();
+        if !o.allow_gaps {
+            sim::check_contiguous(&cols.seq)?;
+        }
+        let t0 = cols.device_time_s.first().copied().unwrap_or(0.0);
+        let t: Vec<f64> = cols.device_time_s.iter().map(|t| t - t0).collect();
+        let drive = Drive {
+            t_s: &t,
+            excitation: values,
+            inner: cols.field(field::BASE_ANGLE_INNER_RAD),
+            disturbance: match o.model {
+                Model::Force => cols.field(field::DISTURBANCE_TORQUE_N_M),
+                _ => None,
+            },
+        };
+        let simulated = sim::simulate(o.model, &file, &o.settings, &drive, &mut |_| ())?;
+        let params_toml = simulated.params.to_toml();
+        let mut out = SimOutput::create(job, o, &input.rec, &params_toml)?;
+        let mut frame = vec![0.0; simulated.columns.len()];
+        for i in 0..cols.len() {
+            for (v, col) in frame.iter_mut().zip(&simulated.columns) {
+                *v = col[i];
+            }
+            let at = Stamp {
+                seq: cols.seq[i],
+                device_time_s: cols.device_time_s[i],
+                log_time_ns: cols.log_time_ns[i],
+                publish_time_ns: cols.publish_time_ns[i],
+            };
+            out.frame(&at, &frame)?;
+        }
+        let (frames, integrity) = out.finish(job, o, &input, params_toml)?;
+        Ok(ReplaySummary {
+            frames,
+            topic: o.model.sim_layout().topic,
+            output: job.output.clone(),
+            model: o.model,
+            solver: o.settings.integrator.describe(),
+            span_s: t.last().copied().unwrap_or(0.0),
+            wall_s: 0.0,
+            lock_flag_samples: simulated.lock_flag_samples,
+            integrity,
+        })
+    }
+
+    /// A `/rig/samples` recording in chunks of 2 KiB (about 25 frames, so a batch of a few
+    /// chunks holds about a hundred), at 1 kHz from t = 1 s, one frame per counter value in
+    /// `seqs`: the base angles of both axes, the body angle and (with `disturbance`) a torque.
+    fn small_chunks(path: &Path, seqs: impl Iterator<Item = u64>, disturbance: bool) {
+        let mut fields = vec![
+            Field::new(field::BASE_ANGLE_RAD, "rad", "base"),
+            Field::new(field::BASE_ANGLE_OUTER_RAD, "rad", "outer"),
+            Field::new(field::BASE_ANGLE_INNER_RAD, "rad", "inner"),
+            Field::new(field::BODY_ANGLE_RAD, "rad", "body"),
+        ];
+        if disturbance {
+            fields.push(Field::new(field::DISTURBANCE_TORQUE_N_M, "N m", "torque"));
+        }
+        let layout = ChannelLayout::new("/rig/samples", "gyrorig/msg/RigSamples", fields).unwrap();
+        let mut w = WriterOptions::new()
+            .chunk_size(2048)
+            .overwrite(true)
+            .create(path)
+            .unwrap();
+        w.write_metadata(&RunInfo {
+            run_id: "small".into(),
+            ..RunInfo::default()
+        })
+        .unwrap();
+        let ch = w.add_channel(&layout).unwrap();
+        for s in seqs {
+            let t = 1.0 + s as f64 * 1e-3;
+            let ns = 1_000_000_000 + s * 1_000_000;
+            let a = 0.01 * (2.0 * std::f64::consts::PI * 6.0 * t).sin() + 0.002 * (37.0 * t).cos();
+            let values = [a, -a, 0.02 * (25.0 * t).cos(), 2.0 * a, 0.05 * (11.0 * t).sin()];
+            w.write_frame(
+                ch,
+                &Frame {
+                    seq: s,
+                    device_time_s: t,
+                    log_time_ns: ns,
+                    publish_time_ns: ns,
+                    values: &values[..layout.fields.len()],
+                },
+            )
+            .unwrap();
+        }
+        w.finish().unwrap();
+    }
+
+    /// Two replays' outcomes, and their outputs' bytes when both wrote one.
+    type Both = (
+        Result<ReplaySummary>,
+        Result<ReplaySummary>,
+        Option<(Vec<u8>, Vec<u8>)>,
+    );
+
+    /// Replays `input` streamed and in memory into two files beside it.
+    fn both(input: &Path, o: &ReplayOptions) -> Both {
+        let job = |name: &str| ReplayJob {
+            input: input.to_path_buf(),
+            params: None,
+            output: input.with_file_name(name),
+        };
+        let (streamed, reference) = (job("streamed.sim.mcap"), job("reference.sim.mcap"));
+        let o = ReplayOptions {
+            overwrite: true,
+            ..o.clone()
+        };
+        let a = replay_recording(&streamed, &o, &());
+        let b = replay_in_memory(&reference, &o);
+        let bytes = match (&a, &b) {
+            (Ok(_), Ok(_)) => Some((
+                std::fs::read(&streamed.output).unwrap(),
+                std::fs::read(&reference.output).unwrap(),
+            )),
+            _ => None,
+        };
+        (a, b, bytes)
+    }
+
+    #[track_caller]
+    fn same_files(input: &Path, o: &ReplayOptions) -> ReplaySummary {
+        let (a, b, bytes) = both(input, o);
+        let (a, b) = (a.unwrap(), b.unwrap());
+        let (sa, sb) = bytes.unwrap();
+        assert!(
+            sa == sb,
+            "{:?}: the streamed output differs from the in-memory one",
+            o.model
+        );
+        assert_eq!(
+            (a.frames, a.span_s.to_bits(), a.lock_flag_samples, &a.integrity),
+            (b.frames, b.span_s.to_bits(), b.lock_flag_samples, &b.integrity)
+        );
+        a
+    }
+
+    #[test]
+    fn a_streamed_replay_writes_the_in_memory_replays_file_byte_for_byte() {
+        let dir = tempfile::tempdir().unwrap();
+        let input = dir.path().join("small.mcap");
+        small_chunks(&input, 0..3000, true);
+        let rec = Recording::open(&input).unwrap();
+        let batches = rec
+            .column_batches("/rig/samples", TimeRange::ALL)
+            .unwrap()
+            .count();
+        assert!(batches > 5, "{batches} batches: they end inside the data");
+        let rk4 = ReplaySettings {
+            integrator: crate::integrate::Integrator::Rk4 { dt_s: 2.5e-4 },
+            interpolation: crate::engine::Interpolation::ZeroOrderHold,
+            ..ReplaySettings::default()
+        };
+        for (model, settings) in [
+            (Model::Tandem, ReplaySettings::default()),
+            (Model::Tandem, rk4),
+            (Model::TwoAxis, ReplaySettings::default()),
+            (Model::Force, ReplaySettings::default()),
+        ] {
+            let o = ReplayOptions {
+                model,
+                settings,
+                ..options()
+            };
+            let s = same_files(&input, &o);
+            assert_eq!(s.frames, 3000, "{model}");
+            let out = Recording::open(dir.path().join("streamed.sim.mcap")).unwrap();
+            let prov: Provenance = out.require_metadata().unwrap();
+            let sim = out
+                .read_columns(model.sim_layout().topic, TimeRange::ALL)
+                .unwrap();
+            assert_eq!(sim.seq, (0..3000).collect::<Vec<u64>>(), "{model}");
+            assert!(prov.output_sha256.len() == 64, "{model}");
+        }
+        // Without a disturbance torque the force model runs on the body angle alone.
+        small_chunks(&input, 0..3000, false);
+        same_files(
+            &input,
+            &ReplayOptions {
+                model: Model::Force,
+                ..options()
+            },
+        );
+    }
+
+    #[test]
+    fn a_gap_midway_is_refused_with_no_output_left_and_replayed_when_allowed() {
+        let dir = tempfile::tempdir().unwrap();
+        let input = dir.path().join("gap.mcap");
+        small_chunks(&input, (0..1500).chain(1600..3000), false);
+        let (a, b, _) = both(&input, &options());
+        let (a, b) = (a.unwrap_err(), b.unwrap_err());
+        assert!(
+            matches!(
+                a,
+                FilesError::Replay(ReplayError::Gap {
+                    index: 1500,
+                    from: 1499,
+                    to: 1600,
+                    missing: 100
+                })
+            ),
+            "{a:?}"
+        );
+        assert_eq!(a.to_string(), b.to_string());
+        assert_eq!(listing(dir.path()), ["gap.mcap"], "no output, no temporary");
+        let allowed = ReplayOptions {
+            allow_gaps: true,
+            ..options()
+        };
+        assert_eq!(same_files(&input, &allowed).frames, 2900);
+        // A model that diverges midway leaves nothing either.
+        std::fs::remove_file(dir.path().join("streamed.sim.mcap")).unwrap();
+        std::fs::remove_file(dir.path().join("reference.sim.mcap")).unwrap();
+        let unstable = dir.path().join("unstable.toml");
+        std::fs::write(&unstable, "[tandem]\nk_c_n_m_per_rad = -500\n").unwrap();
+        let job = ReplayJob {
+            input: input.clone(),
+            params: Some(unstable),
+            output: dir.path().join("u.sim.mcap"),
+        };
+        let e = replay_recording(&job, &allowed, &()).unwrap_err();
+        assert!(
+            matches!(e, FilesError::Replay(ReplayError::OutOfBounds { .. })),
+            "{e:?}"
+        );
+        assert_eq!(listing(dir.path()), ["gap.mcap", "unstable.toml"]);
+    }
+
+    #[test]
+    fn a_cut_off_input_streams_to_its_last_whole_chunk_as_in_memory() {
+        let dir = tempfile::tempdir().unwrap();
+        let input = dir.path().join("cut.mcap");
+        small_chunks(&input, 0..3000, true);
+        let bytes = std::fs::read(&input).unwrap();
+        std::fs::write(&input, &bytes[..bytes.len() * 2 / 3]).unwrap();
+        let s = same_files(&input, &options());
+        assert!(s.frames > 1000 && s.frames < 3000, "{}", s.frames);
+        assert!(s.integrity.unwrap().contains("TRUNCATED"));
+        // The emulated example, cut in its middle.
+        let example = Path::new(env!("CARGO_MANIFEST_DIR")).join("../datasets/examples/emulated-60s.mcap");
+        let bytes = std::fs::read(example).unwrap();
+        std::fs::write(&input, &bytes[..bytes.len() / 2]).unwrap();
+        let s = same_files(&input, &options());
+        assert!(s.integrity.unwrap().contains("TRUNCATED"));
     }
 
     #[test]

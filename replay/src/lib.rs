@@ -10,8 +10,10 @@
 //! settings.
 //!
 //! [`sim`] is one replay's numbers (the counter's contiguity check, the engine per
-//! `vocab::Model`, the simulated columns in the order of `vocab::layout`), and
-//! [`linear::stability_margin`] the one stability rule of `modes`, `tune` and the map.
+//! `vocab::Model`, the simulated columns in the order of `vocab::layout`), on a whole record in
+//! memory or a batch at a time through [`stream`] (the engine carried across batches, the same
+//! outputs bit for bit), and [`linear::stability_margin`] the one stability rule of `modes`,
+//! `tune` and the map.
 //!
 //! Pure numerics: without the `cli` feature this library reads one kind of file only (a
 //! parameter file, `params::ParamFile::load`), does no port or terminal I/O and knows nothing
@@ -42,6 +44,7 @@ pub mod params;
 pub mod report;
 pub mod scenario;
 pub mod sim;
+pub mod stream;
 pub mod tandem;
 pub mod tune;
 
