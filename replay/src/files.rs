@@ -491,14 +491,9 @@ fn record_span(rec: &Recording, topic: &str) -> Result<(u64, f64)> {
         }
         frames += cols.len() as u64;
     }
-    // As the whole-record replay computes it, from the times relative to the first.
-    Ok((
-        frames,
-        first.map_or(0.0, |f| {
-            let relative = |t: f64| t - f;
-            relative(last) - relative(f)
-        }),
-    ))
+    // As the whole-record replay computes it from the times relative to the first: (last -
+    // first) - (first - first), which is last - first exactly.
+    Ok((frames, first.map_or(0.0, |f| last - f)))
 }
 
 /// Column batches as [`read_ahead`] hands them on.
