@@ -1,13 +1,25 @@
 //! The device clock onto the host clock. Frames are stamped on the host when a read returns,
 //! which is always after they were sent; the least-delayed frames lie on a line through the
 //! device clock. [`ClockMap`] keeps, for every window of [`WINDOW_S`] device seconds, the
-//! frame of least apparent latency (least `host - device`), and fits the line through those
-//! points by least squares: its slope is the drift, and the mapped time of a sample is the
-//! host time it would have arrived with the shortest latency seen. A burst of buffered
-//! frames at the start, or a gap while the cable was out, moves no envelope point.
+//! frame of least apparent latency (least `host - device`). Latency only ever adds: a burst of
+//! frames buffered before the logger opened the port, a stalled host or a gap while the cable
+//! was out puts points above the line, never under it. So the line is found in two steps:
+//! first the line under all points that lies closest to them in sum (the linear programme of
+//! Moon, Skelly and Towsley, "Estimation and removal of clock skew from network delay
+//! measurements", 1999; its solution is the edge of the points' lower convex hull above their
+//! mean device time), which no high point can bend; then, since that line rests on two
+//! points only, the least-squares slope through the points within [`FLOOR_BAND`] median
+//! distances of it, lowered to pass under them. Its slope is the drift, and the mapped time of
+//! a sample is the host time it would have arrived with the shortest latency seen. (A
+//! least-squares line through all the points made -3 000 to -20 000 ppm of a 30 ppm clock
+//! when the rig had a 2 s head start.)
 
 /// Device time of one envelope window.
 pub const WINDOW_S: f64 = 2.0;
+
+/// Points farther above the hull's line than this many times the points' median distance
+/// from it are left out of the least-squares slope.
+pub const FLOOR_BAND: f64 = 3.0;
 
 #[derive(Debug, Clone, Default)]
 pub struct ClockMap {
@@ -15,12 +27,14 @@ pub struct ClockMap {
     /// The window's least-latency point (device, host), relative to the origin.
     window: Option<(f64, f64)>,
     window_start: f64,
-    /// Least squares over the closed windows' points (Welford).
-    n: f64,
-    mean_d: f64,
-    mean_h: f64,
-    c_dd: f64,
-    c_dh: f64,
+    /// The closed windows' points, in device-time order.
+    points: Vec<(f64, f64)>,
+    /// Those on their lower convex hull (points come in device-time order, so a point taken
+    /// off the hull never returns to it).
+    hull: Vec<(f64, f64)>,
+    /// The line (a point on it, its slope), fitted when a window closes; `None` until two
+    /// have.
+    line: Option<((f64, f64), f64)>,
 }
 
 impl ClockMap {
@@ -45,21 +59,70 @@ impl ClockMap {
     }
 
     fn add_point(&mut self, d: f64, h: f64) {
-        self.n += 1.0;
-        let dd = d - self.mean_d;
-        self.mean_d += dd / self.n;
-        self.mean_h += (h - self.mean_h) / self.n;
-        self.c_dd += dd * (d - self.mean_d);
-        self.c_dh += dd * (h - self.mean_h);
+        // A point at or before the last one (a device counter gone back) is not kept.
+        if self.points.last().is_some_and(|&(ld, _)| d <= ld) {
+            return;
+        }
+        while let [.., a, b] = self.hull[..] {
+            // b stays only if it lies strictly under the segment from a to the new point.
+            let cross = (b.0 - a.0) * (h - a.1) - (b.1 - a.1) * (d - a.0);
+            if cross > 0.0 {
+                break;
+            }
+            self.hull.pop();
+        }
+        self.hull.push((d, h));
+        self.points.push((d, h));
+        self.line = self.fit();
+    }
+
+    /// The hull's edge above the points' mean device time, then the least-squares slope of
+    /// the points near it, the line lowered under them.
+    fn fit(&self) -> Option<((f64, f64), f64)> {
+        if self.hull.len() < 2 {
+            return None;
+        }
+        let n = self.points.len() as f64;
+        let mean = self.points.iter().map(|p| p.0).sum::<f64>() / n;
+        let i = self
+            .hull
+            .partition_point(|p| p.0 < mean)
+            .clamp(1, self.hull.len() - 1);
+        let (a, b) = (self.hull[i - 1], self.hull[i]);
+        let slope = (b.1 - a.1) / (b.0 - a.0);
+        let above = |p: &(f64, f64)| p.1 - (a.1 + slope * (p.0 - a.0));
+        let mut dist: Vec<f64> = self.points.iter().map(above).collect();
+        let mid = dist.len() / 2;
+        let median = *dist.select_nth_unstable_by(mid, f64::total_cmp).1;
+        let near: Vec<_> = self
+            .points
+            .iter()
+            .filter(|p| above(p) <= FLOOR_BAND * median)
+            .collect();
+        let slope = if near.len() >= 3 && median > 0.0 {
+            let k = near.len() as f64;
+            let (md, mh) = near
+                .iter()
+                .fold((0.0, 0.0), |s, p| (s.0 + p.0 / k, s.1 + p.1 / k));
+            let (sdd, sdh) = near.iter().fold((0.0, 0.0), |s, p| {
+                (s.0 + (p.0 - md) * (p.0 - md), s.1 + (p.0 - md) * (p.1 - mh))
+            });
+            if sdd > 0.0 { sdh / sdd } else { slope }
+        } else {
+            slope
+        };
+        // Through the lowest of the points under that slope.
+        let low = self
+            .points
+            .iter()
+            .copied()
+            .min_by(|p, q| (p.1 - slope * p.0).total_cmp(&(q.1 - slope * q.0)))?;
+        Some((low, slope))
     }
 
     /// Host seconds per device second (1 until two windows have closed).
     pub fn slope(&self) -> f64 {
-        if self.n >= 2.0 && self.c_dd > 0.0 {
-            self.c_dh / self.c_dd
-        } else {
-            1.0
-        }
+        self.line.map_or(1.0, |(_, s)| s)
     }
 
     /// Drift of the device clock against the host's, in parts per million (positive when the
@@ -74,20 +137,18 @@ impl ClockMap {
             return device_s;
         };
         let d = device_s - d0;
-        if self.n >= 1.0 {
-            // Until a second window closes, the slope is 1 through the first point; the open
-            // window's point is used only if it lies lower.
-            let mut line = self.mean_h + self.slope() * (d - self.mean_d);
-            if self.n < 2.0
-                && let Some((wd, wh)) = self.window
-            {
-                line = line.min(wh + (d - wd));
+        let through = |(wd, wh): (f64, f64)| wh + (d - wd);
+        let line = match (self.line, self.points.first()) {
+            (Some(((pd, ph), slope)), _) => ph + slope * (d - pd),
+            // One window closed: slope 1 through its point, or through the open window's
+            // point where that lies lower.
+            (None, Some(&p)) => {
+                let line = through(p);
+                self.window.map_or(line, |w| line.min(through(w)))
             }
-            h0 + line
-        } else {
-            let (wd, wh) = self.window.unwrap_or((0.0, 0.0));
-            h0 + wh + (d - wd)
-        }
+            (None, None) => through(self.window.unwrap_or((0.0, 0.0))),
+        };
+        h0 + line
     }
 }
 
@@ -129,6 +190,49 @@ mod tests {
             worst < 0.2e-3,
             "mapped time off by {worst} s from the least-latency line"
         );
+    }
+
+    /// The rig started `head_start` s before the logger opened the port: the pty holds the
+    /// first `buffered` frames, the rest of the head start is lost while the rig's writes
+    /// block, and the backlog comes out at `drain` times real time until it is gone.
+    fn head_start_drift(ppm: f64, head_start: f64, buffered: u64, drain: f64) -> (f64, f64) {
+        let fs = 1000.0;
+        let truth = |d: f64| 7.0 + d * (1.0 + ppm * 1e-6);
+        let floor = 2e-4;
+        let mut map = ClockMap::new();
+        // Host time the logger opened the port; the backlog then comes out at `drain`x.
+        let open = truth(head_start);
+        let mut host_free = open;
+        let lost_to = (head_start * fs) as u64;
+        for j in (0..buffered).chain(lost_to..60_000) {
+            let d = j as f64 / fs;
+            let sent = truth(d) + floor + 1e-4 * ((j % 5) as f64 / 5.0);
+            host_free = sent.max(host_free + 1.0 / (drain * fs));
+            let host = host_free.max(open);
+            map.observe(d, host);
+        }
+        (map.drift_ppm(), map.map(59.0) - truth(59.0) - floor)
+    }
+
+    #[test]
+    fn a_head_start_of_the_rig_does_not_bend_the_line() {
+        for (ppm, head, buffered, drain) in [
+            (30.0, 2.0, 1000, 1e9),
+            (-30.0, 2.0, 1000, 1e9),
+            (30.0, 2.0, 2000, 1.5),
+            (80.0, 5.0, 5000, 2.0),
+            (-80.0, 0.5, 500, 1.1),
+        ] {
+            let (drift, off) = head_start_drift(ppm, head, buffered, drain);
+            assert!(
+                (drift - ppm).abs() < 0.5,
+                "{ppm} ppm, head start {head} s, {buffered} buffered, drained at {drain}x: {drift} ppm"
+            );
+            assert!(
+                off.abs() < 1.1e-4,
+                "mapped time off the least-latency line by {off} s"
+            );
+        }
     }
 
     #[test]

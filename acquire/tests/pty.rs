@@ -858,3 +858,36 @@ fn every_injected_fault_is_counted_by_its_definition_around_reconnects_too() {
         assert_eq!(h.drop_reasons.get("crc"), Some(&h.crc_failures));
     }
 }
+
+/// Issue 19, item 7: the emulated rig started 2 s before the logger. The port's buffer holds
+/// the first second of frames, which the logger reads at once; the rest of the head start is
+/// lost while the rig's writes block. A least-squares line through the windows' least-latency
+/// points made -3 000 to -20 000 ppm of this 30 ppm clock; the drift must be the clock's.
+/// Tolerance: on this 2-core machine under load the least latency of a 2 s window scatters by
+/// +-0.3 ms (measured), about 10 ppm of slope over 30 s; 20 ppm is twice that.
+#[test]
+fn a_head_start_of_the_rig_does_not_bend_the_clock_map() {
+    let dir = tempfile::tempdir().unwrap();
+    let link = dir.path().join("rig");
+    let out = dir.path().join("late.mcap");
+    let _emu = emulator(&link, &["--duration", "40s", "--clock-ppm", "30"]);
+    std::thread::sleep(Duration::from_secs(2));
+    let o = run(acquire().args([
+        "--port",
+        p(&link),
+        "--duration",
+        "30s",
+        "--json",
+        "--out",
+        p(&out),
+    ]));
+    // Exit 3: the head start's frames that did not fit the buffer are a gap.
+    assert_eq!(o.status.code(), Some(3), "{}", stderr(&o));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert!(v["samples_lost"].as_u64().unwrap() > 0, "a head start: {v}");
+    let drift = v["drift_ppm"].as_f64().unwrap();
+    assert!(
+        (drift + 30.0).abs() < 20.0,
+        "drift {drift} ppm for a clock 30 ppm fast: {v}"
+    );
+}
