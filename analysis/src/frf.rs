@@ -173,9 +173,98 @@ pub fn unwrap(phase: &[f64]) -> Vec<f64> {
     out
 }
 
+/// The phase of `h` [rad] at the bins whose coherence is at least `min`, unwrapped across
+/// those bins only; NaN at the others (an incoherent bin's phase is noise, and unwrapping
+/// through it runs the curve off by whole turns). The whole is then moved by whole turns so
+/// that its first coherent bin lies nearest `reference` there (the model's phase, say).
+pub fn phase_where_coherent(h: &[C64], coherence: &[f64], min: f64, reference: Option<&[f64]>) -> Vec<f64> {
+    let tau = 2.0 * std::f64::consts::PI;
+    let mut out = vec![f64::NAN; h.len()];
+    let coherent: Vec<usize> = (0..h.len().min(coherence.len()))
+        .filter(|&i| coherence[i] >= min && h[i].norm().is_finite())
+        .collect();
+    let wrapped: Vec<f64> = coherent.iter().map(|&i| h[i].arg()).collect();
+    let unwrapped = unwrap(&wrapped);
+    let shift = match (coherent.first(), unwrapped.first(), reference) {
+        (Some(&i), Some(&p), Some(r)) if r.get(i).is_some_and(|v| v.is_finite()) => {
+            tau * ((r[i] - p) / tau).round()
+        }
+        _ => 0.0,
+    };
+    for (&i, p) in coherent.iter().zip(unwrapped) {
+        out[i] = p + shift;
+    }
+    out
+}
+
+/// The band the input excites: from the first to the last bin (bin 0 left out) whose PSD is
+/// within `below_peak_db` dB of the largest; `None` when no bin has power.
+pub fn excited_range(f_hz: &[f64], psd: &[f64], below_peak_db: f64) -> Option<(f64, f64)> {
+    let n = f_hz.len().min(psd.len());
+    let peak = (1..n)
+        .map(|i| psd[i])
+        .filter(|v| v.is_finite())
+        .fold(0.0, f64::max);
+    if peak <= 0.0 {
+        return None;
+    }
+    let floor = peak * 10f64.powf(-below_peak_db / 10.0);
+    let first = (1..n).find(|&i| psd[i] >= floor)?;
+    let last = (1..n).rev().find(|&i| psd[i] >= floor)?;
+    Some((f_hz[first], f_hz[last]))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn phase_is_unwrapped_across_coherent_bins_only_and_set_beside_the_reference() {
+        // A delay: phase -2 pi f tau, many turns over the bins; bins 3..6 incoherent noise.
+        let tau = 0.11;
+        let f: Vec<f64> = (0..40).map(|i| i as f64).collect();
+        let truth: Vec<f64> = f.iter().map(|f| -2.0 * std::f64::consts::PI * f * tau).collect();
+        let mut h: Vec<C64> = truth.iter().map(|p| C64::from_polar(1.0, *p)).collect();
+        let mut coh = vec![0.9; 40];
+        for i in 3..6 {
+            coh[i] = 0.1;
+            h[i] = C64::new(-1.0, 1e-9 * i as f64);
+        }
+        coh[0] = 0.0;
+        let p = phase_where_coherent(&h, &coh, 0.5, Some(&truth));
+        for i in 0..40 {
+            if coh[i] < 0.5 {
+                assert!(p[i].is_nan(), "bin {i}");
+            } else {
+                assert!(
+                    (p[i] - truth[i]).abs() < 1e-9,
+                    "bin {i}: {} vs {}",
+                    p[i],
+                    truth[i]
+                );
+            }
+        }
+        // Without a reference it starts from the first coherent bin's wrapped value.
+        let p = phase_where_coherent(&h, &coh, 0.5, None);
+        let wrapped1 = h[1].arg();
+        assert!((p[1] - wrapped1).abs() < 1e-12);
+        assert!((p[39] - p[1] - (truth[39] - truth[1])).abs() < 1e-9);
+    }
+
+    #[test]
+    fn the_excited_range_is_where_the_psd_is_within_the_given_decibels_of_its_peak() {
+        let f: Vec<f64> = (0..100).map(|i| i as f64 * 0.5).collect();
+        let psd: Vec<f64> = f
+            .iter()
+            .map(|&f| if (1.0..=15.0).contains(&f) { 1.0 } else { 1e-4 })
+            .collect();
+        assert_eq!(excited_range(&f, &psd, 20.0), Some((1.0, 15.0)));
+        // bin 0 (the mean) never counts, however large
+        let mut dc = psd.clone();
+        dc[0] = 1e9;
+        assert_eq!(excited_range(&f, &dc, 20.0), Some((1.0, 15.0)));
+        assert_eq!(excited_range(&f, &vec![0.0; 100], 20.0), None);
+    }
     use crate::window::WindowKind;
 
     #[test]

@@ -118,6 +118,20 @@ fn tick(v: f64) -> String {
     }
 }
 
+/// The stretches of consecutive drawable points (`None` ends a stretch).
+fn runs<T>(points: impl Iterator<Item = Option<T>>) -> Vec<Vec<T>> {
+    let mut out: Vec<Vec<T>> = vec![Vec::new()];
+    for p in points {
+        match p {
+            Some(p) => out.last_mut().map_or((), |r| r.push(p)),
+            None if out.last().is_some_and(|r| !r.is_empty()) => out.push(Vec::new()),
+            None => {}
+        }
+    }
+    out.retain(|r| !r.is_empty());
+    out
+}
+
 fn draw<DB: DrawingBackend>(
     root: DrawingArea<DB, plotters::coord::Shift>,
     p: &Plot,
@@ -159,37 +173,36 @@ where
                 let ok = |x: f64, y: f64| {
                     x.is_finite() && y.is_finite() && (!p.log_x || x > 0.0) && (!p.log_y || y > 0.0)
                 };
+                // A point that cannot be drawn (NaN: a bin left out) breaks the curve and its
+                // band there, rather than being bridged by a straight line.
                 if let Some((lo, hi)) = &c.band {
-                    let mut poly: Vec<(f64, f64)> =
+                    let pts =
                         c.x.iter()
-                            .zip(hi)
-                            .filter(|(x, y)| ok(**x, **y))
-                            .map(|(x, y)| (*x, *y))
-                            .collect();
-                    let back: Vec<(f64, f64)> =
-                        c.x.iter()
-                            .zip(lo)
-                            .filter(|(x, y)| ok(**x, **y))
-                            .map(|(x, y)| (*x, *y))
-                            .collect();
-                    poly.extend(back.into_iter().rev());
-                    if poly.len() > 2 {
-                        chart
-                            .draw_series(std::iter::once(Polygon::new(poly, color.mix(0.18))))
-                            .map_err(|e| e.to_string())?;
+                            .zip(lo.iter().zip(hi))
+                            .map(|(x, (l, h))| (ok(*x, *l) && ok(*x, *h)).then_some((*x, *l, *h)));
+                    for run in runs(pts) {
+                        let mut poly: Vec<(f64, f64)> = run.iter().map(|p| (p.0, p.2)).collect();
+                        poly.extend(run.iter().rev().map(|p| (p.0, p.1)));
+                        if poly.len() > 2 {
+                            chart
+                                .draw_series(std::iter::once(Polygon::new(poly, color.mix(0.18))))
+                                .map_err(|e| e.to_string())?;
+                        }
                     }
                 }
-                let pts: Vec<(f64, f64)> =
-                    c.x.iter()
-                        .zip(&c.y)
-                        .filter(|(x, y)| ok(**x, **y))
-                        .map(|(x, y)| (*x, *y))
-                        .collect();
-                chart
-                    .draw_series(LineSeries::new(pts, color.stroke_width(2)))
-                    .map_err(|e| e.to_string())?
-                    .label(c.label.as_str())
-                    .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], color.stroke_width(2)));
+                let pts = c.x.iter().zip(&c.y).map(|(x, y)| ok(*x, *y).then_some((*x, *y)));
+                let mut labelled = false;
+                for run in runs(pts) {
+                    let series = chart
+                        .draw_series(LineSeries::new(run, color.stroke_width(2)))
+                        .map_err(|e| e.to_string())?;
+                    if !labelled {
+                        series.label(c.label.as_str()).legend(move |(x, y)| {
+                            PathElement::new(vec![(x, y), (x + 18, y)], color.stroke_width(2))
+                        });
+                        labelled = true;
+                    }
+                }
             }
             chart
                 .configure_series_labels()

@@ -50,6 +50,9 @@ pub struct ReportData {
     pub job: ReportJob,
     pub level: f64,
     pub band: Band,
+    /// Bins of less coherence are left out of the plotted |H1| and phase (the tolerances'
+    /// `min_coherence`, else [`crate::validation::DEFAULT_MIN_COHERENCE`]).
+    pub min_coherence: f64,
     pub measured: Signals,
     pub info: RecordingInfo,
     pub settings: WelchSettings,
@@ -242,6 +245,9 @@ pub fn gather_with(
         job: job.clone(),
         level: opts.level,
         band,
+        min_coherence: tol
+            .min_coherence
+            .unwrap_or(crate::validation::DEFAULT_MIN_COHERENCE),
         measured: m,
         info,
         settings: ws,
@@ -348,6 +354,13 @@ pub fn build(d: &ReportData) -> Result<Report> {
             kv("confidence level", d.level),
             kv("band [Hz]", format!("{}-{}", band.lo_hz, band.hi_hz)),
             kv("analytic FRF parameters", &d.params_source),
+            kv("plotted [Hz]", {
+                let (lo, hi) = plotted_range(d);
+                format!(
+                    "{lo:.3}-{hi:.3} (the input's PSD within 20 dB of its peak, an octave either side; |H1| and phase at bins of coherence >= {}; the tables hold every bin)",
+                    d.min_coherence
+                )
+            }),
         ],
     });
     let (bmean, bmax, _) = metrics::band_transmissibility(&meas.f_hz, &meas.h1, band)?;
@@ -484,29 +497,65 @@ fn plots(d: &ReportData, x: &[f64], y: &[f64]) -> Result<Vec<Plot>> {
         trace.push(curve(format!("{} simulated", job.output), &t, pick(ys), None));
     }
     let f = &meas.f_hz;
-    let pos: Vec<usize> = (1..f.len()).collect();
+    // The frequency axis spans the excited band, an octave either side.
+    let (f_lo, f_hi) = plotted_range(d);
+    let pos: Vec<usize> = (1..f.len()).filter(|&i| (f_lo..=f_hi).contains(&f[i])).collect();
     let sel = |v: &[f64]| pos.iter().map(|&i| v[i]).collect::<Vec<_>>();
-    let norm = |h: &[C64]| sel(&h.iter().map(|h| h.norm()).collect::<Vec<_>>());
+    // |H1| where the coherence clears the limit; NaN (a break in the curve) elsewhere.
+    let min_coh = d.min_coherence;
+    let coherent = |v: &[f64], coh: &[f64]| {
+        sel(&v
+            .iter()
+            .zip(coh)
+            .map(|(v, c)| if *c >= min_coh { *v } else { f64::NAN })
+            .collect::<Vec<_>>())
+    };
+    let abs = |h: &[C64]| h.iter().map(|h| h.norm()).collect::<Vec<_>>();
     let fx = sel(f);
     let (h_lo, h_hi) = &d.h1_band;
+    let g2 = &meas.coherence;
     let mut mag = vec![
-        curve("H1 measured", &fx, norm(&meas.h1), Some((sel(h_lo), sel(h_hi)))),
-        curve("linearized model", &fx, norm(&d.analytic), None),
+        curve(
+            "H1 measured",
+            &fx,
+            coherent(&abs(&meas.h1), g2),
+            Some((coherent(h_lo, g2), coherent(h_hi, g2))),
+        ),
+        curve("linearized model", &fx, sel(&abs(&d.analytic)), None),
     ];
     let analytic_phase = crate::frf::unwrap(&d.analytic.iter().map(|h| h.arg()).collect::<Vec<_>>());
+    let phase_of = |h: &[C64], coh: &[f64]| {
+        sel(&deg(&crate::frf::phase_where_coherent(
+            h,
+            coh,
+            min_coh,
+            Some(&analytic_phase),
+        )))
+    };
     let mut phase = vec![
-        curve("H1 measured", &fx, sel(&deg(&meas.h1_phase_unwrapped())), None),
+        curve("H1 measured", &fx, phase_of(&meas.h1, g2), None),
         curve("linearized model", &fx, sel(&deg(&analytic_phase)), None),
     ];
-    let mut coh = vec![curve("measured", &fx, sel(&meas.coherence), None)];
+    let mut coh = vec![
+        curve("measured", &fx, sel(g2), None),
+        curve(format!("limit {min_coh}"), &fx, vec![min_coh; fx.len()], None),
+    ];
     if let Some(sim) = &d.sim {
         let simf = &sim.comparison.simulated;
-        mag.insert(1, curve("H1 simulated", &fx, norm(&simf.h1), None));
+        mag.insert(
+            1,
+            curve(
+                "H1 simulated",
+                &fx,
+                coherent(&abs(&simf.h1), &simf.coherence),
+                None,
+            ),
+        );
         phase.insert(
             1,
-            curve("H1 simulated", &fx, sel(&deg(&simf.h1_phase_unwrapped())), None),
+            curve("H1 simulated", &fx, phase_of(&simf.h1, &simf.coherence), None),
         );
-        coh.push(curve("simulated", &fx, sel(&simf.coherence), None));
+        coh.insert(1, curve("simulated", &fx, sel(&simf.coherence), None));
     }
     let (px, py) = (&d.psd_input_band, &d.psd_output_band);
     let plot = |name: &str, title: String, x_label: &str, y_label: String, log: (bool, bool), curves| Plot {
@@ -558,7 +607,10 @@ fn plots(d: &ReportData, x: &[f64], y: &[f64]) -> Result<Vec<Plot>> {
         ),
         plot(
             "frf_magnitude",
-            format!("|H| {} -> {}", job.input, job.output),
+            format!(
+                "|H| {} -> {} (bins of coherence >= {min_coh})",
+                job.input, job.output
+            ),
             "f [Hz]",
             "|H| [1]".into(),
             (true, true),
@@ -566,7 +618,7 @@ fn plots(d: &ReportData, x: &[f64], y: &[f64]) -> Result<Vec<Plot>> {
         ),
         plot(
             "frf_phase",
-            "phase".into(),
+            format!("phase (bins of coherence >= {min_coh}, unwrapped across them)"),
             "f [Hz]",
             "[deg]".into(),
             (true, false),
@@ -581,6 +633,18 @@ fn plots(d: &ReportData, x: &[f64], y: &[f64]) -> Result<Vec<Plot>> {
             coh,
         ),
     ])
+}
+
+/// The plots' frequency range [Hz]: the band where the input's PSD is within 20 dB of its
+/// peak, an octave either side, within the bins of the estimate (all of them when the input
+/// has no power).
+fn plotted_range(d: &ReportData) -> (f64, f64) {
+    let f = &d.frf.f_hz;
+    let all = (f.get(1).copied().unwrap_or(0.0), f.last().copied().unwrap_or(0.0));
+    match crate::frf::excited_range(f, &d.cross.pxx, 20.0) {
+        Some((lo, hi)) => ((lo / 2.0).max(all.0), (hi * 2.0).min(all.1)),
+        None => all,
+    }
 }
 
 /// The frf and spectra tables, and with a simulation the one-row metrics table.
