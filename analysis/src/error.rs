@@ -92,6 +92,9 @@ pub enum AnalysisError {
         #[source]
         source: std::io::Error,
     },
+    /// A report's manifest (`report.json`) that cannot be read as one.
+    #[error("{}: not a report manifest: {reason}", path.display())]
+    BadManifest { path: PathBuf, reason: String },
     #[error("{}: already exists", path.display())]
     OutputExists { path: PathBuf },
     /// The linearized model evaluates to a non-finite value: parameters its arithmetic cannot

@@ -15,7 +15,9 @@
 //! `cli` feature, an I/O shell: [`recording`] reads a channel of a recording and checks its
 //! sampling, [`stream`] goes through a long recording chunk by chunk with the same results
 //! to the last bit, [`commands`] computes what each `analyze` subcommand prints, and
-//! [`report::gather`], [`report::build`] and [`report::write`] make the report's files. The
+//! [`report::gather`], [`report::build`] and [`report::write`] make the report's files
+//! ([`report::make`] all three, with the manifest `report.json`), [`report::batch`] the reports
+//! of a directory of recordings, and [`verify`] re-computes a report from its manifest. The
 //! terminal dashboard is [`tui`] (feature `tui`).
 //!
 //! ```
@@ -41,6 +43,8 @@ pub mod stream;
 #[cfg(feature = "tui")]
 pub mod tui;
 pub mod validation;
+#[cfg(feature = "cli")]
+pub mod verify;
 pub mod window;
 
 pub use error::{AnalysisError, Result};

@@ -2,17 +2,31 @@
 //! Markdown (the same tables, plots as SVG files beside it). [`render`] is pure: data in,
 //! strings out. With the `cli` feature, [`gather`] reads and computes what the report needs,
 //! [`build`] turns that into the report's content (sections, plots, verdicts, tables) and
-//! [`write`] writes the files; `analyze report` only calls them.
+//! [`write`] writes the files with the manifest `report.json` ([`Manifest`]: what made the
+//! report, what it wrote); [`make`] does all of it, for `analyze report`, [`batch`] (many
+//! recordings, in parallel, and an index) and [`crate::verify`].
 
 use plotters::prelude::*;
 
 use crate::error::{AnalysisError, Result};
 
 #[cfg(feature = "cli")]
+mod batch;
+#[cfg(feature = "cli")]
 mod build;
 #[cfg(feature = "cli")]
+mod manifest;
+#[cfg(feature = "cli")]
+pub use batch::{Batch, BatchJob, BatchRow, batch};
+#[cfg(feature = "cli")]
 pub use build::{
-    Report, ReportData, ReportJob, SimulationData, Table, build, gather, gather_with, outputs, write,
+    Report, ReportData, ReportJob, SimulationData, Table, build, gather, gather_in, gather_with, outputs,
+    write,
+};
+#[cfg(feature = "cli")]
+pub use manifest::{
+    Headline, InputFile, Inputs, MANIFEST, MANIFEST_VERSION, Made, Manifest, OutputFile, ProvenanceHashes,
+    Settings, SimulationFile, TextFile, make, sha256, versions,
 };
 
 /// A curve on a plot.

@@ -95,10 +95,14 @@ impl ReportData {
 }
 
 /// The names of the files a report writes into its directory: `report.html`, `report.md`, the
-/// SVG plots, and each table as `.parquet` and `.csv` (the metrics table with a simulation
-/// only).
+/// manifest `report.json` ([`super::Manifest`]), the SVG plots, and each table as `.parquet`
+/// and `.csv` (the metrics table with a simulation only).
 pub fn outputs(simulated: bool) -> Vec<String> {
-    let mut names = vec!["report.html".to_owned(), "report.md".to_owned()];
+    let mut names = vec![
+        "report.html".to_owned(),
+        "report.md".to_owned(),
+        super::MANIFEST.to_owned(),
+    ];
     names.extend(PLOTS.iter().map(|p| format!("{p}.svg")));
     let tables: &[&str] = if simulated {
         &["frf", "spectra", "metrics"]
@@ -130,6 +134,30 @@ pub fn gather_with(
     resample: bool,
     mode: StreamMode,
 ) -> Result<ReportData> {
+    gather_in(job, opts, resample, mode, None)
+}
+
+/// [`gather_with`], the job's relative paths opened from `base` (the directory a report was
+/// made in, for `analyze verify`) instead of the process's working directory. What the report
+/// shows is the paths as the job gives them, wherever they are opened from.
+pub fn gather_in(
+    job: &ReportJob,
+    opts: &SpectralOptions,
+    resample: bool,
+    mode: StreamMode,
+    base: Option<&Path>,
+) -> Result<ReportData> {
+    let open = |p: &Path| base.map_or_else(|| p.to_path_buf(), |b| b.join(p));
+    // A note that names the file opened names it as the job gives it.
+    let shown = |s: &mut recording::Signals, given: &Path| {
+        let opened = open(given);
+        if let Some(i) = s.integrity.as_mut()
+            && opened != given
+        {
+            let from = opened.display().to_string();
+            i.note = i.note.replacen(&from, &given.display().to_string(), 1);
+        }
+    };
     if !job.force {
         let existing = outputs(job.sim.is_some())
             .into_iter()
@@ -139,20 +167,21 @@ pub fn gather_with(
             return Err(AnalysisError::OutputExists { path });
         }
     }
-    let tol = recording::read_tolerances(job.tolerances.as_deref())?;
+    let tol = recording::read_tolerances(job.tolerances.as_deref().map(open).as_deref())?;
     let band = tol.band()?;
     // The median average does not stream.
     let mode = match opts.average {
         crate::spectral::Average::Median => StreamMode::Never,
         crate::spectral::Average::Mean => mode,
     };
-    let m = recording::load_with(&job.file, &job.topic, resample, mode)?;
+    let mut m = recording::load_with(&open(&job.file), &job.topic, resample, mode)?;
+    shown(&mut m, &job.file);
     // The simulation is loaded here, its error kept for where the in-memory path meets it.
-    let mut sim_loaded = job
-        .sim
-        .as_ref()
-        .map(|path| recording::load_with(path, &job.sim_topic, resample, mode));
-    let mut m = m;
+    let mut sim_loaded = job.sim.as_ref().map(|path| {
+        let mut s = recording::load_with(&open(path), &job.sim_topic, resample, mode)?;
+        shown(&mut s, path);
+        Ok::<_, AnalysisError>(s)
+    });
     if let Some(Ok(s)) = sim_loaded.as_mut()
         && let Some((m2, s2)) = recording::in_step(&m, s)?
     {
@@ -193,7 +222,7 @@ pub fn gather_with(
     let psd_input_band = psd_band(&cross.pxx, meas.edof, opts.level)?;
     let psd_output_band = psd_band(&cross.pyy, meas.edof, opts.level)?;
     let (h_lo, h_hi, _) = frf_band(&meas.h1, &meas.coherence, meas.edof, opts.level)?;
-    let info = RecordingInfo::of(&Recording::open(&job.file)?)?;
+    let info = RecordingInfo::of(&Recording::open(open(&job.file))?)?;
 
     // The simulation, its provenance, and the parameters of the analytic FRF.
     let mut sim = None;
@@ -217,7 +246,7 @@ pub fn gather_with(
             }
             None => compare_recordings(&m, &s, &job.input, &job.output, &welch, &meas, &tol)?,
         };
-        let provenance = Recording::open(path)?.metadata::<Provenance>()?;
+        let provenance = Recording::open(open(path))?.metadata::<Provenance>()?;
         if let Some(t) = provenance
             .as_ref()
             .and_then(|pr| replay::params::ParamFile::parse(&pr.parameters).ok())
@@ -234,7 +263,7 @@ pub fn gather_with(
         });
     }
     if let Some(path) = &job.params {
-        p = recording::tandem_params(Some(path))?;
+        p = recording::tandem_params(Some(&open(path)))?;
         params_source = path.display().to_string();
     }
     let analytic = analytic_frf(&p, &meas.f_hz, &params_source)?;
@@ -253,7 +282,7 @@ pub fn gather_with(
         sim,
         analytic,
         params_source,
-        recording_sha256: datasets::file_sha256(&job.file)?,
+        recording_sha256: datasets::file_sha256(&open(&job.file))?,
         rms_attenuation,
     })
 }
@@ -630,31 +659,42 @@ fn tables(d: &ReportData) -> Vec<Table> {
     tables
 }
 
-/// Writes the rendered report (`report.html`, `report.md`, the SVG plots) and each table as
-/// Parquet and CSV into `dir` (made if missing): the files of [`outputs`]. Each is written to
-/// a temporary file and renamed into place when complete ([`recording::publish`]), so a
-/// failure leaves no truncated file; an existing one is replaced with `overwrite`, an error
-/// without.
-pub fn write(dir: &Path, rendered: &Rendered, tables: &[Table], overwrite: bool) -> Result<()> {
+/// Writes the rendered report (`report.html`, `report.md`, the SVG plots), each table as
+/// Parquet and CSV, and the manifest `report.json` into `dir` (made if missing): the files of
+/// [`outputs`]. `manifest` gets every other file's name, size and SHA-256 as it is written.
+/// Each is written to a temporary file and renamed into place when complete
+/// ([`recording::publish`]), so a failure leaves no truncated file; an existing one is
+/// replaced with `overwrite`, an error without.
+pub fn write(
+    dir: &Path,
+    rendered: &Rendered,
+    tables: &[Table],
+    manifest: &mut super::Manifest,
+    overwrite: bool,
+) -> Result<()> {
     std::fs::create_dir_all(dir).map_err(|source| AnalysisError::Io {
         path: dir.to_path_buf(),
         source,
     })?;
+    manifest.outputs.clear();
     let text = |name: &str, text: &str| recording::write_text(&dir.join(name), text, overwrite);
     for (name, svg) in &rendered.svgs {
         text(name, svg)?;
+        manifest.output(name, svg.as_bytes());
     }
     for t in tables {
         for (ext, format) in [("parquet", TableFormat::Parquet), ("csv", TableFormat::Csv)] {
-            recording::write_table(
-                &t.columns,
-                &dir.join(format!("{}.{ext}", t.stem)),
-                format,
-                overwrite,
-            )?;
+            let name = format!("{}.{ext}", t.stem);
+            let path = dir.join(&name);
+            recording::write_table(&t.columns, &path, format, overwrite)?;
+            let bytes = std::fs::read(&path).map_err(|source| AnalysisError::Io { path, source })?;
+            manifest.output(&name, &bytes);
         }
     }
-    // The report last: a report.html in the directory means the files it refers to are there.
     text("report.md", &rendered.markdown)?;
+    manifest.output("report.md", rendered.markdown.as_bytes());
+    manifest.output("report.html", rendered.html.as_bytes());
+    text(super::MANIFEST, &manifest.to_json()?)?;
+    // The report last: a report.html in the directory means the files it refers to are there.
     text("report.html", &rendered.html)
 }

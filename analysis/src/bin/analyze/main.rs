@@ -181,9 +181,16 @@ enum Command {
         #[command(flatten)]
         spectral: SpectralArgs,
     },
-    /// The validation report: HTML (inline SVG plots) and Markdown, with Parquet/CSV tables.
+    /// The validation report: HTML (inline SVG plots) and Markdown, with Parquet/CSV tables and
+    /// the manifest report.json (what made it; `analyze verify` re-checks it).
     Report {
-        file: PathBuf,
+        #[arg(required_unless_present = "batch")]
+        file: Option<PathBuf>,
+        /// The report of every recording below DIR, in parallel, into OUT/<path below DIR>/,
+        /// and OUT/index.html; a recording with a provenance record is the simulation of the
+        /// run whose sha256 it names.
+        #[arg(long, value_name = "DIR", conflicts_with_all = ["file", "sim"])]
+        batch: Option<PathBuf>,
         #[arg(long)]
         sim: Option<PathBuf>,
         #[arg(long)]
@@ -202,6 +209,12 @@ enum Command {
         sim_topic: String,
         #[command(flatten)]
         spectral: SpectralArgs,
+    },
+    /// Re-computes a report from what its report.json records (inputs' sha256, parameter and
+    /// tolerance files, settings) and compares every file bit for bit: exit 0 verified, 4 not.
+    Verify {
+        /// The report's directory (`analyze report --out`).
+        report_dir: PathBuf,
     },
     /// Measured against simulated: fit %, RMS attenuation, FRF error weighted by coherence, band
     /// transmissibility, and pass/fail against a tolerance file.
@@ -223,6 +236,8 @@ enum Command {
 
 enum Outcome {
     Done,
+    /// Done, but some part failed and said so (exit 1).
+    Failed,
     /// Done, on a recording that is not whole.
     DataLost,
     ChecksFailed,
@@ -237,6 +252,14 @@ impl Outcome {
             (true, false) => Outcome::Done,
         }
     }
+}
+
+/// An `analyze: warning:` line on stderr for each line; true if any.
+fn warn_lines(notes: &[String]) -> bool {
+    for n in notes {
+        eprintln!("analyze: warning: {n}");
+    }
+    !notes.is_empty()
 }
 
 /// An `analyze: warning:` line on stderr for each recording that is not whole; true if any.
@@ -255,6 +278,7 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     match run(cli) {
         Ok(Outcome::Done) => ExitCode::SUCCESS,
+        Ok(Outcome::Failed) => ExitCode::FAILURE,
         Ok(Outcome::DataLost) => ExitCode::from(3),
         Ok(Outcome::ChecksFailed) => ExitCode::from(4),
         Err(e) => datasets::exit_on_error("analyze", e.as_ref()),
@@ -325,8 +349,60 @@ fn run(cli: Cli) -> anyhow::Result<Outcome> {
             spectral.print(&out)?;
             Ok(Outcome::of(c.pass(), lost))
         }
+        Command::Verify { report_dir } => {
+            let v = analysis::verify::verify(&report_dir)?;
+            print(&format!("{v}\n"))?;
+            Ok(if v.verified() {
+                Outcome::Done
+            } else {
+                Outcome::ChecksFailed
+            })
+        }
         Command::Report {
-            file,
+            file: _,
+            batch: Some(dir),
+            sim: _,
+            tolerances,
+            params,
+            out,
+            force,
+            io: Transmission { topic, input, output },
+            sim_topic,
+            spectral,
+        } => {
+            let job = report::BatchJob {
+                dir,
+                out,
+                tolerances,
+                params,
+                force,
+                topic,
+                sim_topic,
+                input,
+                output,
+            };
+            let b =
+                report::batch(&job, &spectral.options(), spectral.resample, spectral.mode()).map_err(hint)?;
+            for r in &b.rows {
+                // The run named once: most errors name their file already.
+                match &r.error {
+                    Some(e) if e.contains(&*r.run.to_string_lossy()) => eprintln!("analyze: {e}"),
+                    Some(e) => eprintln!("analyze: {}: {e}", r.run.display()),
+                    None => {}
+                }
+                warn_lines(&r.integrity);
+            }
+            print(&format!("{}\n", b.summary()))?;
+            Ok(if b.count("ERROR") > 0 {
+                Outcome::Failed
+            } else {
+                Outcome::of(b.count("FAIL") == 0, b.lost())
+            })
+        }
+        Command::Report { file: None, .. } => anyhow::bail!("a recording (FILE) or --batch DIR is needed"),
+        Command::Report {
+            file: Some(file),
+            batch: None,
             sim,
             tolerances,
             params,
@@ -348,22 +424,26 @@ fn run(cli: Cli) -> anyhow::Result<Outcome> {
                 input,
                 output,
             };
-            let data = report::gather_with(&job, &spectral.options(), spectral.resample, spectral.mode())
-                .map_err(hint)?;
-            let lost = warn(data.integrity());
-            let r = report::build(&data)?;
-            let rendered = report::render(&r.input)?;
-            report::write(&job.dir, &rendered, &r.tables, job.force).map_err(hint)?;
+            let made = report::make(
+                &job,
+                &spectral.options(),
+                spectral.resample,
+                spectral.mode(),
+                None,
+            )
+            .map_err(hint)?;
+            let lost = warn_lines(&made.manifest.headline.integrity);
+            let r = &made.report;
             let verdict_note = r
                 .input
                 .verdict_note
                 .as_ref()
                 .map_or_else(String::new, |n| format!(" ({n})"));
             print(&format!(
-                "wrote {} (plots inline), {} and {} SVG plots, frf, spectra (and with --sim metrics) tables (.parquet, .csv) to {}{}\n",
+                "wrote {} (plots inline), {}, {} SVG plots, frf, spectra (and with --sim metrics) tables (.parquet, .csv) and report.json to {}{}\n",
                 job.dir.join("report.html").display(),
                 job.dir.join("report.md").display(),
-                rendered.svgs.len(),
+                made.svgs,
                 job.dir.display(),
                 match (r.simulated, r.input.verdicts.is_empty(), r.pass) {
                     (false, _, _) => String::new(),
