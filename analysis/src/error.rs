@@ -94,6 +94,24 @@ pub enum AnalysisError {
     },
     #[error("{}: already exists", path.display())]
     OutputExists { path: PathBuf },
+    /// `analyze compare` given fewer than two runs.
+    #[error("compare needs at least two runs, got {got}")]
+    TooFewRuns { got: usize },
+    /// `analyze compare --sim` given, but not once per run.
+    #[error("{sims} --sim given for {runs} runs: give none, or one per run in order")]
+    SimCount { runs: usize, sims: usize },
+    /// Two runs to compare whose spectra fall on different frequency grids.
+    #[error(
+        "{} and {} give different frequency grids ({reference_grid} against {other_grid}): compare needs the same sample rate and spectral settings",
+        reference.display(),
+        other.display()
+    )]
+    GridsDiffer {
+        reference: PathBuf,
+        other: PathBuf,
+        reference_grid: String,
+        other_grid: String,
+    },
     /// The linearized model evaluates to a non-finite value: parameters its arithmetic cannot
     /// carry (an `h_n_m_s` of 1e308, say).
     #[error(

@@ -9,7 +9,8 @@
 //! counter and time stamps) before any FFT and resamples a record onto a uniform grid;
 //! [`window`] makes SciPy's windows; [`metrics`] and [`validation`] hold the fit metrics and
 //! the measured-against-simulated comparison with its tolerance checks; [`report`] renders
-//! the validation report.
+//! the validation report; [`compare`] sets runs side by side, band by band, with a test of
+//! whether they differ beyond their combined uncertainty.
 //!
 //! The numeric core knows no terminal and no file: slices in, vectors out. Around it, with the
 //! `cli` feature, an I/O shell: [`recording`] reads a channel of a recording and checks its
@@ -28,6 +29,7 @@
 
 #[cfg(feature = "cli")]
 pub mod commands;
+pub mod compare;
 mod error;
 pub mod frf;
 pub mod metrics;

@@ -550,3 +550,30 @@ fn history_is_bounded_and_the_end_quits_only_when_asked() {
     assert_eq!(d.handle(Event::End("end of recording".into())), Flow::Continue);
     assert!(screen(&d, 120, 30).contains("ENDED: end of recording"));
 }
+
+#[test]
+fn a_compared_run_is_drawn_beside_in_the_transmission_view() {
+    let mut d = fed(12.0, 0.0);
+    // Run B transmits 0.4 x: |H1| 0.4 and coherence 1 on every bin.
+    let (_, x, _) = signals(12_000, 8);
+    let y: Vec<f64> = x.iter().map(|v| 0.4 * v).collect();
+    let n = analysis::tui::segment_samples(&Settings::default(), FS);
+    let welch = Welch::new(WelchSettings::new(FS, n)).unwrap();
+    let frf = analysis::frf::Frf::from_cross(&welch.cross(&x, &y).unwrap(), welch.window());
+    let abs: Vec<f64> = frf.h1.iter().map(|h| h.norm()).collect();
+    d.set_comparison("run-a", "run-b", &frf.f_hz, &abs, &frf.coherence);
+    assert_eq!(d.compared_label(), Some("run-b"));
+    let s = screen(&d, 200, 60);
+    assert!(
+        s.contains("|H1| run-a vs run-b "),
+        "both run ids in the FRF title:\n{s}"
+    );
+    assert!(
+        s.contains("run-b 0.400  γ² 1.00"),
+        "B's band |H1| and coherence:\n{s}"
+    );
+    // Every size still renders (B's curves clipped, never a panic).
+    for (w, h) in [(1, 1), (20, 5), (80, 24)] {
+        screen(&d, w, h);
+    }
+}

@@ -280,6 +280,8 @@ pub struct Dashboard {
     pending_exc: VecDeque<f64>,
     pub(crate) spectra: Option<SpectraView>,
     pub(crate) sim_spectra: Option<SpectraView>,
+    /// A second run shown beside this one in the FRF view (`--compare`).
+    pub(crate) compared: Option<super::compare::Compared>,
     pub(crate) health: Option<HealthView>,
     /// Elapsed time at which the gap or CRC counters last went up.
     pub(crate) last_gap_at: Option<f64>,
@@ -313,6 +315,7 @@ impl Dashboard {
             pending_exc: VecDeque::new(),
             spectra: None,
             sim_spectra: None,
+            compared: None,
             health: None,
             last_gap_at: None,
             last_crc_at: None,
@@ -441,7 +444,7 @@ impl Dashboard {
         if !(fs_hz.is_finite() && fs_hz > 0.0) {
             return None;
         }
-        let n = ((self.settings.segment_s * fs_hz).ceil().max(16.0) as usize).next_power_of_two();
+        let n = super::compare::segment_samples(&self.settings, fs_hz);
         WelchStream::new(WelchSettings::new(fs_hz, n)).ok()
     }
 

@@ -11,8 +11,10 @@
 //! The numeric core of `analysis` does not import this module: it is behind the `tui` feature.
 
 mod app;
+mod compare;
 mod term;
 mod view;
 
 pub use app::{ChannelInfo, Dashboard, Event, Flow, HealthView, Panel, Settings, Source};
+pub use compare::segment_samples;
 pub use term::{EventSender, channel, run};

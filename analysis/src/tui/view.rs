@@ -15,6 +15,8 @@ const MEASURED: Color = Color::Cyan;
 const SIMULATED: Color = Color::Yellow;
 const RESPONSE: Color = Color::Magenta;
 const WARN: Color = Color::Red;
+/// The second run of `analyze tui --compare`.
+const COMPARED: Color = Color::LightBlue;
 
 /// Below this the dashboard shows one line of text instead of panels.
 const MIN_W: u16 = 40;
@@ -361,6 +363,22 @@ impl Dashboard {
                 if let Some(sim) = &self.sim_spectra {
                     t.push_str(&format!("  sim {}", num(sim.band_h1)));
                 }
+                if let Some(c) = &self.compared {
+                    // Both run ids, each one's band values (the channel names give way).
+                    t = format!(
+                        " |H1| {} vs {}  {}–{} Hz: {} {}  γ² {:.2}  {} {}  γ² {:.2}",
+                        c.reference,
+                        c.label,
+                        num(lo),
+                        num(hi),
+                        c.reference,
+                        num(s.band_h1),
+                        s.band_coherence,
+                        c.label,
+                        num(c.view.band_h1),
+                        c.view.band_coherence
+                    );
+                }
                 t.push(' ');
                 t
             }
@@ -385,7 +403,8 @@ impl Dashboard {
             Layout::vertical([Constraint::Percentage(62), Constraint::Percentage(38)]).areas(inner);
         // The model's |H1| from its own estimate (measured excitation, simulated response).
         let h1_sim: &[(f64, f64)] = self.sim_spectra.as_ref().map_or(&[], |v| &v.h1);
-        let (lo, hi) = y_range(s.h1.iter().chain(h1_sim));
+        let h1_cmp: &[(f64, f64)] = self.compared.as_ref().map_or(&[], |c| &c.view.h1);
+        let (lo, hi) = y_range(s.h1.iter().chain(h1_sim).chain(h1_cmp));
         let mut sets = vec![
             Dataset::default()
                 .name("measured")
@@ -404,11 +423,21 @@ impl Dashboard {
                     .data(h1_sim),
             );
         }
+        if let Some(c) = &self.compared {
+            sets.push(
+                Dataset::default()
+                    .name(c.label.as_str())
+                    .marker(Marker::Braille)
+                    .graph_type(GraphType::Line)
+                    .style(Style::default().fg(COMPARED))
+                    .data(h1_cmp),
+            );
+        }
         Chart::new(sets)
             .x_axis(Axis::default().bounds([s.f_range.0, s.f_range.1]))
             .y_axis(log_axis((lo, hi), ""))
             .render(top, buf);
-        let coh = vec![
+        let mut coh = vec![
             Dataset::default()
                 .name("γ²")
                 .marker(Marker::Braille)
@@ -416,6 +445,16 @@ impl Dashboard {
                 .style(Style::default().fg(Color::Green))
                 .data(&s.coherence),
         ];
+        if let Some(c) = &self.compared {
+            coh.push(
+                Dataset::default()
+                    .name(format!("γ² {}", c.label))
+                    .marker(Marker::Braille)
+                    .graph_type(GraphType::Line)
+                    .style(Style::default().fg(COMPARED))
+                    .data(&c.view.coherence),
+            );
+        }
         Chart::new(coh)
             .x_axis(log_axis(s.f_range, "Hz"))
             .y_axis(Axis::default().bounds([0.0, 1.0]).labels(["0", "γ² 1"]))

@@ -5,7 +5,8 @@
 //! tolerance passed); 1 error (one line on stderr); 2 bad usage; 3 finished, but data was
 //! lost: a recording read is not whole (truncated, damaged or rebuilt by `datasets recover`),
 //! so the results cover only what could be read (an `analyze: warning:` line on stderr and the
-//! output say which); 4 finished, but a tolerance check failed (4 wins over 3).
+//! output say which); 4 finished, but a tolerance check failed, or with `compare
+//! --fail-on-difference` a band differs (4 wins over 3).
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -156,6 +157,9 @@ enum Command {
     /// A recording in the terminal dashboard (measured beside simulated), played back at a
     /// pace: space pauses, arrows scroll, ? shows the keys.
     Tui(Box<tui::TuiArgs>),
+    /// Runs side by side: |H1| with bands overlaid, the mean |H1| per band with its interval,
+    /// and per band whether a run differs from the first beyond their combined uncertainty.
+    Compare(Box<compare::CompareArgs>),
     /// Welch PSD of each field of a channel, with chi-square confidence bands.
     Spectra {
         file: PathBuf,
@@ -249,6 +253,7 @@ fn warn<'a>(integrity: impl IntoIterator<Item = &'a Integrity>) -> bool {
     any
 }
 
+mod compare;
 mod tui;
 
 fn main() -> ExitCode {
@@ -277,6 +282,10 @@ fn hint(e: AnalysisError) -> anyhow::Error {
 
 fn run(cli: Cli) -> anyhow::Result<Outcome> {
     match cli.command {
+        Command::Compare(a) => {
+            let d = compare::run(*a)?;
+            Ok(Outcome::of(d.pass && !d.differs, d.lost))
+        }
         Command::Tui(a) => {
             let lost = tui::run(*a)?;
             Ok(Outcome::of(true, lost))

@@ -23,6 +23,10 @@ pub struct TuiArgs {
     io: super::Transmission,
     #[arg(long, default_value = vocab::topic::SIM_TANDEM)]
     sim_topic: String,
+    /// A second run whose |H1| and coherence (whole record) are drawn beside this one's in the
+    /// transmission view.
+    #[arg(long, value_name = "B.mcap")]
+    compare: Option<PathBuf>,
     /// Playback speed: 1 is the recorded pace, 10 ten times faster.
     #[arg(long, default_value_t = 1.0)]
     rate: f64,
@@ -133,6 +137,16 @@ pub fn run(a: TuiArgs) -> anyhow::Result<bool> {
             a.start
         );
     }
+    let settings = Settings {
+        excitation: a.io.input.clone(),
+        response: a.io.output.clone(),
+        ..Settings::default()
+    };
+    let compared = a
+        .compare
+        .as_ref()
+        .map(|b| compared_run(b, &a.io, &settings))
+        .transpose()?;
     if !std::io::stdout().is_terminal() {
         bail!("analyze tui needs a terminal: stdout is not one (use `analyze report` for files)");
     }
@@ -153,8 +167,12 @@ pub fn run(a: TuiArgs) -> anyhow::Result<bool> {
         history_s: (duration + 1.0).min(600.0),
         quit_on_end: false,
         pause_flag: Some(Arc::clone(&paused)),
-        ..Settings::default()
+        ..settings
     });
+    if let Some((label, frf)) = &compared {
+        let abs: Vec<f64> = frf.h1.iter().map(|h| h.norm()).collect();
+        app.set_comparison(&run_id(&a.file), label, &frf.f_hz, &abs, &frf.coherence);
+    }
     let (tx, rx) = tui::channel(256);
     let player = {
         let tx = tx.clone();
@@ -191,6 +209,35 @@ pub fn run(a: TuiArgs) -> anyhow::Result<bool> {
     let _ = player.join();
     result.context("the terminal")?;
     Ok(lost)
+}
+
+/// The recording's run id, else its file name.
+fn run_id(path: &Path) -> String {
+    datasets::Recording::open(path)
+        .ok()
+        .and_then(|r| r.metadata::<datasets::RunInfo>().ok().flatten())
+        .map(|r| r.run_id)
+        .filter(|id| !id.trim().is_empty())
+        .unwrap_or_else(|| {
+            path.file_name()
+                .map_or_else(String::new, |n| n.to_string_lossy().into_owned())
+        })
+}
+
+/// The second run of `--compare`: its id and its whole-record transmission on the
+/// dashboard's segment length.
+fn compared_run(
+    path: &Path,
+    io: &super::Transmission,
+    settings: &Settings,
+) -> anyhow::Result<(String, analysis::frf::Frf)> {
+    let s = analysis::recording::load(path, &io.topic, false).map_err(super::hint)?;
+    let (x, y) = (s.field(&io.input)?, s.field(&io.output)?);
+    analysis::recording::not_all_zero(x, &io.input)?;
+    let n = tui::segment_samples(settings, s.fs_hz).min(s.frames);
+    let welch = analysis::spectral::Welch::new(analysis::spectral::WelchSettings::new(s.fs_hz, n))?;
+    let frf = analysis::frf::Frf::from_cross(&welch.cross(x, y)?, welch.window());
+    Ok((run_id(path), frf))
 }
 
 #[derive(Clone, Copy)]
