@@ -102,6 +102,10 @@ pub enum DatasetError {
         #[source]
         source: polars::error::PolarsError,
     },
+    /// A catalog query that polars could not parse or run (its message, on one line).
+    #[cfg(feature = "polars")]
+    #[error("SQL query: {reason}")]
+    Query { reason: String },
 }
 
 pub type Result<T, E = DatasetError> = std::result::Result<T, E>;

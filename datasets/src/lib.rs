@@ -40,6 +40,7 @@ mod mcap_write;
 mod meta;
 mod reader;
 mod recover;
+mod summary;
 pub mod synth;
 #[cfg(feature = "polars")]
 pub mod table;

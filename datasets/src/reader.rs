@@ -632,7 +632,7 @@ impl Recording {
     }
 }
 
-fn channel_info(ch: &mcap::Channel<'_>, frames: u64) -> Result<ChannelInfo> {
+pub(crate) fn channel_info(ch: &mcap::Channel<'_>, frames: u64) -> Result<ChannelInfo> {
     let unknown = |encoding: &str, reason: &str| DatasetError::UnknownSchema {
         topic: ch.topic.clone(),
         schema_name: ch.schema.as_ref().map(|s| s.name.clone()).unwrap_or_default(),
@@ -671,6 +671,14 @@ fn check_indexed(map: &[u8], offset: u64, path: &Path) -> Result<()> {
 
 /// Every record between the footer's summary start and the footer fits its own lengths.
 pub(crate) fn summary_records_fit(map: &[u8]) -> bool {
+    summary_records_fit_in(map, 0)
+}
+
+/// [`summary_records_fit`] on the end of a file: `tail` holds its bytes from `base` on (the
+/// catalog reads no more of a file than its summary); a summary that starts before `base`
+/// does not fit.
+pub(crate) fn summary_records_fit_in(tail: &[u8], base: u64) -> bool {
+    let map = tail;
     // The footer: opcode, length, summary start, summary offset start, CRC; then the magic.
     let footer_len = 1 + 8 + 8 + 8 + 4;
     let Some(footer) = map.len().checked_sub(MAGIC.len() + footer_len) else {
@@ -680,7 +688,7 @@ pub(crate) fn summary_records_fit(map: &[u8]) -> bool {
     if start == 0 {
         return true;
     }
-    let Ok(mut pos) = usize::try_from(start) else {
+    let Some(Ok(mut pos)) = start.checked_sub(base).map(usize::try_from) else {
         return false;
     };
     while pos < footer {

@@ -33,11 +33,24 @@ impl Columns {
     }
 }
 
-/// The catalog as a table.
+/// The catalog as a table: the `runs` table of [`query_catalog`].
 pub fn catalog_dataframe(entries: &[CatalogEntry]) -> std::result::Result<DataFrame, PolarsError> {
     let s = |f: fn(&CatalogEntry) -> String| entries.iter().map(f).collect::<Vec<_>>();
     let u = |f: fn(&CatalogEntry) -> u64| entries.iter().map(f).collect::<Vec<_>>();
     let x = |f: fn(&CatalogEntry) -> f64| entries.iter().map(f).collect::<Vec<_>>();
+    // The start as a polars Datetime (UTC), null where the run record is missing.
+    let start_time = Column::new(
+        "start_time".into(),
+        entries
+            .iter()
+            .map(|e| {
+                (e.start_time_ns > 0)
+                    .then(|| i64::try_from(e.start_time_ns).ok())
+                    .flatten()
+            })
+            .collect::<Vec<_>>(),
+    )
+    .cast(&DataType::Datetime(TimeUnit::Nanoseconds, Some(TimeZone::UTC)))?;
     DataFrame::new(
         entries.len(),
         vec![
@@ -45,8 +58,14 @@ pub fn catalog_dataframe(entries: &[CatalogEntry]) -> std::result::Result<DataFr
             Column::new("state".into(), s(|e| e.state.clone())),
             Column::new("run_id".into(), s(|e| e.run_id.clone())),
             Column::new("start_utc".into(), s(|e| e.start_utc.clone())),
+            start_time,
             Column::new("duration_s".into(), x(|e| e.duration_s)),
             Column::new("sample_rate_hz".into(), x(|e| e.sample_rate_hz)),
+            Column::new("profile".into(), s(|e| e.profile.clone())),
+            Column::new("kind".into(), s(|e| e.kind.clone())),
+            Column::new("model".into(), s(|e| e.model.clone())),
+            Column::new("operator".into(), s(|e| e.operator.clone())),
+            Column::new("source".into(), s(|e| e.source.clone())),
             Column::new("channels".into(), s(|e| e.channels.join(","))),
             Column::new("frames".into(), u(|e| e.frames)),
             Column::new("gaps".into(), u(|e| e.gaps)),
@@ -58,6 +77,30 @@ pub fn catalog_dataframe(entries: &[CatalogEntry]) -> std::result::Result<DataFr
             Column::new("note".into(), s(|e| e.note.clone())),
         ],
     )
+}
+
+/// Runs a SQL query over the catalog, registered as the table `runs` (polars SQL):
+/// `SELECT path, duration_s FROM runs WHERE profile = 'tandem' AND duration_s > 60`. A query
+/// polars cannot parse or run (a typo, an unknown column or table) is
+/// [`DatasetError::Query`], its message on one line.
+pub fn query_catalog(runs: DataFrame, sql: &str) -> Result<DataFrame> {
+    let fail = |e: PolarsError| DatasetError::Query {
+        reason: one_line(&e.to_string()),
+    };
+    let mut ctx = polars::sql::SQLContext::new();
+    ctx.register("runs", runs.lazy());
+    ctx.execute(sql).and_then(|q| q.collect()).map_err(fail)
+}
+
+/// polars' messages run over several lines (a hint, the query plan): the first line that says
+/// something, its whitespace folded.
+fn one_line(message: &str) -> String {
+    let line = message
+        .lines()
+        .map(str::trim)
+        .find(|l| !l.is_empty())
+        .unwrap_or("polars gave no reason");
+    line.split_whitespace().collect::<Vec<_>>().join(" ")
 }
 
 /// Which table file to write.
@@ -127,4 +170,56 @@ pub fn write_columns(
         .collect();
     let mut df = DataFrame::new(height, cols).map_err(table_err(path))?;
     write_table(&mut df, path, format, overwrite)
+}
+
+/// A table's cells as text, row by row (null as empty), for a text table of any query.
+pub fn dataframe_cells(df: &DataFrame) -> (Vec<String>, Vec<Vec<String>>) {
+    let header = df.get_column_names().iter().map(|n| n.to_string()).collect();
+    let rows = (0..df.height())
+        .map(|i| {
+            df.columns()
+                .iter()
+                .map(|c| match c.get(i) {
+                    Ok(AnyValue::Null) | Err(_) => String::new(),
+                    Ok(AnyValue::String(s)) => s.to_owned(),
+                    Ok(AnyValue::StringOwned(s)) => s.to_string(),
+                    Ok(v) => v.to_string(),
+                })
+                .collect()
+        })
+        .collect();
+    (header, rows)
+}
+
+/// A table as JSON: one object per row, keyed by column name (numbers as numbers, text as
+/// text, null as null, anything else as its text).
+pub fn dataframe_json(df: &DataFrame) -> serde_json::Value {
+    use serde_json::Value;
+    let names: Vec<String> = df.get_column_names().iter().map(|n| n.to_string()).collect();
+    let rows = (0..df.height())
+        .map(|i| {
+            let row = names
+                .iter()
+                .zip(df.columns())
+                .map(|(name, c)| {
+                    let v = match c.get(i) {
+                        Ok(AnyValue::Null) | Err(_) => Value::Null,
+                        Ok(AnyValue::String(s)) => Value::from(s),
+                        Ok(AnyValue::StringOwned(s)) => Value::from(s.as_str()),
+                        Ok(AnyValue::Boolean(b)) => Value::from(b),
+                        Ok(AnyValue::Float64(x)) => Value::from(x),
+                        Ok(AnyValue::Float32(x)) => Value::from(f64::from(x)),
+                        Ok(AnyValue::UInt64(x)) => Value::from(x),
+                        Ok(AnyValue::UInt32(x)) => Value::from(x),
+                        Ok(AnyValue::Int64(x)) => Value::from(x),
+                        Ok(AnyValue::Int32(x)) => Value::from(x),
+                        Ok(v) => Value::from(v.to_string()),
+                    };
+                    (name.clone(), v)
+                })
+                .collect::<serde_json::Map<_, _>>();
+            Value::Object(row)
+        })
+        .collect();
+    Value::Array(rows)
 }

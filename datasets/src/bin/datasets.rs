@@ -40,6 +40,10 @@ enum Command {
         /// Overwrite existing table files.
         #[arg(long)]
         force: bool,
+        /// Only the rows and columns of a SQL query over the catalog, the table `runs`:
+        /// `SELECT path, duration_s FROM runs WHERE profile = 'tandem' AND gaps = 0`.
+        #[arg(long, value_name = "QUERY")]
+        sql: Option<String>,
     },
     /// One recording's summary: run, rig, channels with units, health, provenance.
     Info {
@@ -137,33 +141,55 @@ fn run(cli: Cli) -> anyhow::Result<Outcome> {
             csv,
             json,
             force,
+            sql,
         } => {
             if !dir.is_dir() {
                 bail!("{}: not a directory", dir.display());
             }
+            for path in parquet.iter().chain(csv.iter()) {
+                datasets::check_output(path, force)?;
+            }
             let entries = datasets::catalog::scan(&dir)?;
             let mut df = datasets::table::catalog_dataframe(&entries)?;
+            if let Some(query) = &sql {
+                df = datasets::table::query_catalog(df, query)?;
+            }
             if let Some(path) = &parquet {
                 write_table(&mut df, path, TableFormat::Parquet, force)?;
             }
             if let Some(path) = &csv {
                 write_table(&mut df, path, TableFormat::Csv, force)?;
             }
-            if json {
-                out(&format!("{}\n", serde_json::to_string_pretty(&entries)?))?;
-            } else {
-                out(&render_catalog(&entries))?;
-                let bad = entries.iter().filter(|e| e.state != "complete").count();
-                out(&format!(
-                    "{} recordings below {}{}\n",
-                    entries.len(),
-                    dir.display(),
-                    if bad > 0 {
-                        format!(", {bad} not complete (see `state`)")
-                    } else {
-                        String::new()
-                    }
-                ))?;
+            match (json, &sql) {
+                (true, None) => out(&format!("{}\n", serde_json::to_string_pretty(&entries)?))?,
+                (true, Some(_)) => out(&format!(
+                    "{}\n",
+                    serde_json::to_string_pretty(&datasets::table::dataframe_json(&df))?
+                ))?,
+                (false, None) => {
+                    out(&render_catalog(&entries))?;
+                    let bad = entries.iter().filter(|e| e.state != "complete").count();
+                    out(&format!(
+                        "{} recordings below {}{}\n",
+                        entries.len(),
+                        dir.display(),
+                        if bad > 0 {
+                            format!(", {bad} not complete (see `state`)")
+                        } else {
+                            String::new()
+                        }
+                    ))?;
+                }
+                (false, Some(_)) => {
+                    let (header, rows) = datasets::table::dataframe_cells(&df);
+                    out(&render_table(&header, &rows))?;
+                    out(&format!(
+                        "{} rows from {} recordings below {}\n",
+                        rows.len(),
+                        entries.len(),
+                        dir.display()
+                    ))?;
+                }
             }
             for path in parquet.iter().chain(csv.iter()) {
                 out(&format!("wrote {}\n", path.display()))?;
@@ -287,6 +313,8 @@ fn render_catalog(entries: &[datasets::CatalogEntry]) -> String {
     let header = [
         "path",
         "state",
+        "profile",
+        "kind",
         "run",
         "start (UTC)",
         "dur [s]",
@@ -295,13 +323,16 @@ fn render_catalog(entries: &[datasets::CatalogEntry]) -> String {
         "gaps",
         "crc",
         "note",
-    ];
-    let rows: Vec<[String; 10]> = entries
+    ]
+    .map(str::to_owned);
+    let rows: Vec<Vec<String>> = entries
         .iter()
         .map(|e| {
-            [
+            vec![
                 e.path.display().to_string(),
                 e.state.clone(),
+                e.profile.clone(),
+                e.kind.clone(),
                 e.run_id.clone(),
                 e.start_utc.get(..19).unwrap_or(&e.start_utc).to_owned(),
                 format!("{:.1}", e.duration_s),
@@ -313,8 +344,13 @@ fn render_catalog(entries: &[datasets::CatalogEntry]) -> String {
             ]
         })
         .collect();
-    let mut widths = header.map(str::len);
-    for row in &rows {
+    render_table(&header, &rows)
+}
+
+/// Columns aligned to their widest cell, two spaces apart, no trailing blanks.
+fn render_table(header: &[String], rows: &[Vec<String>]) -> String {
+    let mut widths: Vec<usize> = header.iter().map(|h| h.chars().count()).collect();
+    for row in rows {
         for (w, cell) in widths.iter_mut().zip(row) {
             *w = (*w).max(cell.chars().count());
         }
@@ -322,15 +358,15 @@ fn render_catalog(entries: &[datasets::CatalogEntry]) -> String {
     let line = |cells: &[String]| {
         let mut l = cells
             .iter()
-            .zip(widths)
-            .map(|(c, w)| format!("{c:<w$}"))
+            .zip(&widths)
+            .map(|(c, &w)| format!("{c:<w$}"))
             .collect::<Vec<_>>()
             .join("  ");
         l.truncate(l.trim_end().len());
         l + "\n"
     };
-    let mut s = line(&header.map(str::to_owned));
-    for row in &rows {
+    let mut s = line(header);
+    for row in rows {
         s += &line(row);
     }
     s
