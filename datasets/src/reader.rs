@@ -211,12 +211,12 @@ impl Recording {
             .collect();
         let mut metadata = Vec::new();
         for index in &summary.metadata_indexes {
-            check_indexed(&map, index.offset, &path)?;
+            check_indexed(&map, index.offset, index.length, &path)?;
             metadata.push(mcap::read::metadata(&map, index).at(&path)?);
         }
         let mut attachments = Vec::new();
         for index in &summary.attachment_indexes {
-            check_indexed(&map, index.offset, &path)?;
+            check_indexed(&map, index.offset, index.length, &path)?;
             let a = mcap::read::attachment(&map, index).at(&path)?;
             attachments.push(AttachmentData {
                 name: a.name,
@@ -656,8 +656,9 @@ pub(crate) fn channel_info(ch: &mcap::Channel<'_>, frames: u64) -> Result<Channe
     })
 }
 
-/// The record an index points at fits its own lengths (before mcap's parser reads it).
-fn check_indexed(map: &[u8], offset: u64, path: &Path) -> Result<()> {
+/// The record an index points at fits its own lengths, and the index's length is the
+/// record's (mcap's parser slices the file by the index's offset and length).
+fn check_indexed(map: &[u8], offset: u64, length: u64, path: &Path) -> Result<()> {
     let damaged = |reason: String| DatasetError::Damaged {
         path: path.to_path_buf(),
         offset,
@@ -666,6 +667,12 @@ fn check_indexed(map: &[u8], offset: u64, path: &Path) -> Result<()> {
     let pos = usize::try_from(offset).map_err(|_| damaged("index offset beyond the file".into()))?;
     let (op, body) =
         record_at(map, pos).ok_or_else(|| damaged("index points past the end of the file".into()))?;
+    if length != (body.end - pos) as u64 {
+        return Err(damaged(format!(
+            "index gives the record {length} bytes, the record has {}",
+            body.end - pos
+        )));
+    }
     chunk::check_record(op, &map[body]).map_err(damaged)
 }
 

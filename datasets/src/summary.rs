@@ -155,6 +155,10 @@ fn summary_of(tail: &Tail) -> Option<mcap::Summary> {
 fn indexed(tail: &Tail, offset: u64, length: u64) -> Option<std::borrow::Cow<'_, [u8]>> {
     let bytes = tail.at(offset, length)?;
     let (op, body) = record_at(&bytes, 0)?;
+    // The index's length must be its record's, as the full open checks.
+    if body.end != bytes.len() {
+        return None;
+    }
     crate::chunk::check_record(op, &bytes[body]).ok()?;
     Some(bytes)
 }

@@ -255,10 +255,16 @@ fn the_summary_read_equals_the_full_open_on_every_kind_of_file() {
         let mut summary_reads = 0;
         let bytes = std::fs::read(file).unwrap();
         let spoilt = dir.path().join("spoilt.mcap");
-        // Every cut-off prefix of the small file, and a stride of the large one.
+        // Every cut-off prefix of the small file, and a stride of the large one: none has a
+        // summary the fast path may take (so each row is the full open's, by its scan).
         let step = (bytes.len() / 400).max(1);
         for len in (0..bytes.len()).step_by(step) {
             std::fs::write(&spoilt, &bytes[..len]).unwrap();
+            assert!(
+                CatalogEntry::of_summary(&spoilt).is_none(),
+                "{} cut at {len}",
+                file.display()
+            );
             assert_same_row(&spoilt);
         }
         // A flipped bit at every byte (small) or a stride of bytes (large): in the header, the

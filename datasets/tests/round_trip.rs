@@ -312,3 +312,33 @@ fn counts_that_add_up_but_place_wrongly_read_as_without_them() {
         .unwrap();
     assert!(matches!(streamed, Err(DatasetError::CountMismatch { .. })));
 }
+
+#[test]
+fn an_index_whose_length_is_not_its_records_is_a_damaged_file_not_a_panic() {
+    // mcap's parser slices the file by a metadata or attachment index's offset and length;
+    // a length that is not the record's (past the end of the file, or a byte off) must be a
+    // one-line error of the open and a listed error of the catalog.
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("run.mcap");
+    write_sample(&path, 2_000, 16 * 1024);
+    let bytes = std::fs::read(&path).unwrap();
+    let summary = mcap::Summary::read(&bytes).unwrap().unwrap();
+    let index = summary.metadata_indexes.first().expect("a metadata index");
+    // The index record: opcode 0x0D, u64 record length, u64 offset, u64 length, name.
+    let at = (0..bytes.len() - 25)
+        .find(|&i| bytes[i] == 0x0D && bytes[i + 9..i + 17] == index.offset.to_le_bytes())
+        .expect("the metadata index record");
+    for length in [u64::MAX - 8, index.length + 1, index.length - 1] {
+        let mut b = bytes.clone();
+        b[at + 17..at + 25].copy_from_slice(&length.to_le_bytes());
+        let bad = dir.path().join("catalog").join("bad-index.mcap");
+        std::fs::create_dir_all(bad.parent().unwrap()).unwrap();
+        std::fs::write(&bad, &b).unwrap();
+        let err = Recording::open(&bad).unwrap_err();
+        assert!(matches!(err, DatasetError::Damaged { .. }), "{length}: {err}");
+        assert!(!err.to_string().contains('\n'), "{err}");
+        let rows = datasets::catalog::scan(&bad.parent().unwrap()).unwrap();
+        assert_eq!(rows.len(), 1);
+        assert!(rows[0].state.starts_with("error: "), "{}", rows[0].state);
+    }
+}
