@@ -189,7 +189,10 @@ pub fn band_bins(f_hz: &[f64], band: Band, nyquist_hz: f64) -> Result<Vec<usize>
             reason: format!("band {band} Hz reaches above the Nyquist frequency {nyquist_hz} Hz"),
         });
     }
-    let bins: Vec<usize> = (0..f_hz.len()).filter(|&j| band.contains(f_hz[j])).collect();
+    // Neither the mean (bin 0) nor the Nyquist bin: H1's random error does not hold there.
+    let bins: Vec<usize> = (1..f_hz.len())
+        .filter(|&j| band.contains(f_hz[j]) && f_hz[j] < nyquist_hz)
+        .collect();
     if bins.is_empty() {
         return Err(AnalysisError::BadSetting {
             name: "bands",
@@ -204,6 +207,15 @@ pub fn band_stat(frf: &Frf, band: Band, bins: &[usize], r: &[f64], level: f64) -
     check_level(level)?;
     let nd = frf.edof / 2.0;
     let mags: Vec<f64> = bins.iter().map(|&j| frf.h1[j].norm()).collect();
+    if let Some(k) = mags.iter().position(|m| !m.is_finite()) {
+        return Err(AnalysisError::BadSetting {
+            name: "bands",
+            reason: format!(
+                "band {band} Hz: |H1| is undefined at {} Hz (no input power there)",
+                frf.f_hz[bins[k]]
+            ),
+        });
+    }
     let eps: Vec<f64> = bins
         .iter()
         .map(|&j| {
@@ -262,6 +274,20 @@ pub fn compare_bands(
             reason: "no run to compare".into(),
         });
     };
+    if let Some(other) = runs.iter().find(|f| {
+        f.f_hz.len() != first.f_hz.len()
+            || f.h1.len() != first.h1.len()
+            || f.coherence.len() != first.coherence.len()
+    }) {
+        return Err(AnalysisError::BadSetting {
+            name: "runs",
+            reason: format!(
+                "the runs' spectra have {} and {} bins: compare needs one frequency grid",
+                first.f_hz.len(),
+                other.f_hz.len()
+            ),
+        });
+    }
     let bins = bands
         .iter()
         .map(|b| band_bins(&first.f_hz, *b, nyquist_hz))
@@ -294,10 +320,14 @@ pub fn compare_bands(
                     let d = b.mean_h1.ln() - a.mean_h1.ln();
                     let s = (a.se_ln.powi(2) + b.se_ln.powi(2)).sqrt();
                     let z = d / s;
-                    let p = if z.is_finite() {
-                        2.0 * (1.0 - n.cdf(z.abs()))
-                    } else {
+                    // |z| infinite (no uncertainty, a difference): p = 0, it differs; NaN (no
+                    // difference and no uncertainty): it does not.
+                    let p = if z.is_nan() {
                         f64::NAN
+                    } else if z.is_infinite() {
+                        0.0
+                    } else {
+                        2.0 * (1.0 - n.cdf(z.abs()))
                     };
                     BandDifference {
                         band: a.band,
@@ -306,7 +336,7 @@ pub fn compare_bands(
                         ratio_hi: (d + z_critical * s).exp(),
                         z,
                         p,
-                        differs: p < alpha_each,
+                        differs: !z.is_nan() && z.abs() > z_critical,
                     }
                 })
                 .collect()

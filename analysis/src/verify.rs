@@ -240,15 +240,18 @@ fn differs(file: &Path, new: &Path, fb: &[u8], nb: &[u8]) -> String {
 }
 
 /// An input that is gone or changed, named with its kind; a text input's first changed line.
-fn input_changed(kind: &str, f: &InputFile, text: Option<&str>) -> Result<Option<String>> {
+/// The file hashed is the one the re-computation opens: the path as given, from the recorded
+/// working directory (the recorded `absolute` is compared with the re-computed one after).
+fn input_changed(kind: &str, cwd: &Path, f: &InputFile, text: Option<&str>) -> Result<Option<String>> {
     let shown = f.path.display();
-    if f.absolute.symlink_metadata().is_err() {
+    let opened = cwd.join(&f.path);
+    if opened.symlink_metadata().is_err() {
         return Ok(Some(format!(
             "{kind} {shown} is missing (looked for {})",
-            f.absolute.display()
+            opened.display()
         )));
     }
-    let now = datasets::file_sha256(&f.absolute)?;
+    let now = datasets::file_sha256(&opened)?;
     if now == f.sha256 {
         return Ok(None);
     }
@@ -258,7 +261,7 @@ fn input_changed(kind: &str, f: &InputFile, text: Option<&str>) -> Result<Option
         short(&now)
     );
     if let Some(recorded) = text {
-        let current = std::fs::read(&f.absolute).map_err(io(&f.absolute))?;
+        let current = std::fs::read(&opened).map_err(io(&opened))?;
         let d = text_difference(&String::from_utf8_lossy(&current), recorded);
         item += &format!(
             ": {}",
@@ -267,6 +270,49 @@ fn input_changed(kind: &str, f: &InputFile, text: Option<&str>) -> Result<Option
         );
     }
     Ok(Some(item))
+}
+
+fn json(v: &impl serde::Serialize) -> serde_json::Value {
+    serde_json::to_value(v).unwrap_or_default()
+}
+
+/// The first place where two JSON values differ: its dotted path and both values.
+fn first_difference(
+    at: &str,
+    a: &serde_json::Value,
+    b: &serde_json::Value,
+) -> Option<(String, String, String)> {
+    use serde_json::Value;
+    match (a, b) {
+        (Value::Object(x), Value::Object(y)) => {
+            let keys: std::collections::BTreeSet<&String> = x.keys().chain(y.keys()).collect();
+            keys.into_iter().find_map(|k| {
+                let null = Value::Null;
+                first_difference(
+                    &format!("{at}.{k}"),
+                    x.get(k).unwrap_or(&null),
+                    y.get(k).unwrap_or(&null),
+                )
+            })
+        }
+        (Value::Array(x), Value::Array(y)) if x.len() == y.len() => x
+            .iter()
+            .zip(y)
+            .enumerate()
+            .find_map(|(i, (x, y))| first_difference(&format!("{at}[{i}]"), x, y)),
+        _ if a == b => None,
+        _ => {
+            let show = |v: &Value| {
+                let s = v.to_string();
+                if s.chars().count() > 80 {
+                    format!("{}…", s.chars().take(80).collect::<String>())
+                } else {
+                    s
+                }
+            };
+            Some((at.to_owned(), show(a), show(b)))
+        }
+    }
 }
 
 /// The order outputs are compared in: the Markdown first (every number and setting as text),
@@ -310,7 +356,7 @@ pub fn verify(dir: &Path) -> Result<Verification> {
     ];
     for (kind, file, text) in checks {
         if let Some(f) = file
-            && let Some(item) = input_changed(kind, f, text)?
+            && let Some(item) = input_changed(kind, &m.cwd, f, text)?
         {
             return not(item);
         }
@@ -380,24 +426,17 @@ pub fn verify(dir: &Path) -> Result<Verification> {
             ));
         }
     }
-    if m.headline != made.manifest.headline {
-        let (a, b) = (
-            serde_json::to_value(&m.headline).unwrap_or_default(),
-            serde_json::to_value(&made.manifest.headline).unwrap_or_default(),
-        );
-        let field = a
-            .as_object()
-            .and_then(|a| a.iter().find(|(k, v)| b.get(k.as_str()) != Some(*v)))
-            .map_or_else(
-                || ("headline".to_owned(), String::new()),
-                |(k, v)| (k.clone(), v.to_string()),
-            );
-        return not(format!(
-            "report.json's headline {} is {}, re-computed {}",
-            field.0,
-            field.1,
-            b.get(&field.0).map_or_else(String::new, |v| v.to_string())
-        ));
+    // What report.json states beside the files: the inputs (sizes, paths, the parameter and
+    // tolerance files' text, the simulation's provenance hashes), the settings, the headline.
+    let sections = [
+        ("inputs", json(&m.inputs), json(&made.manifest.inputs)),
+        ("settings", json(&m.settings), json(&made.manifest.settings)),
+        ("headline", json(&m.headline), json(&made.manifest.headline)),
+    ];
+    for (name, recorded, now) in sections {
+        if let Some((at, a, b)) = first_difference(name, &recorded, &now) {
+            return not(format!("report.json's {at} is {a}, re-computed {b}"));
+        }
     }
     Ok(Verification::Verified {
         files: m.outputs.len(),

@@ -300,6 +300,43 @@ fn an_edited_setting_table_or_page_is_named() {
     );
     std::fs::write(rep.join("frf.csv"), &csv).unwrap();
 
+    // What report.json states beside the files: each edit named by its place, the files all
+    // reproduced (the parameter file's recorded text, the recording's absolute path, the
+    // verdict).
+    let m: serde_json::Value = serde_json::from_str(&recorded).unwrap();
+    let text = m["inputs"]["params"]["text"].as_str().unwrap().to_owned();
+    for (place, value, named) in [
+        (
+            &["inputs", "params", "text"][..],
+            serde_json::Value::from(format!("{text}# edited\n")),
+            "report.json's inputs.params.text is ",
+        ),
+        (
+            &["inputs", "recording", "absolute"][..],
+            "/elsewhere/run.mcap".into(),
+            "report.json's inputs.recording.absolute is \"/elsewhere/run.mcap\", re-computed ",
+        ),
+        (
+            &["headline", "verdict"][..],
+            "FAIL".into(),
+            "report.json's headline.verdict is \"FAIL\", re-computed \"PASS\"",
+        ),
+    ] {
+        let mut e = m.clone();
+        let mut at = &mut e;
+        for k in place {
+            at = &mut at[*k];
+        }
+        *at = value;
+        std::fs::write(&json, serde_json::to_string_pretty(&e).unwrap()).unwrap();
+        let out = not_verified(d, "rep");
+        assert!(
+            out.starts_with(&format!("not verified: {named}")),
+            "{place:?}: {out}"
+        );
+    }
+    std::fs::write(&json, &recorded).unwrap();
+
     // The page.
     edit(
         &rep.join("report.html"),

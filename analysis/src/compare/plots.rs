@@ -66,12 +66,18 @@ pub(super) fn plots(d: &CompareData) -> Vec<Plot> {
             });
         }
     }
+    // The phase at coherent bins only, unwrapped across them, each run set by whole turns
+    // beside the reference's (an incoherent bin's phase is noise that unwraps off by turns).
+    let min_coh = crate::validation::DEFAULT_MIN_COHERENCE;
+    let reference = d
+        .runs
+        .first()
+        .map(|r| crate::frf::phase_where_coherent(&r.frf.h1, &r.frf.coherence, min_coh, None));
     let phase = d.runs.iter().map(|r| Curve {
         label: r.label.clone(),
         x: x.clone(),
         y: pick(
-            &r.frf
-                .h1_phase_unwrapped()
+            &crate::frf::phase_where_coherent(&r.frf.h1, &r.frf.coherence, min_coh, reference.as_deref())
                 .iter()
                 .map(|p| p.to_degrees())
                 .collect::<Vec<_>>(),
@@ -104,7 +110,13 @@ pub(super) fn plots(d: &CompareData) -> Vec<Plot> {
             true,
             magnitude,
         ),
-        plot(PLOTS[2], "phase of H1", "phase [deg]", false, phase.collect()),
+        plot(
+            PLOTS[2],
+            &format!("phase of H1 (bins of coherence >= {min_coh})"),
+            "phase [deg]",
+            false,
+            phase.collect(),
+        ),
         plot(PLOTS[3], "coherence", "gamma^2", false, coherence.collect()),
     ]
 }

@@ -147,6 +147,23 @@ pub fn gather(
             sims: job.sims.len(),
         });
     }
+    // The test assumes independent runs: one file given twice is not two runs.
+    for (i, a) in job.runs.iter().enumerate() {
+        let same = |b: &PathBuf| match (std::fs::canonicalize(a), std::fs::canonicalize(b)) {
+            (Ok(x), Ok(y)) => x == y,
+            _ => a == b,
+        };
+        if let Some(b) = job.runs[i + 1..].iter().find(|b| same(b)) {
+            return Err(AnalysisError::BadSetting {
+                name: "runs",
+                reason: format!(
+                    "{} and {} are the same file: the test compares independent runs",
+                    a.display(),
+                    b.display()
+                ),
+            });
+        }
+    }
     if opts.average == Average::Median {
         return Err(AnalysisError::BadSetting {
             name: "average",
@@ -168,8 +185,15 @@ pub fn gather(
     for (i, (path, label)) in job.runs.iter().zip(labels).enumerate() {
         let s = recording::load_with(path, &job.topic, resample, mode)?;
         let (settings, frf) = transmission(&s, &job.input, &job.output, opts)?;
+        // One grid and one segmenting: the bins' correlation is computed once, from the
+        // reference's window, step and FFT length.
         if let Some(first) = runs.first()
-            && !same_grid(&first.frf, &frf, first.settings.resolution_hz())
+            && (!same_grid(&first.frf, &frf, first.settings.resolution_hz())
+                || (
+                    first.settings.nperseg,
+                    first.settings.noverlap(),
+                    first.settings.nfft(),
+                ) != (settings.nperseg, settings.noverlap(), settings.nfft()))
         {
             return Err(AnalysisError::GridsDiffer {
                 reference: first.path.clone(),
@@ -234,10 +258,12 @@ pub fn gather(
 /// "2049 bins of 0.2441 Hz (fs 1000 Hz)".
 fn grid(frf: &Frf, ws: &WelchSettings) -> String {
     format!(
-        "{} bins of {:.4} Hz (fs {} Hz, nperseg {})",
+        "{} bins of {:.4} Hz (fs {} Hz, nperseg {}, noverlap {}, nfft {})",
         frf.f_hz.len(),
         ws.resolution_hz(),
         ws.fs_hz,
-        ws.nperseg
+        ws.nperseg,
+        ws.noverlap(),
+        ws.nfft()
     )
 }

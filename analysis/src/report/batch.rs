@@ -88,6 +88,7 @@ impl Batch {
 fn recordings(dir: &Path) -> Result<Vec<PathBuf>> {
     let mut found = Vec::new();
     let mut todo = vec![dir.to_path_buf()];
+    let mut seen: std::collections::HashSet<PathBuf> = std::fs::canonicalize(dir).into_iter().collect();
     while let Some(d) = todo.pop() {
         let entries = std::fs::read_dir(&d).map_err(|source| AnalysisError::Io {
             path: d.clone(),
@@ -99,9 +100,12 @@ fn recordings(dir: &Path) -> Result<Vec<PathBuf>> {
                 source,
             })?;
             let path = e.path();
+            // A link to a folder is followed once (a loop of links ends at the folder seen).
             if path.is_dir() {
-                todo.push(path);
-            } else if path.extension().is_some_and(|x| x == "mcap")
+                if std::fs::canonicalize(&path).is_ok_and(|c| seen.insert(c)) {
+                    todo.push(path);
+                }
+            } else if path.extension().is_some_and(|x| x.eq_ignore_ascii_case("mcap"))
                 && let Ok(rel) = path.strip_prefix(dir)
             {
                 found.push(rel.to_path_buf());
@@ -183,7 +187,7 @@ pub fn batch(job: &BatchJob, opts: &SpectralOptions, resample: bool, mode: Strea
                 format!(
                     "{}: simulates a recording (sha256 {}…) that is not in the directory",
                     s.display(),
-                    &h[..h.len().min(8)]
+                    h.chars().take(8).collect::<String>()
                 )
             })
         })

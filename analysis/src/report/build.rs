@@ -741,6 +741,24 @@ pub fn write(
         source,
     })?;
     manifest.outputs.clear();
+    // Replacing a report with a simulation by one without: its metrics tables would be
+    // left behind as if they were this report's.
+    if overwrite {
+        let written: Vec<&str> = tables.iter().map(|t| t.stem).collect();
+        for stale in outputs(true).iter().filter(|n| {
+            n.split('.')
+                .next()
+                .is_some_and(|stem| stem == "metrics" && !written.contains(&stem))
+        }) {
+            let path = dir.join(stale);
+            match std::fs::remove_file(&path) {
+                Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
+                    return Err(AnalysisError::Io { path, source: e });
+                }
+                _ => {}
+            }
+        }
+    }
     let text = |name: &str, text: &str| recording::write_text(&dir.join(name), text, overwrite);
     for (name, svg) in &rendered.svgs {
         text(name, svg)?;
