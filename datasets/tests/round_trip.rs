@@ -337,7 +337,7 @@ fn an_index_whose_length_is_not_its_records_is_a_damaged_file_not_a_panic() {
         let err = Recording::open(&bad).unwrap_err();
         assert!(matches!(err, DatasetError::Damaged { .. }), "{length}: {err}");
         assert!(!err.to_string().contains('\n'), "{err}");
-        let rows = datasets::catalog::scan(&bad.parent().unwrap()).unwrap();
+        let rows = datasets::catalog::scan(bad.parent().unwrap()).unwrap();
         assert_eq!(rows.len(), 1);
         assert!(rows[0].state.starts_with("error: "), "{}", rows[0].state);
     }
