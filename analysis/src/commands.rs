@@ -228,20 +228,15 @@ fn culprits(p: &replay::params::TandemParams, f_hz: f64) -> Vec<String> {
     Vec::new()
 }
 
-/// The transmission `input -> output` of one channel: H1, H2, coherence and their bands, the
-/// band summary, and the linearized model's FRF with the tandem parameters of the file
-/// `params` (MODEL.md's without one).
-pub fn frf(
+/// The Welch cross spectra of `input -> output` of one loaded channel: from its columns, or
+/// in one pass over the file when it is streamed.
+pub(crate) fn cross_spectra(
     s: &Signals,
     input: &str,
     output: &str,
-    band: Band,
-    params: Option<&Path>,
     opts: &SpectralOptions,
-) -> Result<Output> {
-    let whole = in_memory(s, opts)?;
-    let s = whole.as_ref().unwrap_or(s);
-    let (ws, welch, cross) = if s.streamed {
+) -> Result<(WelchSettings, Welch, CrossSpectra)> {
+    Ok(if s.streamed {
         let (xi, yi) = (s.field_index(input)?, s.field_index(output)?);
         let p = run_pass(s, (xi, yi), None, opts, false, 0)?;
         zero(p.t.x.all_zero, input)?;
@@ -256,7 +251,23 @@ pub fn frf(
         let welch = Welch::new(ws)?;
         let cross = welch.cross(x, y)?;
         (ws, welch, cross)
-    };
+    })
+}
+
+/// The transmission `input -> output` of one channel: H1, H2, coherence and their bands, the
+/// band summary, and the linearized model's FRF with the tandem parameters of the file
+/// `params` (MODEL.md's without one).
+pub fn frf(
+    s: &Signals,
+    input: &str,
+    output: &str,
+    band: Band,
+    params: Option<&Path>,
+    opts: &SpectralOptions,
+) -> Result<Output> {
+    let whole = in_memory(s, opts)?;
+    let s = whole.as_ref().unwrap_or(s);
+    let (ws, welch, cross) = cross_spectra(s, input, output, opts)?;
     let frf = Frf::from_cross(&cross, welch.window());
     let (lo, hi, phase_hw) = frf_band(&frf.h1, &frf.coherence, frf.edof, opts.level)?;
     let source = params.map_or_else(|| "MODEL.md defaults".to_owned(), |p| p.display().to_string());

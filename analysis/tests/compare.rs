@@ -429,53 +429,12 @@ fn compare_end_to_end_files_exit_codes_errors_and_browser() {
 }
 
 fn screenshot_shows_plots(html: &Path, dir: &Path) {
-    let chromium = std::env::var("CHROMIUM").unwrap_or_else(|_| "/usr/bin/chromium".into());
-    assert!(Path::new(&chromium).exists(), "chromium not found at {chromium}");
-    let shot = dir.join("shot.png");
-    let profile = dir.join("chromium-profile");
-    let url = format!("file://{}", html.display());
-    let o = Command::new(&chromium)
-        .args([
-            "--headless",
-            "--no-sandbox",
-            "--disable-gpu",
-            "--disable-quic",
-            "--no-first-run",
-            "--disable-background-networking",
-            "--disable-component-update",
-            "--disable-sync",
-            &format!("--user-data-dir={}", profile.display()),
-            "--window-size=1000,5200",
-            &format!("--screenshot={}", shot.display()),
-            &url,
-        ])
-        .output()
-        .unwrap();
-    assert!(
-        shot.exists(),
-        "no screenshot: {}",
-        String::from_utf8_lossy(&o.stderr)
-    );
-    let decoder = png::Decoder::new(std::io::BufReader::new(std::fs::File::open(&shot).unwrap()));
-    let mut reader = decoder.read_info().unwrap();
-    let mut buf = vec![0; reader.output_buffer_size()];
-    let info = reader.next_frame(&mut buf).unwrap();
-    let channels = info.color_type.samples();
-    let px = &buf[..info.buffer_size()];
-    let (mut blue, mut red, mut dark) = (0usize, 0usize, 0usize);
-    for c in px.chunks(channels) {
-        let (r, g, b) = (c[0] as i32, c[1] as i32, c[2] as i32);
-        if (r - 31).abs() < 40 && (g - 119).abs() < 40 && (b - 180).abs() < 40 {
-            blue += 1;
-        }
-        if (r - 214).abs() < 40 && (g - 39).abs() < 40 && (b - 40).abs() < 40 {
-            red += 1;
-        }
-        if r + g + b < 200 {
-            dark += 1;
-        }
-    }
-    let total = px.len() / channels;
+    let common::Screenshot {
+        blue,
+        red,
+        dark,
+        total,
+    } = common::screenshot(html, dir, 5200);
     // Both runs' curves (the reference blue, the other red) in four plots: one 2-px line
     // across a 900-px plot is ~1800 pixels of its colour; a page without plots has none.
     assert!(

@@ -9,7 +9,7 @@ use crate::compare::{BandComparison, compare_bands};
 use crate::error::{AnalysisError, Result};
 use crate::frf::{Frf, frf_band};
 use crate::metrics::{self, Band};
-use crate::recording::{self, Integrity, Signals, not_all_zero};
+use crate::recording::{self, Integrity, Signals};
 use crate::spectral::{Average, SpectralOptions, Welch, WelchSettings};
 use crate::stream::StreamMode;
 use crate::validation::Comparison;
@@ -72,22 +72,7 @@ fn transmission(
     output: &str,
     opts: &SpectralOptions,
 ) -> Result<(WelchSettings, Frf)> {
-    let (ws, welch, cross) = if s.streamed {
-        let (xi, yi) = (s.field_index(input)?, s.field_index(output)?);
-        let p = commands::run_pass(s, (xi, yi), None, opts, false, 0)?;
-        commands::zero(p.t.x.all_zero, input)?;
-        commands::zero(p.t.y.all_zero, output)?;
-        let ws = p.ws?;
-        (ws, Welch::new(ws)?, p.t.cross?)
-    } else {
-        let (x, y) = (s.field(input)?, s.field(output)?);
-        not_all_zero(x, input)?;
-        not_all_zero(y, output)?;
-        let ws = opts.settings(s.fs_hz, s.frames)?;
-        let welch = Welch::new(ws)?;
-        let cross = welch.cross(x, y)?;
-        (ws, welch, cross)
-    };
+    let (ws, welch, cross) = commands::cross_spectra(s, input, output, opts)?;
     Ok((ws, Frf::from_cross(&cross, welch.window())))
 }
 

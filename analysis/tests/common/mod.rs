@@ -59,3 +59,72 @@ pub fn fake_sim(run: &Path, sim: &Path, gain: f64) {
     .unwrap();
     w.finish().unwrap();
 }
+
+/// What a headless chromium screenshot of a page shows: pixels of the first plot colour
+/// (blue), of the second (red), dark ones (text and axes), and all of them.
+pub struct Screenshot {
+    pub blue: usize,
+    pub red: usize,
+    pub dark: usize,
+    pub total: usize,
+}
+
+/// `html` opened in Debian's chromium (or `$CHROMIUM`), headless, in a window 1000 px wide
+/// and `height` high; the screenshot and the browser's profile go into `dir`.
+pub fn screenshot(html: &Path, dir: &Path, height: u32) -> Screenshot {
+    let chromium = std::env::var("CHROMIUM").unwrap_or_else(|_| "/usr/bin/chromium".into());
+    assert!(
+        Path::new(&chromium).exists(),
+        "chromium not found at {chromium} (.ci/run installs Debian's chromium)"
+    );
+    let shot = dir.join("shot.png");
+    let profile = dir.join("chromium-profile");
+    let url = format!("file://{}", html.display());
+    let o = std::process::Command::new(&chromium)
+        .args([
+            "--headless",
+            "--no-sandbox",
+            "--disable-gpu",
+            "--disable-quic",
+            "--no-first-run",
+            "--disable-background-networking",
+            "--disable-component-update",
+            "--disable-sync",
+            &format!("--user-data-dir={}", profile.display()),
+            &format!("--window-size=1000,{height}"),
+            &format!("--screenshot={}", shot.display()),
+            &url,
+        ])
+        .output()
+        .unwrap();
+    assert!(
+        shot.exists(),
+        "no screenshot: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let decoder = png::Decoder::new(std::io::BufReader::new(std::fs::File::open(&shot).unwrap()));
+    let mut reader = decoder.read_info().unwrap();
+    let mut buf = vec![0; reader.output_buffer_size()];
+    let info = reader.next_frame(&mut buf).unwrap();
+    let channels = info.color_type.samples();
+    let px = &buf[..info.buffer_size()];
+    let mut s = Screenshot {
+        blue: 0,
+        red: 0,
+        dark: 0,
+        total: px.len() / channels,
+    };
+    for c in px.chunks(channels) {
+        let (r, g, b) = (c[0] as i32, c[1] as i32, c[2] as i32);
+        if (r - 31).abs() < 40 && (g - 119).abs() < 40 && (b - 180).abs() < 40 {
+            s.blue += 1;
+        }
+        if (r - 214).abs() < 40 && (g - 39).abs() < 40 && (b - 40).abs() < 40 {
+            s.red += 1;
+        }
+        if r + g + b < 200 {
+            s.dark += 1;
+        }
+    }
+    s
+}
