@@ -8,7 +8,6 @@
 mod common;
 
 use std::path::Path;
-use std::process::{Command, Output};
 
 use analysis::compare::{self, BandComparison, DEFAULT_BANDS};
 use analysis::frf::Frf;
@@ -194,24 +193,7 @@ fn runs_of_the_same_truth_scatter_as_predicted_and_are_not_flagged() {
 
 // ---- the command end to end ----
 
-fn analyze(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_analyze"))
-        .args(args)
-        .output()
-        .expect("analyze runs")
-}
-
-fn p(path: &Path) -> &str {
-    path.to_str().unwrap()
-}
-
-#[track_caller]
-fn assert_fails(out: &Output, needle: &str) {
-    let stderr = String::from_utf8_lossy(&out.stderr);
-    assert_eq!(out.status.code(), Some(1), "stderr: {stderr}");
-    assert_eq!(stderr.trim_end().lines().count(), 1, "one line: {stderr:?}");
-    assert!(stderr.contains(needle), "{needle:?} in {stderr:?}");
-}
+use common::{analyze, assert_fails, p};
 
 /// A recording of the truth (`run_signals`) at `fs`, with run id `id`.
 fn write_run(path: &Path, id: &str, seconds: f64, seed: u64, gain: f64, fs: f64) {

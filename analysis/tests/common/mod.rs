@@ -128,3 +128,25 @@ pub fn screenshot(html: &Path, dir: &Path, height: u32) -> Screenshot {
     }
     s
 }
+
+/// The `analyze` binary of this build with `args`.
+pub fn analyze(args: &[&str]) -> std::process::Output {
+    std::process::Command::new(env!("CARGO_BIN_EXE_analyze"))
+        .args(args)
+        .output()
+        .expect("analyze runs")
+}
+
+/// A path as the `&str` an argument wants.
+pub fn p(path: &Path) -> &str {
+    path.to_str().unwrap()
+}
+
+/// A failure of exit 1 with one line on stderr that holds `needle`.
+#[track_caller]
+pub fn assert_fails(out: &std::process::Output, needle: &str) {
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "stderr: {stderr}");
+    assert_eq!(stderr.trim_end().lines().count(), 1, "one line: {stderr:?}");
+    assert!(stderr.contains(needle), "{needle:?} in {stderr:?}");
+}
