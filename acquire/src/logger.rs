@@ -704,6 +704,7 @@ impl<'a> Logger<'a> {
                     )
                 })
                 .collect(),
+            ..RigInfo::default()
         };
         writer.write_metadata(&rig)?;
         writer.flush()?;

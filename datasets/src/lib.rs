@@ -35,6 +35,7 @@ pub mod catalog;
 mod chunk;
 mod error;
 mod health;
+pub mod import;
 mod layout;
 mod mcap_write;
 mod meta;
@@ -54,8 +55,8 @@ pub use error::{
 pub use health::HealthTracker;
 pub use layout::{ChannelLayout, Field, FrameView, MESSAGE_ENCODING, SCHEMA_ENCODING};
 pub use meta::{
-    Calibration, EmulatorRecord, Health, Injected, MetadataRecord, Provenance, RigInfo, RunInfo, SynthInfo,
-    from_map, to_map, utc_rfc3339,
+    Calibration, EmulatorRecord, Health, Injected, MetadataRecord, Provenance, RigInfo, RunInfo, Sensor,
+    SynthInfo, civil_day, from_map, to_map, utc_rfc3339,
 };
 pub use reader::{
     AttachmentData, ChannelInfo, ColumnBatches, Columns, Completeness, FrameIter, RecordedFrame, Recording,

@@ -60,6 +60,100 @@ pub struct RigInfo {
     pub channel_map: BTreeMap<String, String>,
     #[serde(default)]
     pub calibration: BTreeMap<String, Calibration>,
+    /// Field name -> the sensor behind it, from `sensors.toml` (empty without one).
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub sensors: BTreeMap<String, Sensor>,
+    /// The `sensors.toml` the values were calibrated with, as its text (also attached).
+    #[serde(default, skip_serializing_if = "String::is_empty")]
+    pub sensors_toml: String,
+}
+
+/// One sensor of `sensors.toml`: how its source values become SI values, and its papers.
+///
+/// `SI = (source - offset) / sensitivity`, as a datasheet states a sensitivity (source units
+/// per SI unit, e.g. 10.2 mV per m/s^2, or counts per rad).
+#[derive(Debug, Clone, PartialEq, Default, Serialize, serde::Deserialize)]
+pub struct Sensor {
+    /// Source units per SI unit.
+    pub sensitivity: f64,
+    /// The unit of the source values (`V`, `mV`, `counts`).
+    #[serde(default, skip_serializing_if = "String::is_empty")]
+    pub source_unit: String,
+    /// The SI unit of the calibrated field (`rad`, `Pa`).
+    pub unit: String,
+    /// The source value at zero, in source units.
+    #[serde(default)]
+    pub offset: f64,
+    #[serde(default, skip_serializing_if = "String::is_empty")]
+    pub serial: String,
+    #[serde(default, skip_serializing_if = "String::is_empty")]
+    pub model: String,
+    /// Date of the last calibration, `YYYY-MM-DD`.
+    #[serde(default, skip_serializing_if = "String::is_empty")]
+    pub calibrated: String,
+    /// Days the calibration is valid for after `calibrated`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub interval_days: Option<u32>,
+    /// The measuring range, symmetric: |SI value| up to this, in the SI unit.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub full_scale: Option<f64>,
+}
+
+impl Sensor {
+    /// The day the calibration runs out (`calibrated` + `interval_days`), as days since the
+    /// Unix epoch; `None` without both, or with a `calibrated` that is not `YYYY-MM-DD`.
+    pub fn due_day(&self) -> Option<i64> {
+        let day = civil_day(&self.calibrated)?;
+        Some(day + i64::from(self.interval_days?))
+    }
+
+    /// The due date as `YYYY-MM-DD`.
+    pub fn due_date(&self) -> Option<String> {
+        self.due_day()
+            .map(|d| utc_rfc3339((d as u64) * 86_400 * 1_000_000_000)[..10].to_string())
+    }
+
+    /// Whether the calibration had run out at `ns_since_epoch` (the run's start, or now);
+    /// `None` when the file gives no due date. A calibration is valid through its due day.
+    pub fn expired_at(&self, ns_since_epoch: i64) -> Option<bool> {
+        let due = self.due_day()?;
+        Some(ns_since_epoch.div_euclid(86_400 * 1_000_000_000) > due)
+    }
+}
+
+/// Days since 1970-01-01 of a `YYYY-MM-DD` date (H. Hinnant's days_from_civil).
+pub fn civil_day(date: &str) -> Option<i64> {
+    let mut it = date.trim().splitn(3, '-');
+    let (y, m, d) = (it.next()?, it.next()?, it.next()?);
+    if y.len() != 4 || m.len() != 2 || d.len() != 2 {
+        return None;
+    }
+    let (y, m, d): (i64, i64, i64) = (y.parse().ok()?, m.parse().ok()?, d.parse().ok()?);
+    let leap = (y % 4 == 0 && y % 100 != 0) || y % 400 == 0;
+    let days_in = [
+        31,
+        if leap { 29 } else { 28 },
+        31,
+        30,
+        31,
+        30,
+        31,
+        31,
+        30,
+        31,
+        30,
+        31,
+    ];
+    if !(1..=12).contains(&m) || d < 1 || d > days_in[(m - 1) as usize] {
+        return None;
+    }
+    let y = if m <= 2 { y - 1 } else { y };
+    let era = y.div_euclid(400);
+    let yoe = y - era * 400;
+    let mp = (m + 9) % 12;
+    let doy = (153 * mp + 2) / 5 + d - 1;
+    let doe = yoe * 365 + yoe / 4 - yoe / 100 + doy;
+    Some(era * 146_097 + doe - 719_468)
 }
 
 impl MetadataRecord for RigInfo {
@@ -282,6 +376,26 @@ pub fn utc_rfc3339(ns_since_epoch: u64) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_calibration_is_valid_through_its_due_day() {
+        assert_eq!(civil_day("1970-01-01"), Some(0));
+        assert_eq!(civil_day("2000-03-01"), Some(11_017));
+        assert_eq!(civil_day("2026-02-29"), None);
+        assert_eq!(civil_day("2024-02-29"), Some(19_782));
+        assert_eq!(civil_day("26-01-01"), None);
+        let s = Sensor {
+            calibrated: "2025-12-17".into(),
+            interval_days: Some(365),
+            ..Sensor::default()
+        };
+        assert_eq!(s.due_date().as_deref(), Some("2026-12-17"));
+        let day = 86_400 * 1_000_000_000_i64;
+        let due = s.due_day().unwrap() * day;
+        assert_eq!(s.expired_at(due + day - 1), Some(false));
+        assert_eq!(s.expired_at(due + day), Some(true));
+        assert_eq!(Sensor::default().expired_at(0), None);
+    }
 
     #[test]
     fn records_round_trip_including_tricky_strings() {
