@@ -5,6 +5,7 @@
 
 use std::sync::atomic::{AtomicBool, Ordering};
 
+use analysis::spectral::Average;
 use analysis::tui::{self, ChannelInfo, Dashboard, Event, EventSender, HealthView, Settings, Source};
 use vocab::Profile;
 
@@ -26,10 +27,11 @@ pub struct LiveDashboard {
 impl LiveDashboard {
     /// Takes over the terminal and shows `profile`'s excitation and response (a real rig
     /// without a profile: the tandem rig's fields). `stop` is set when the view ends.
-    pub fn start(profile: Option<Profile>, stop: &'static AtomicBool) -> Result<Self> {
+    pub fn start(profile: Option<Profile>, average: Average, stop: &'static AtomicBool) -> Result<Self> {
         let mut settings = Settings {
             title: "acquire".into(),
             quit_on_end: true,
+            average,
             ..Settings::default()
         };
         if profile == Some(Profile::Force) {

@@ -77,7 +77,7 @@ pub fn spectra(s: &Signals, fields: &[String], opts: &SpectralOptions) -> Result
             .map(|name| {
                 let x = s.field(name)?;
                 not_all_zero(x, name)?;
-                Ok((welch.cross(x, x)?, metrics::rms(x)))
+                Ok((welch.auto(x)?, metrics::rms(x)))
             })
             .collect()
     };
@@ -85,12 +85,13 @@ pub fn spectra(s: &Signals, fields: &[String], opts: &SpectralOptions) -> Result
     let mut header = serde_json::Value::Object(serde_json::Map::new());
     integrity(&[s], &mut text, &mut header);
     text += &format!(
-        "welch: {} window, nperseg {}, noverlap {}, nfft {}, resolution {:.4} Hz\n",
+        "welch: {} window, nperseg {}, noverlap {}, nfft {}, resolution {:.4} Hz{}\n",
         ws.window.scipy_name(),
         ws.nperseg,
         ws.noverlap(),
         ws.nfft(),
-        ws.resolution_hz()
+        ws.resolution_hz(),
+        average_note(ws.average)
     );
     text += &format!(
         "  {:<26} {:>9} {:>8} {:>12} {:>12} {:>10}\n",
@@ -110,8 +111,14 @@ pub fn spectra(s: &Signals, fields: &[String], opts: &SpectralOptions) -> Result
         .zip(spectra)
         .map(|(name, r)| {
             let (c, rms) = r?;
-            let frf = Frf::from_cross(&c, welch.window());
-            let (lo, hi) = psd_band(&c.pxx, frf.edof, opts.level)?;
+            let mut frf = Frf::from_cross(&c, welch.window());
+            // A peak hold is a level, not an estimate of a mean: no degrees of freedom, no band.
+            let (lo, hi) = if ws.average == crate::spectral::Average::PeakHold {
+                frf.edof = f64::NAN;
+                (vec![f64::NAN; c.pxx.len()], vec![f64::NAN; c.pxx.len()])
+            } else {
+                psd_band(&c.pxx, frf.edof, opts.level)?
+            };
             let peak = c
                 .pxx
                 .iter()
@@ -161,6 +168,18 @@ pub fn spectra(s: &Signals, fields: &[String], opts: &SpectralOptions) -> Result
         json: serde_json::Value::Object(json),
         table,
     })
+}
+
+/// What the welch line adds for an average other than the linear one (whose line is as it
+/// always was); with exponential averaging the segment count shown is the equivalent one.
+pub(crate) fn average_note(a: crate::spectral::Average) -> String {
+    match a {
+        crate::spectral::Average::Mean => String::new(),
+        crate::spectral::Average::Exponential { .. } => {
+            format!(", {a} average (segments: the equivalent number of averages)")
+        }
+        _ => format!(", {a} average"),
+    }
 }
 
 /// The linearized tandem model's transmissibility at each frequency; `source` says where the
@@ -413,10 +432,10 @@ pub fn metrics(
     Ok((c, out))
 }
 
-/// A streamed channel read whole into memory when the options cannot stream (the median
-/// average needs every segment at once); `None` when it is fine as it is.
+/// A streamed channel read whole into memory when the options cannot stream (only the
+/// linear average does); `None` when it is fine as it is.
 pub(crate) fn in_memory(s: &Signals, opts: &SpectralOptions) -> Result<Option<Signals>> {
-    if s.streamed && opts.average == crate::spectral::Average::Median {
+    if s.streamed && opts.average != crate::spectral::Average::Mean {
         return Ok(Some(crate::recording::load(&s.path, &s.columns.topic, false)?));
     }
     Ok(None)

@@ -30,6 +30,7 @@
 //! ```
 
 #[cfg(feature = "cli")]
+pub mod averaging;
 pub mod commands;
 pub mod compare;
 mod error;

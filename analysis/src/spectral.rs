@@ -8,7 +8,8 @@
 //! - `Pxy = conj(X) Y`, scaled by `1 / (fs sum w^2)` (density) or `1 / (sum w)^2` (spectrum);
 //!   one-sided bins other than DC and (even `nfft`) Nyquist doubled;
 //! - averaged by the mean, or by the median of real and imaginary parts divided by SciPy's
-//!   median bias.
+//!   median bias; beyond SciPy, an analyzer's exponential average and peak hold
+//!   ([`crate::averaging`]), folded in time order.
 //!
 //! FFT plans, the window and all scratch are made once in [`Welch::new`]; segments are spread over
 //! all cores in fixed blocks whose partial sums are added in order, so results do not depend on
@@ -22,8 +23,25 @@ use realfft::RealFftPlanner;
 use rustfft::FftPlanner;
 use rustfft::num_complex::Complex;
 
+use crate::averaging::{Exponential, PeakHold};
 use crate::error::{AnalysisError, Result};
 use crate::window::WindowKind;
+
+/// The error of a cross spectrum asked for with peak hold.
+fn peak_hold_is_for_psds() -> AnalysisError {
+    AnalysisError::BadSetting {
+        name: "average",
+        reason: "peak hold is a level of each auto spectrum (PSD); a cross spectrum, transmission \
+                 function or coherence needs a linear or exponential average"
+            .into(),
+    }
+}
+
+/// The segment count an exponential estimate's confidence bands use: its equivalent number
+/// of averages, rounded down (at least one).
+fn equivalent_segments(e: &Exponential) -> usize {
+    (e.equivalent_averages() + 1e-9).floor().max(1.0) as usize
+}
 
 pub type C64 = Complex<f64>;
 
@@ -44,11 +62,64 @@ pub enum Scaling {
     Spectrum,
 }
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+/// How the segments' spectra are averaged (see [`crate::averaging`] for the last two).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Average {
+    /// The linear mean (SciPy's `average='mean'`).
     Mean,
+    /// SciPy's `average='median'`, divided by its bias.
     Median,
+    /// Exponential with time constant `tau_s`, linear until 1/α segments are in.
+    Exponential { tau_s: f64 },
+    /// The largest auto spectrum of any segment, per line (PSDs only).
+    PeakHold,
+}
+
+impl Average {
+    /// `linear` (or `mean`), `median`, `exponential:TAU` (or `exp:TAU`, TAU a duration such
+    /// as `10s` or `500ms`), `peak-hold` (or `peak`).
+    pub fn parse(text: &str) -> std::result::Result<Self, String> {
+        let t = text.trim();
+        let (kind, arg) = t.split_once(':').map_or((t, None), |(k, a)| (k, Some(a)));
+        match (kind.to_ascii_lowercase().as_str(), arg) {
+            ("linear" | "mean", None) => Ok(Average::Mean),
+            ("median", None) => Ok(Average::Median),
+            ("peak-hold" | "peak" | "peak_hold", None) => Ok(Average::PeakHold),
+            ("exponential" | "exp", Some(a)) => {
+                let tau_s = vocab::value::parse_duration(a)
+                    .map_err(|e| e.to_string())?
+                    .as_secs_f64();
+                if tau_s.is_finite() && tau_s > 0.0 {
+                    Ok(Average::Exponential { tau_s })
+                } else {
+                    Err(format!("the time constant must be above zero, not {a:?}"))
+                }
+            }
+            ("exponential" | "exp", None) => {
+                Err(format!("{t:?} needs a time constant, e.g. exponential:10s"))
+            }
+            _ => Err(format!(
+                "{t:?} is not an average: linear, median, exponential:TAU (e.g. exponential:10s) or peak-hold"
+            )),
+        }
+    }
+
+    /// Whether the average can be folded chunk by chunk (mean and exponential).
+    pub fn streams(self) -> bool {
+        matches!(self, Average::Mean | Average::Exponential { .. })
+    }
+}
+
+impl std::fmt::Display for Average {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Average::Mean => f.write_str("linear"),
+            Average::Median => f.write_str("median"),
+            Average::Exponential { tau_s } => write!(f, "exponential, tau {tau_s} s"),
+            Average::PeakHold => f.write_str("peak hold"),
+        }
+    }
 }
 
 /// Welch settings; `None` means SciPy's default (`noverlap = nperseg / 2`, `nfft = nperseg`).
@@ -147,6 +218,14 @@ impl WelchSettings {
                 });
             }
         }
+        if let Average::Exponential { tau_s } = self.average
+            && !(tau_s.is_finite() && tau_s > 0.0)
+        {
+            return Err(AnalysisError::BadSetting {
+                name: "average",
+                reason: format!("the exponential time constant {tau_s} s must be > 0"),
+            });
+        }
         if self.nfft() > self.nperseg * MAX_PADDING {
             return Err(AnalysisError::BadSetting {
                 name: "nfft",
@@ -176,6 +255,8 @@ pub const MAX_PADDING: usize = 16;
 pub struct SpectralOptions {
     /// Segment length [samples]; `None`: [`WelchSettings::default_nperseg`] of the record.
     pub nperseg: Option<usize>,
+    /// The resolution Δf [Hz] instead of `nperseg`: segments of `round(fs / Δf)` samples.
+    pub df_hz: Option<f64>,
     pub noverlap: Option<usize>,
     pub nfft: Option<usize>,
     /// Window name, parsed by [`WindowKind::parse`] (`hann`, `tukey:0.25`, ...).
@@ -191,6 +272,7 @@ impl Default for SpectralOptions {
     fn default() -> Self {
         Self {
             nperseg: None,
+            df_hz: None,
             noverlap: None,
             nfft: None,
             window: "hann".into(),
@@ -208,7 +290,17 @@ impl SpectralOptions {
     /// validates the rest (bounds included: [`MAX_NFFT`], [`MAX_PADDING`]).
     pub fn settings(&self, fs_hz: f64, n: usize) -> Result<WelchSettings> {
         let window = WindowKind::parse(&self.window)?;
-        let nperseg = self.nperseg.unwrap_or_else(|| WelchSettings::default_nperseg(n));
+        let nperseg = match (self.nperseg, self.df_hz) {
+            (Some(_), Some(_)) => {
+                return Err(AnalysisError::BadSetting {
+                    name: "resolution",
+                    reason: "give a segment length or a resolution, not both".into(),
+                });
+            }
+            (Some(nperseg), None) => nperseg,
+            (None, Some(df)) => nperseg_for(fs_hz, df)?,
+            (None, None) => WelchSettings::default_nperseg(n),
+        };
         // A segment longer than the record is refused here, before a window of that length
         // is made.
         if nperseg > n {
@@ -227,6 +319,40 @@ impl SpectralOptions {
             average: self.average,
         })
     }
+}
+
+/// The segment length of a resolution Δf at `fs_hz`: `round(fs / Δf)`, at least 2 (the
+/// resolution reached is `fs / nperseg`, which the commands print).
+pub fn nperseg_for(fs_hz: f64, df_hz: f64) -> Result<usize> {
+    let n = fs_hz / df_hz;
+    if !(df_hz.is_finite() && df_hz > 0.0 && n.is_finite()) || n < 2.0 {
+        return Err(AnalysisError::BadSetting {
+            name: "resolution",
+            reason: format!("{df_hz} Hz at {fs_hz} Hz sampling: it must be above 0 and at most fs/2"),
+        });
+    }
+    if n.round() > MAX_NFFT as f64 {
+        return Err(AnalysisError::BadSetting {
+            name: "resolution",
+            reason: format!(
+                "{df_hz} Hz at {fs_hz} Hz sampling needs segments of {n:.0} samples, more than {MAX_NFFT} (2^22)"
+            ),
+        });
+    }
+    Ok(n.round() as usize)
+}
+
+/// The segment length of an analyzer's line count: `2.56 × lines` (an analyzer shows the
+/// lines below its anti-alias filter, at fs/2.56); lines of 25·2^k (100, 200, 400, 800, 1600,
+/// 3200, 6400, ...) give the powers of two from 256 samples up.
+pub fn nperseg_for_lines(lines: usize) -> std::result::Result<usize, String> {
+    let m = lines / 25;
+    if lines < 100 || lines % 25 != 0 || !m.is_power_of_two() || m > MAX_NFFT / 64 {
+        return Err(format!(
+            "{lines} lines: an analyzer's line counts are 100, 200, 400, 800, 1600, 3200, 6400, 12800, ..."
+        ));
+    }
+    Ok(64 * m)
 }
 
 /// Auto and cross spectra of two signals on the same segments.
@@ -415,7 +541,15 @@ impl Welch {
         }
         let step = self.s.nperseg - self.s.noverlap();
         let bins = self.bins();
+        let mut averages = k;
         let (pxx, pyy, pxy) = match self.s.average {
+            Average::PeakHold => return Err(peak_hold_is_for_psds()),
+            Average::Exponential { tau_s } => {
+                let mut e = Exponential::new(bins, step as f64 / self.s.fs_hz, tau_s);
+                self.each_segment(x, y, k, |a, b| e.add(a, b));
+                averages = equivalent_segments(&e);
+                (e.pxx, e.pyy, e.pxy)
+            }
             Average::Mean => {
                 // Fixed blocks of segments, summed in order: the same result on any core count.
                 let blocks: Vec<(Vec<f64>, Vec<f64>, Vec<C64>)> = (0..k.div_ceil(BLOCK))
@@ -509,7 +643,55 @@ impl Welch {
                 reason: "the spectra overflowed (values too large to square)".into(),
             });
         }
-        Ok(self.finish(pxx, pyy, pxy, k))
+        Ok(self.finish(pxx, pyy, pxy, averages))
+    }
+
+    /// The segments' spectra in time order: transformed in parallel, a chunk at a time, and
+    /// handed to `f` one by one.
+    fn each_segment(&self, x: &[f64], y: &[f64], k: usize, mut f: impl FnMut(&[C64], &[C64])) {
+        const CHUNK: usize = 64;
+        let step = self.s.nperseg - self.s.noverlap();
+        for first in (0..k).step_by(CHUNK) {
+            let specs: Vec<(Vec<C64>, Vec<C64>)> = (first..(first + CHUNK).min(k))
+                .into_par_iter()
+                .map_init(
+                    || self.scratch(),
+                    |sc, i| {
+                        let r = i * step..i * step + self.s.nperseg;
+                        self.transform(&x[r.clone()], sc, false);
+                        self.transform(&y[r], sc, true);
+                        (sc.spec_x.clone(), sc.spec_y.clone())
+                    },
+                )
+                .collect();
+            for (a, b) in &specs {
+                f(a, b);
+            }
+        }
+    }
+
+    /// The auto spectrum of `x` as a [`CrossSpectra`] (`pyy` and `pxy` are `pxx`): what
+    /// `cross(x, x)` gives, and also with peak hold, which only an auto spectrum has.
+    pub fn auto(&self, x: &[f64]) -> Result<CrossSpectra> {
+        if self.s.average != Average::PeakHold {
+            return self.cross(x, x);
+        }
+        let k = self.s.segments(x.len());
+        if k == 0 {
+            return Err(AnalysisError::TooFewSamples {
+                got: x.len(),
+                nperseg: self.s.nperseg,
+            });
+        }
+        let mut p = PeakHold::new(self.bins());
+        self.each_segment(x, x, k, |a, b| p.add(a, b));
+        if !p.pxx.iter().all(|v| v.is_finite()) {
+            let used = (k - 1) * (self.s.nperseg - self.s.noverlap()) + self.s.nperseg;
+            check_finite(&x[..used], "x")?;
+        }
+        let pxy = p.pxx.iter().map(|&v| C64::new(v, 0.0)).collect();
+        let k = p.segments();
+        Ok(self.finish(p.pxx.clone(), p.pxx, pxy, k))
     }
 
     /// Scaling and one-sided doubling, as SciPy applies them (scale before averaging is the same
@@ -535,7 +717,7 @@ impl Welch {
 
     /// PSD of one signal (SciPy's `welch`).
     pub fn psd(&self, x: &[f64]) -> Result<(Vec<f64>, Vec<f64>, usize)> {
-        let c = self.cross(x, x)?;
+        let c = self.auto(x)?;
         Ok((c.f_hz, c.pxx, c.segments))
     }
 }
@@ -547,7 +729,7 @@ type Sums = (Vec<f64>, Vec<f64>, Vec<C64>);
 /// then the blocks in order; [`WelchStream`] adds in the same order.
 const BLOCK: usize = 32;
 
-/// Streaming Welch (mean averaging): feed paired samples as they come, in pieces of any
+/// Streaming Welch (linear or exponential averaging): feed paired samples as they come, in pieces of any
 /// length; memory is one segment per signal (plus the samples of the piece fed) and the sums,
 /// whatever the length of the recording. The sums are added in exactly the order of
 /// [`Welch::cross`] (blocks of 32 segments, each summed from zero, then the blocks in order),
@@ -558,6 +740,8 @@ pub struct WelchStream {
     /// Samples from the start of the next segment on (a segment may span pieces).
     carry_x: Vec<f64>,
     carry_y: Vec<f64>,
+    /// The exponential average's state, in place of the block sums.
+    exponential: Option<Exponential>,
     /// Samples fed in all.
     seen: usize,
     /// The first non-finite sample of each signal: (index, value).
@@ -594,16 +778,26 @@ fn add_sums(total: &mut Sums, part: &Sums) {
 
 impl WelchStream {
     pub fn new(settings: WelchSettings) -> Result<Self> {
-        if settings.average != Average::Mean {
+        if !settings.average.streams() {
             return Err(AnalysisError::BadSetting {
                 name: "average",
-                reason: "streaming needs mean averaging (the median needs every segment)".into(),
+                reason: "streaming needs a linear or exponential average (the median needs every \
+                         segment; peak hold is for PSDs only)"
+                    .into(),
             });
         }
         let welch = Welch::new(settings)?;
         let bins = welch.bins();
+        let exponential = match settings.average {
+            Average::Exponential { tau_s } => {
+                let step = settings.nperseg - settings.noverlap();
+                Some(Exponential::new(bins, step as f64 / settings.fs_hz, tau_s))
+            }
+            _ => None,
+        };
         Ok(Self {
             welch,
+            exponential,
             carry_x: Vec::new(),
             carry_y: Vec::new(),
             seen: 0,
@@ -666,6 +860,15 @@ impl WelchStream {
             return;
         }
         let ready = (self.carry_x.len() - n) / step + 1;
+        if let Some(e) = &mut self.exponential {
+            // Folded in time order: each segment's weight depends on those before it.
+            let (welch, cx, cy) = (&self.welch, &self.carry_x, &self.carry_y);
+            welch.each_segment(cx, cy, ready, |a, b| e.add(a, b));
+            self.segments += ready;
+            self.carry_x.drain(..ready * step);
+            self.carry_y.drain(..ready * step);
+            return;
+        }
         // Runs of segments (index into the carry, count), each within one block; the first
         // continues the block being filled.
         let mut runs = Vec::new();
@@ -723,8 +926,19 @@ impl WelchStream {
         self.segments
     }
 
+    /// The segment count the estimate's confidence bands use: the segments, or an exponential
+    /// average's equivalent number.
+    fn averages(&self) -> usize {
+        self.exponential
+            .as_ref()
+            .map_or(self.segments, equivalent_segments)
+    }
+
     /// The sums of every segment so far, in [`Welch::cross`]'s order, averaged.
     fn averaged(&self) -> Sums {
+        if let Some(e) = &self.exponential {
+            return (e.pxx.clone(), e.pyy.clone(), e.pxy.clone());
+        }
         let mut total = self.total.clone();
         if self.in_block > 0 {
             add_sums(&mut total, &self.block);
@@ -746,7 +960,7 @@ impl WelchStream {
             });
         }
         let (pxx, pyy, pxy) = self.averaged();
-        Ok(self.welch.finish(pxx, pyy, pxy, self.segments))
+        Ok(self.welch.finish(pxx, pyy, pxy, self.averages()))
     }
 
     /// The estimate over everything fed, with [`Welch::cross`]'s errors: too few samples, a
@@ -780,7 +994,7 @@ impl WelchStream {
                 reason: "the spectra overflowed (values too large to square)".into(),
             });
         }
-        Ok(self.welch.finish(pxx, pyy, pxy, k))
+        Ok(self.welch.finish(pxx, pyy, pxy, self.averages()))
     }
 }
 

@@ -30,7 +30,7 @@ fn cases(fs: f64) -> Vec<(WelchSettings, Value)> {
             "detrend": match s.detrend { Detrend::None => json!(false), Detrend::Constant => json!("constant"), Detrend::Linear => json!("linear") },
             "scaling": match s.scaling { Scaling::Density => "density", Scaling::Spectrum => "spectrum" },
             "return_onesided": s.onesided,
-            "average": match s.average { Average::Mean => "mean", Average::Median => "median" },
+            "average": match s.average { Average::Mean => "mean", Average::Median => "median", a => panic!("no SciPy average for {a}") },
         });
         out.push((s, kw));
     };

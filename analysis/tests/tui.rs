@@ -2,7 +2,7 @@
 //! health panel under faults, and the streaming spectra against the batch Welch estimate.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
-use analysis::spectral::{Welch, WelchSettings};
+use analysis::spectral::{Average, Welch, WelchSettings};
 use analysis::tui::{ChannelInfo, Dashboard, Event, Flow, HealthView, Panel, Settings, Source};
 use rand::SeedableRng;
 use rand_distr::{Distribution, StandardNormal};
@@ -45,8 +45,13 @@ fn rows(x: &[f64], y: &[f64], precession: f64) -> Vec<f64> {
 
 /// A dashboard fed `secs` of data in 10 ms batches.
 fn fed(secs: f64, precession: f64) -> Dashboard {
+    fed_with(secs, precession, Average::Mean)
+}
+
+fn fed_with(secs: f64, precession: f64, average: Average) -> Dashboard {
     let mut d = Dashboard::new(Settings {
         title: "test".into(),
+        average,
         ..Settings::default()
     });
     d.handle(Event::Channels {
@@ -323,6 +328,29 @@ fn streaming_spectra_equal_the_batch_estimate() {
     // The FIR's |H| at 5-9 Hz is 0.8 to 1e-3; its coherence is 1.
     assert!((bh - 0.8).abs() < 1e-3, "{bh}");
     assert!(bg > 0.999, "{bg}");
+}
+
+#[test]
+fn the_live_exponential_average_is_the_batch_one_and_says_so() {
+    let average = Average::Exponential { tau_s: 3.0 };
+    let d = fed_with(30.0, 0.0, average);
+    let (_, x, y) = signals(30_000, 7);
+    let s = WelchSettings {
+        average,
+        ..WelchSettings::new(FS, 2048)
+    };
+    let c = Welch::new(s).unwrap().cross(&x, &y).unwrap();
+    // 28 segments, each weighing 1 - exp(-1.024/3) = 0.29 once 3 are in: about 5 averages.
+    assert_eq!(d.averages(), c.segments);
+    assert_eq!(c.segments, 5);
+    let (bh, _) = d.band_summary().unwrap();
+    let band: Vec<usize> = (0..c.f_hz.len())
+        .filter(|&j| (5.0..=9.0).contains(&c.f_hz[j]))
+        .collect();
+    let h = band.iter().map(|&j| c.pxy[j].norm() / c.pxx[j]).sum::<f64>() / band.len() as f64;
+    assert!((bh - h).abs() < 1e-12, "{bh} vs {h}");
+    let screen = screen(&d, 120, 40);
+    assert!(screen.contains("exp τ 3.00 s, 5 eq. averages"), "{screen}");
 }
 
 #[test]

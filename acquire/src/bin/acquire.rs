@@ -91,6 +91,10 @@ struct RecordArgs {
     /// Plain progress lines instead of the dashboard, even on a terminal.
     #[arg(long)]
     no_dashboard: bool,
+    /// How the dashboard's spectra average: linear, or exponential:TAU (e.g. exponential:10s)
+    /// to follow a rig that changes during the run.
+    #[arg(long, value_name = "MODE", default_value = "linear", value_parser = analysis::tui::live_average)]
+    average: analysis::spectral::Average,
     #[command(flatten)]
     rig: RigArgs,
 }
@@ -301,7 +305,7 @@ fn record(args: RecordArgs) -> Result<ExitCode> {
         && std::io::stdout().is_terminal()
         && std::env::var("TERM").is_ok_and(|t| !t.is_empty() && t != "dumb");
     let mut dash = if dashboard {
-        Some(LiveDashboard::start(profile, &STOP)?)
+        Some(LiveDashboard::start(profile, args.average, &STOP)?)
     } else {
         None
     };

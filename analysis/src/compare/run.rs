@@ -149,11 +149,13 @@ pub fn gather(
             });
         }
     }
-    if opts.average == Average::Median {
+    if opts.average != Average::Mean {
         return Err(AnalysisError::BadSetting {
             name: "average",
-            reason: "the difference test assumes mean averaging (--median is not supported by compare)"
-                .into(),
+            reason: format!(
+                "the difference test assumes linear averaging, not {} (compare supports no other)",
+                opts.average
+            ),
         });
     }
     if !job.force

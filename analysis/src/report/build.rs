@@ -172,10 +172,10 @@ pub fn gather_in(
     }
     let tol = recording::read_tolerances(job.tolerances.as_deref().map(open).as_deref())?;
     let band = tol.band()?;
-    // The median average does not stream.
+    // Only the linear average streams.
     let mode = match opts.average {
-        crate::spectral::Average::Median => StreamMode::Never,
         crate::spectral::Average::Mean => mode,
+        _ => StreamMode::Never,
     };
     let mut m = recording::load_with(&open(&job.file), &job.topic, resample, mode)?;
     shown(&mut m, &job.file);

@@ -87,6 +87,8 @@ pub struct Settings {
     pub input: String,
     pub output: String,
     pub nperseg: Option<usize>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub df_hz: Option<f64>,
     pub noverlap: Option<usize>,
     pub nfft: Option<usize>,
     pub window: String,
@@ -211,6 +213,7 @@ impl Settings {
             input: job.input.clone(),
             output: job.output.clone(),
             nperseg: opts.nperseg,
+            df_hz: opts.df_hz,
             noverlap: opts.noverlap,
             nfft: opts.nfft,
             window: opts.window.clone(),
@@ -225,6 +228,7 @@ impl Settings {
     pub fn options(&self) -> SpectralOptions {
         SpectralOptions {
             nperseg: self.nperseg,
+            df_hz: self.df_hz,
             noverlap: self.noverlap,
             nfft: self.nfft,
             window: self.window.clone(),

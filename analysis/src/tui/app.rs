@@ -6,7 +6,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 
 use ratatui::crossterm::event::{KeyCode, KeyEvent, KeyEventKind, KeyModifiers};
 
-use crate::spectral::{WelchSettings, WelchStream};
+use crate::spectral::{Average, WelchSettings, WelchStream};
 
 /// Where samples come from.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -158,6 +158,9 @@ pub struct Settings {
     pub history_s: f64,
     /// Welch segment length [s] (rounded up to a power of two of samples).
     pub segment_s: f64,
+    /// How the live spectra average: linear (every segment alike) or exponential (a view
+    /// that follows the rig); the others need every segment at once.
+    pub average: Average,
     pub max_traces: usize,
     /// End the loop when the producer ends (live runs); otherwise stay until `q`.
     pub quit_on_end: bool,
@@ -178,6 +181,7 @@ impl Default for Settings {
             window_s: 10.0,
             history_s: 120.0,
             segment_s: 2.0,
+            average: Average::Mean,
             max_traces: 8,
             quit_on_end: true,
             pause_flag: None,
@@ -445,7 +449,11 @@ impl Dashboard {
             return None;
         }
         let n = super::compare::segment_samples(&self.settings, fs_hz);
-        WelchStream::new(WelchSettings::new(fs_hz, n)).ok()
+        WelchStream::new(WelchSettings {
+            average: self.settings.average,
+            ..WelchSettings::new(fs_hz, n)
+        })
+        .ok()
     }
 
     fn samples(&mut self, source: Source, t: &[f64], values: &[f64]) {

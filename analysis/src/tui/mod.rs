@@ -18,3 +18,16 @@ mod view;
 pub use app::{ChannelInfo, Dashboard, Event, Flow, HealthView, Panel, Settings, Source};
 pub use compare::segment_samples;
 pub use term::{EventSender, channel, run};
+
+/// A live view's average (`--average` of the dashboards): linear or exponential, the two that
+/// fold one segment at a time.
+pub fn live_average(text: &str) -> Result<crate::spectral::Average, String> {
+    let a = crate::spectral::Average::parse(text)?;
+    if a.streams() {
+        Ok(a)
+    } else {
+        Err(format!(
+            "{a} needs every segment at once: a live view averages linear or exponential:TAU"
+        ))
+    }
+}

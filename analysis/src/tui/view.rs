@@ -295,7 +295,15 @@ impl Dashboard {
         let exc = m.index(&self.settings.excitation);
         let unit = |i: Option<usize>| i.map_or("", |i| m.channels[i].unit.as_str());
         let title = match &self.spectra {
-            Some(s) => format!(" PSD  {} averages  Δf {} Hz ", s.averages, num(s.resolution_hz)),
+            Some(s) => match self.settings.average {
+                crate::spectral::Average::Exponential { tau_s } => format!(
+                    " PSD  exp τ {} s, {} eq. averages  Δf {} Hz ",
+                    num(tau_s),
+                    s.averages,
+                    num(s.resolution_hz)
+                ),
+                _ => format!(" PSD  {} averages  Δf {} Hz ", s.averages, num(s.resolution_hz)),
+            },
             None => " PSD ".to_string(),
         };
         let b = block(self, Panel::Psd, Line::from(title));

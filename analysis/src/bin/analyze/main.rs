@@ -63,15 +63,24 @@ enum StreamArg {
 #[derive(Args, Clone)]
 struct SpectralArgs {
     /// Segment length [samples] (default: 4096, or the largest power of two giving 8 segments).
-    #[arg(long)]
+    #[arg(long, conflicts_with_all = ["lines", "df"])]
     nperseg: Option<usize>,
+    /// Resolution as an analyzer's line count (100, 200, 400, 800, 1600, 3200, 6400, ...):
+    /// segments of 2.56 x LINES samples (1600 lines: 4096).
+    #[arg(long, value_name = "LINES", value_parser = parse_lines, conflicts_with = "df")]
+    lines: Option<usize>,
+    /// Resolution Δf [Hz] instead of a segment length: segments of round(fs/Δf) samples (the
+    /// Δf reached, fs/nperseg, is printed).
+    #[arg(long, value_name = "HZ")]
+    df: Option<f64>,
     /// Overlap [samples] (default nperseg/2).
     #[arg(long)]
     noverlap: Option<usize>,
     /// FFT length (zero padding; default nperseg).
     #[arg(long)]
     nfft: Option<usize>,
-    /// hann, hamming, blackman, flattop, boxcar, tukey[:alpha].
+    /// hann, hamming, blackman, flattop, boxcar, tukey[:alpha]. flattop reads a sine's
+    /// amplitude exactly wherever it falls between lines (with --spectrum: unit^2 per line).
     #[arg(long, default_value = "hann")]
     window: String,
     #[arg(long, value_enum, default_value = "constant")]
@@ -79,16 +88,22 @@ struct SpectralArgs {
     /// Power spectrum [unit^2] instead of density [unit^2/Hz].
     #[arg(long)]
     spectrum: bool,
-    /// Median averaging instead of the mean.
-    #[arg(long)]
+    /// Median averaging instead of the mean (the same as --average median).
+    #[arg(long, conflicts_with = "average")]
     median: bool,
+    /// How segments are averaged: linear (the default), median, exponential:TAU (each new
+    /// segment weighs 1 - exp(-step/TAU) once 1/that many are in, linear before: a view that
+    /// follows the rig, e.g. exponential:10s) or peak-hold (the largest level of each line;
+    /// PSDs only, no confidence band).
+    #[arg(long, value_name = "MODE", value_parser = Average::parse)]
+    average: Option<Average>,
     /// Resample onto a uniform grid when the sampling is not uniform (otherwise an error);
     /// a resampled record is held in memory whole.
     #[arg(long)]
     resample: bool,
     /// Read the recording chunk by chunk (bounded memory) or whole: auto streams when the
     /// channel's columns would take more than 1 GiB. The results are the same either way;
-    /// --median (every segment at once) and a --resample'd record are read whole.
+    /// an average other than linear and a --resample'd record are read whole.
     #[arg(long, value_enum, default_value = "auto")]
     stream: StreamArg,
     /// Confidence level of the bands.
@@ -101,10 +116,20 @@ struct SpectralArgs {
     parquet: Option<PathBuf>,
 }
 
+/// `--lines`: the segment length of an analyzer's line count.
+fn parse_lines(text: &str) -> Result<usize, String> {
+    let lines: usize = text
+        .trim()
+        .parse()
+        .map_err(|_| format!("{text:?} is not a line count"))?;
+    analysis::spectral::nperseg_for_lines(lines)
+}
+
 impl SpectralArgs {
     fn options(&self) -> SpectralOptions {
         SpectralOptions {
-            nperseg: self.nperseg,
+            nperseg: self.nperseg.or(self.lines),
+            df_hz: self.df,
             noverlap: self.noverlap,
             nfft: self.nfft,
             window: self.window.clone(),
@@ -118,18 +143,19 @@ impl SpectralArgs {
             } else {
                 Scaling::Density
             },
-            average: if self.median {
-                Average::Median
-            } else {
-                Average::Mean
+            average: match (self.median, self.average) {
+                (true, _) => Average::Median,
+                (false, a) => a.unwrap_or(Average::Mean),
             },
             level: self.level,
         }
     }
 
-    /// Whether to stream: the median average needs the whole record.
+    /// Whether to stream: only the linear average does (the median needs every segment at
+    /// once; exponential and peak hold read the record whole too).
     fn mode(&self) -> StreamMode {
-        match (self.median, self.stream) {
+        let whole = self.options().average != Average::Mean;
+        match (whole, self.stream) {
             (true, _) | (false, StreamArg::Never) => StreamMode::Never,
             (false, StreamArg::Auto) => StreamMode::Auto,
             (false, StreamArg::Always) => StreamMode::Always,

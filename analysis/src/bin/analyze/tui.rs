@@ -39,6 +39,10 @@ pub struct TuiArgs {
     /// Initial time window of the traces [s].
     #[arg(long, default_value_t = 10.0)]
     window: f64,
+    /// How the live spectra average: linear, or exponential:TAU (e.g. exponential:10s) for a
+    /// view that follows the rig.
+    #[arg(long, value_name = "MODE", default_value = "linear", value_parser = analysis::tui::live_average)]
+    average: analysis::spectral::Average,
 }
 
 /// One source as rows, ready to hand out in slices.
@@ -140,6 +144,7 @@ pub fn run(a: TuiArgs) -> anyhow::Result<bool> {
     let settings = Settings {
         excitation: a.io.input.clone(),
         response: a.io.output.clone(),
+        average: a.average,
         ..Settings::default()
     };
     let compared = a
