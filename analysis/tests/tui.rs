@@ -354,6 +354,38 @@ fn the_live_exponential_average_is_the_batch_one_and_says_so() {
 }
 
 #[test]
+fn a_playback_says_so_with_its_pace_and_place_in_the_file() {
+    let mut d = Dashboard::new(Settings {
+        title: "analyze tui".into(),
+        playback: Some(analysis::tui::Playback {
+            rate: 8.0,
+            duration_s: 60.0,
+        }),
+        ..Settings::default()
+    });
+    d.handle(Event::Channels {
+        source: Source::Measured,
+        channels: channels(),
+        fs_hz: FS,
+    });
+    let (t, x, y) = signals(3000, 3);
+    d.handle(Event::Samples {
+        source: Source::Measured,
+        t_s: t,
+        values: rows(&x, &y, 0.0),
+    });
+    let s = screen(&d, 200, 60);
+    let title = s.lines().next().unwrap();
+    assert!(
+        title.contains(" PLAYBACK ×8 ") && !title.contains("LIVE"),
+        "{title}"
+    );
+    assert!(title.contains("t = 3.00 s of 60.00 s"), "{title}");
+    let live = screen(&fed(1.0, 0.0), 200, 60);
+    assert!(live.lines().next().unwrap().contains(" LIVE "), "{live}");
+}
+
+#[test]
 fn keys_quit_help_pause_zoom_pan_panels_and_channels() {
     let mut d = fed(12.0, 0.0);
     assert_eq!(key(&mut d, KeyCode::Char('x')), Flow::Continue);
@@ -474,7 +506,7 @@ fn health_panel_shows_injected_faults_and_warns_while_recent() {
     let mut d = fed(3.0, 0.0);
     d.handle(Event::Health(health(2.0, 0, 0)));
     let s = screen(&d, 200, 60);
-    assert!(!s.contains("GAP") && !s.contains(" CRC "), "{s}");
+    assert!(!s.contains("LINK GAP") && !s.contains("LINK CRC"), "{s}");
     d.handle(Event::Health(health(3.0, 7, 2)));
     let s = screen(&d, 200, 60);
     for want in [
@@ -483,7 +515,7 @@ fn health_panel_shows_injected_faults_and_warns_while_recent() {
         "resyncs 1",
         "gaps       2   missing 6",
         "2.0 s: CRC mismatch",
-        "GAP · CRC",
+        "LINK GAP · LINK CRC",
     ] {
         assert!(s.contains(want), "missing {want:?} in\n{s}");
     }
@@ -492,7 +524,7 @@ fn health_panel_shows_injected_faults_and_warns_while_recent() {
     d.handle(Event::Health(health(8.5, 7, 2)));
     assert!(!d.gap_just_now() && !d.crc_just_now());
     let s = screen(&d, 200, 60);
-    assert!(s.contains("7 failures") && !s.contains("GAP · CRC"), "{s}");
+    assert!(s.contains("7 failures") && !s.contains("LINK GAP"), "{s}");
 }
 
 #[test]
@@ -512,11 +544,11 @@ fn warnings_for_low_coherence_and_the_lock_angle() {
         values: rows(&x, &y, 0.0),
     });
     assert!(d.coherence_low());
-    assert!(screen(&d, 200, 60).contains("LOW COHERENCE"));
+    assert!(screen(&d, 200, 60).contains("LOW COHERENCE base_angle_rad→frame_angle_rad in 5-9 Hz"));
     assert!(!fed(12.0, 0.0).coherence_low());
     // Precession at 70 deg: near the lock.
     let d = fed(1.0, 70f64.to_radians());
-    assert!(screen(&d, 200, 60).contains("PRECESSION 70 deg NEAR LOCK"));
+    assert!(screen(&d, 200, 60).contains("precession_angle_rad 70 deg NEAR LOCK"));
     assert!(fed(1.0, 50f64.to_radians()).near_lock().is_none());
 }
 

@@ -142,10 +142,21 @@ fn analyze_tui_plays_a_recording_beside_its_simulation() {
         p(&code)
     );
     let t = Tmux::start("play", 180, 50, &cmd);
-    t.wait_for(&["analyze tui · run.mcap", "measured vs simulated", "sim "], WAIT);
+    t.wait_for(
+        &[
+            "analyze tui · run.mcap",
+            " PLAYBACK ×4 ",
+            "measured vs simulated",
+            "sim ",
+        ],
+        WAIT,
+    );
     // 12 s at four times the pace: the end in about 3 s; the dashboard stays.
     let s = t.wait_for(&["ENDED: end of recording"], WAIT);
-    assert!(s.contains("t = 12.00 s") || s.contains("t = 11.99 s"), "{s}");
+    assert!(
+        s.contains("t = 12.00 s of 12.00 s") || s.contains("t = 11.99 s of 12.00 s"),
+        "{s}"
+    );
     assert!(s.contains("averages") && s.contains("γ² 1.00"), "{s}");
     t.keys(&["+", "Space", "Left", "Left"]);
     let s = t.wait_for(&[" PAUSED ", "window 5.00 s"], WAIT);

@@ -166,6 +166,17 @@ pub struct Settings {
     pub quit_on_end: bool,
     /// Set while paused, for a producer that pauses with the display (playback).
     pub pause_flag: Option<Arc<AtomicBool>>,
+    /// A recording played back (not a live run): its pace and its length [s], for the title.
+    pub playback: Option<Playback>,
+}
+
+/// What the title says of a recording played back: `PLAYBACK ×8` and where in the file.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Playback {
+    /// Times the recorded pace.
+    pub rate: f64,
+    /// The recording's length [s].
+    pub duration_s: f64,
 }
 
 impl Default for Settings {
@@ -185,6 +196,7 @@ impl Default for Settings {
             max_traces: 8,
             quit_on_end: true,
             pause_flag: None,
+            playback: None,
         }
     }
 }

@@ -141,6 +141,11 @@ impl Dashboard {
                 format!(" ENDED: {why} "),
                 Style::default().fg(Color::Black).bg(Color::Gray),
             )
+        } else if let Some(p) = &self.settings.playback {
+            Span::styled(
+                format!(" PLAYBACK ×{} ", p.rate),
+                Style::default().fg(Color::Black).bg(Color::Cyan),
+            )
         } else {
             Span::styled(" LIVE ", Style::default().fg(Color::Black).bg(Color::Green))
         };
@@ -149,26 +154,38 @@ impl Dashboard {
             state,
             Span::raw(format!("  window {} s", num(self.window_s))),
         ];
-        if let Some(t) = self.view_end() {
-            spans.push(Span::raw(format!("  t = {:.2} s", t)));
+        match (self.view_end(), &self.settings.playback) {
+            (Some(t), Some(p)) => spans.push(Span::raw(format!("  t = {t:.2} s of {:.2} s", p.duration_s))),
+            (Some(t), None) => spans.push(Span::raw(format!("  t = {t:.2} s"))),
+            (None, _) => {}
         }
         if !self.simulated.channels.is_empty() {
             spans.push(Span::styled("  measured", Style::default().fg(MEASURED)));
             spans.push(Span::raw(" vs "));
             spans.push(Span::styled("simulated", Style::default().fg(SIMULATED)));
         }
+        // Each warning names what it concerns: the link (every channel), the transmission's
+        // pair of channels, or the one channel.
         let mut warnings = Vec::new();
         if self.gap_just_now() {
-            warnings.push("GAP".to_string());
+            warnings.push("LINK GAP".to_string());
         }
         if self.crc_just_now() {
-            warnings.push("CRC".to_string());
+            warnings.push("LINK CRC".to_string());
         }
         if self.coherence_low() {
-            warnings.push("LOW COHERENCE".to_string());
+            let (lo, hi) = self.settings.band_hz;
+            warnings.push(format!(
+                "LOW COHERENCE {}→{} in {lo}-{hi} Hz",
+                self.settings.excitation, self.settings.response
+            ));
         }
         if let Some(v) = self.near_lock() {
-            warnings.push(format!("PRECESSION {:.0} deg NEAR LOCK", v.to_degrees()));
+            warnings.push(format!(
+                "{} {:.0} deg NEAR LOCK",
+                self.settings.precession,
+                v.to_degrees()
+            ));
         }
         if !warnings.is_empty() {
             spans.push(Span::raw("  "));

@@ -172,6 +172,10 @@ pub fn run(a: TuiArgs) -> anyhow::Result<bool> {
         history_s: (duration + 1.0).min(600.0),
         quit_on_end: false,
         pause_flag: Some(Arc::clone(&paused)),
+        playback: Some(analysis::tui::Playback {
+            rate: a.rate,
+            duration_s: duration,
+        }),
         ..settings
     });
     if let Some((label, frf)) = &compared {
