@@ -93,6 +93,38 @@ pub enum DatasetError {
         offset: u64,
         reason: String,
     },
+    #[error("{path}: not a TDMS file (no TDSm tag at the start)")]
+    NotTdms { path: PathBuf },
+    /// A TDMS file whose structure cannot be read: a bad tag, a length that does not fit.
+    #[error("{path}: TDMS structure unreadable at byte {offset}: {reason}")]
+    TdmsFormat {
+        path: PathBuf,
+        offset: u64,
+        reason: String,
+    },
+    /// A TDMS feature this reader does not read (DAQmx raw data, a scale type, ...).
+    #[error("{path}: channel {channel:?}: {what} is not supported")]
+    TdmsUnsupported {
+        path: PathBuf,
+        channel: String,
+        what: String,
+    },
+    #[error("{path}: channel {channel:?} holds {kind} values, not numbers")]
+    NotNumeric {
+        path: PathBuf,
+        channel: String,
+        kind: &'static str,
+    },
+    #[error("{path}: the selected channels differ in length ({lengths})")]
+    UnequalLengths { path: PathBuf, lengths: String },
+    #[error("{path}: no channel number {index} (the source has {count})")]
+    NoSourceChannel {
+        path: PathBuf,
+        index: usize,
+        count: usize,
+    },
+    #[error("{path}: rows were read for other channels before; a source reads one selection")]
+    SelectionChanged { path: PathBuf },
     #[error("invalid setting {name}: {reason}")]
     BadSetting { name: &'static str, reason: String },
     #[cfg(feature = "polars")]
