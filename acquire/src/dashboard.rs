@@ -21,6 +21,7 @@ pub struct LiveDashboard {
     tx: EventSender,
     handle: std::thread::JoinHandle<std::io::Result<()>>,
     channels_sent: bool,
+    sensors_sent: bool,
 }
 
 impl LiveDashboard {
@@ -55,6 +56,7 @@ impl LiveDashboard {
             tx,
             handle,
             channels_sent: false,
+            sensors_sent: false,
         })
     }
 
@@ -78,6 +80,19 @@ impl LiveDashboard {
                 channels,
                 fs_hz: fs,
             });
+        }
+        if !self.sensors_sent && !l.sensors.is_empty() {
+            // A live run's calibrations are judged now (the clock before the epoch: at 0).
+            let now_ns = std::time::SystemTime::now()
+                .duration_since(std::time::UNIX_EPOCH)
+                .map_or(0, |d| i64::try_from(d.as_nanos()).unwrap_or(i64::MAX));
+            self.sensors_sent = self
+                .tx
+                .try_control(Event::Sensors(analysis::sensors::SensorsView {
+                    sensors: l.sensors.clone(),
+                    judged_at_ns: now_ns,
+                    judged_at: "today".into(),
+                }));
         }
         self.tx.data(Event::Health(health_view(l)));
     }

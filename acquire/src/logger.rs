@@ -211,6 +211,8 @@ pub struct Live {
     pub nominal_rate_hz: f64,
     /// The last sample's values, in channel order.
     pub last_values: Vec<f64>,
+    /// The sensors of the rig record last written (`--sensors`; empty without).
+    pub sensors: std::collections::BTreeMap<String, datasets::Sensor>,
 }
 
 impl Live {
@@ -583,6 +585,8 @@ pub struct Logger<'a> {
     last_fault: Option<(f64, String)>,
     last_values: Vec<f64>,
     run: RunInfo,
+    /// The sensors of the rig record last written, for the live view.
+    sensors: std::collections::BTreeMap<String, datasets::Sensor>,
     tap: Option<Box<SampleTap<'a>>>,
     /// The counters when the last file was finished (zero at the start): a file's `health`
     /// counts from there, so that every byte and fault of a run is in exactly one file's.
@@ -640,6 +644,7 @@ impl<'a> Logger<'a> {
             last_fault: None,
             last_values: Vec::new(),
             run,
+            sensors: Default::default(),
             tap: None,
             file_base: Default::default(),
         })
@@ -707,6 +712,7 @@ impl<'a> Logger<'a> {
             ..RigInfo::default()
         };
         writer.write_metadata(&rig)?;
+        self.sensors = rig.sensors;
         writer.flush()?;
         self.files.push(path);
         self.file = Some(OpenFile {
@@ -792,6 +798,7 @@ impl<'a> Logger<'a> {
                 .unwrap_or_default(),
             nominal_rate_hz: self.descriptor.as_ref().map_or(0.0, |d| d.sample_rate_hz),
             last_values: self.last_values.clone(),
+            sensors: self.sensors.clone(),
         }
     }
 

@@ -16,6 +16,8 @@ use crate::stream;
 use crate::validation::{Comparison, WholeRecord, compare, compare_whole};
 use datasets::Recording;
 
+mod export;
+
 /// A command's result in its two printed forms and as a table.
 #[derive(Debug, Clone)]
 pub struct Output {
@@ -23,6 +25,8 @@ pub struct Output {
     pub json: serde_json::Value,
     /// (column, values) for `--parquet`.
     pub table: Vec<(String, Vec<f64>)>,
+    /// The UFF dataset-58 text for `--uff` (`spectra`, `frf`; `None` for the others).
+    pub uff: Option<String>,
 }
 
 /// The text's `WARNING:` lines and the JSON's `integrity` field of the recordings read.
@@ -103,6 +107,8 @@ pub fn spectra(s: &Signals, fields: &[String], opts: &SpectralOptions) -> Result
         psd: Vec<f64>,
         lo: Vec<f64>,
         hi: Vec<f64>,
+        segments: usize,
+        edof: f64,
     }
     // Channels are independent: estimate them in parallel, report them in order.
     let results: Vec<Result<One>> = names
@@ -136,6 +142,8 @@ pub fn spectra(s: &Signals, fields: &[String], opts: &SpectralOptions) -> Result
                 psd: c.pxx,
                 lo,
                 hi,
+                segments: c.segments,
+                edof: frf.edof,
             })
         })
         .collect();
@@ -144,8 +152,20 @@ pub fn spectra(s: &Signals, fields: &[String], opts: &SpectralOptions) -> Result
         _ => serde_json::Map::new(),
     };
     let mut table = Vec::new();
-    for (i, (name, r)) in names.iter().zip(results).enumerate() {
-        let one = r?;
+    let results: Vec<One> = results.into_iter().collect::<Result<_>>()?;
+    let psds: Vec<export::Psd<'_>> = names
+        .iter()
+        .zip(&results)
+        .map(|(name, one)| export::Psd {
+            name,
+            f_hz: &one.f_hz,
+            pxx: &one.psd,
+            segments: one.segments,
+            edof: one.edof,
+        })
+        .collect();
+    let uff = export::psd_uff(s, &ws, &psds)?;
+    for (i, (name, one)) in names.iter().zip(results).enumerate() {
         text += &one.line;
         json.insert(name.clone(), one.json);
         if i == 0 {
@@ -160,6 +180,7 @@ pub fn spectra(s: &Signals, fields: &[String], opts: &SpectralOptions) -> Result
         text,
         json: serde_json::Value::Object(json),
         table,
+        uff: Some(uff),
     })
 }
 
@@ -333,7 +354,13 @@ pub fn frf(
             );
         }
     }
-    Ok(Output { text: t, json, table })
+    let uff = export::frf_uff(s, &ws, input, output, &frf)?;
+    Ok(Output {
+        text: t,
+        json,
+        table,
+        uff: Some(uff),
+    })
 }
 
 /// The measured transmission `input -> output` of `m` and the Welch estimator it was
@@ -409,6 +436,7 @@ pub fn metrics(
             .into_iter()
             .map(|(n, v)| (n.to_owned(), vec![v]))
             .collect(),
+        uff: None,
     };
     Ok((c, out))
 }
@@ -502,11 +530,21 @@ pub(crate) fn whole_record(
     }
 }
 
-/// Writes `table` as Parquet to `path` if given (an existing file is an error).
-pub fn write_parquet(table: &[(String, Vec<f64>)], path: Option<&Path>) -> Result<()> {
+/// Writes `table` as Parquet to `path` if given (an existing file is an error unless
+/// `overwrite`).
+pub fn write_parquet(table: &[(String, Vec<f64>)], path: Option<&Path>, overwrite: bool) -> Result<()> {
     match path {
-        Some(p) => crate::recording::write_table(table, p, datasets::table::TableFormat::Parquet, false),
+        Some(p) => crate::recording::write_table(table, p, datasets::table::TableFormat::Parquet, overwrite),
         None => Ok(()),
+    }
+}
+
+/// Writes the UFF text of `out` to `path` if given, whole or not at all (an existing file is
+/// an error unless `overwrite`); a command without one ([`Output::uff`] `None`) writes none.
+pub fn write_uff(out: &Output, path: Option<&Path>, overwrite: bool) -> Result<()> {
+    match (path, &out.uff) {
+        (Some(p), Some(text)) => crate::recording::write_text(p, text, overwrite),
+        _ => Ok(()),
     }
 }
 

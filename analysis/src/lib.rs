@@ -10,7 +10,8 @@
 //! [`window`] makes SciPy's windows; [`metrics`] and [`validation`] hold the fit metrics and
 //! the measured-against-simulated comparison with its tolerance checks; [`report`] renders
 //! the validation report; [`compare`] sets runs side by side, band by band, with a test of
-//! whether they differ beyond their combined uncertainty.
+//! whether they differ beyond their combined uncertainty; [`uff`] writes spectra and FRFs
+//! as Universal File dataset 58 for modal software.
 //!
 //! The numeric core knows no terminal and no file: slices in, vectors out. Around it, with the
 //! `cli` feature, an I/O shell: [`recording`] reads a channel of a recording and checks its
@@ -39,11 +40,14 @@ pub mod metrics;
 pub mod recording;
 pub mod report;
 pub mod sampling;
+#[cfg(feature = "tui")]
+pub mod sensors;
 pub mod spectral;
 #[cfg(feature = "cli")]
 pub mod stream;
 #[cfg(feature = "tui")]
 pub mod tui;
+pub mod uff;
 pub mod validation;
 #[cfg(feature = "cli")]
 pub mod verify;

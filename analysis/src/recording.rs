@@ -289,6 +289,9 @@ pub struct Playback {
     pub health: Option<Health>,
     /// Set when the recording is not whole.
     pub integrity: Option<Integrity>,
+    /// The rig's sensors (its rig record's), judged at the run's start (the run record's;
+    /// the epoch without one); `None` without sensors.
+    pub sensors: Option<crate::sensors::SensorsView>,
 }
 
 /// A channel for playback (the dashboard): its columns, the device times increasing, the
@@ -306,10 +309,22 @@ pub fn load_playback(path: &Path, topic: &str) -> Result<Playback> {
         });
     }
     let health = rec.metadata::<Health>()?;
+    let start_ns = rec
+        .metadata::<datasets::RunInfo>()?
+        .map_or(0, |r| r.start_time_ns);
+    let sensors = rec
+        .metadata::<datasets::RigInfo>()?
+        .filter(|rig| !rig.sensors.is_empty())
+        .map(|rig| crate::sensors::SensorsView {
+            sensors: rig.sensors,
+            judged_at_ns: i64::try_from(start_ns).unwrap_or(i64::MAX),
+            judged_at: "the run's start".into(),
+        });
     Ok(Playback {
         columns: cols,
         health,
         integrity: Integrity::of(&rec),
+        sensors,
     })
 }
 
@@ -375,9 +390,7 @@ pub fn publish(path: &Path, overwrite: bool, write: impl FnOnce(&Path) -> Result
     let exists = || AnalysisError::OutputExists {
         path: path.to_path_buf(),
     };
-    if !overwrite && path.symlink_metadata().is_ok() {
-        return Err(exists());
-    }
+    refuse_existing(path, overwrite)?;
     let dir = match path.parent() {
         Some(d) if !d.as_os_str().is_empty() => d,
         _ => Path::new("."),
@@ -409,6 +422,17 @@ pub fn publish(path: &Path, overwrite: bool, write: impl FnOnce(&Path) -> Result
             source: e.error,
         }),
     }
+}
+
+/// [`AnalysisError::OutputExists`] if `path` exists (a link too) and not `overwrite`: checked
+/// by [`publish`], and by a command before its work, so a long run is not wasted.
+pub fn refuse_existing(path: &Path, overwrite: bool) -> Result<()> {
+    if !overwrite && path.symlink_metadata().is_ok() {
+        return Err(AnalysisError::OutputExists {
+            path: path.to_path_buf(),
+        });
+    }
+    Ok(())
 }
 
 /// An error if every sample of `x` (field `name`) is zero: no spectrum to estimate.

@@ -335,8 +335,23 @@ pub fn build(d: &ReportData) -> Result<Report> {
             kv("source", &rig.source),
             kv("nominal rate [Hz]", rig.sample_rate_hz),
         ]);
+        run.rows.extend(
+            rig.sensors
+                .iter()
+                .map(|(field, s)| kv(&format!("sensor {field}"), crate::sensors::describe(s))),
+        );
     }
     sections.push(run);
+    // Calibrations that had run out when the run started (the rig record's sensors).
+    let expired = match (&info.rig, &info.run) {
+        (Some(rig), Some(r)) => crate::sensors::SensorsView {
+            sensors: rig.sensors.clone(),
+            judged_at_ns: i64::try_from(r.start_time_ns).unwrap_or(i64::MAX),
+            judged_at: "the run's start".into(),
+        }
+        .warnings(),
+        _ => Vec::new(),
+    };
     let mut health = Section {
         title: "Acquisition health".into(),
         rows: vec![kv("sampling check", &m.note)],
@@ -497,7 +512,7 @@ pub fn build(d: &ReportData) -> Result<Report> {
     Ok(Report {
         input: ReportInput {
             title,
-            warnings: integrity.iter().map(|i| i.note.clone()).collect(),
+            warnings: integrity.iter().map(|i| i.note.clone()).chain(expired).collect(),
             sections,
             verdicts,
             verdict_note,

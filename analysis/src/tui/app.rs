@@ -102,6 +102,9 @@ pub enum Event {
         values: Vec<f64>,
     },
     Health(HealthView),
+    /// The rig's sensors (its rig record's), judged at the run's start (a recording) or now
+    /// (a live run): an expired calibration is a warning in the title and the health panel.
+    Sensors(crate::sensors::SensorsView),
     /// A message for the status line.
     Status(String),
     /// The producer has finished (with why).
@@ -283,6 +286,8 @@ pub struct Dashboard {
     /// A second run shown beside this one in the FRF view (`--compare`).
     pub(crate) compared: Option<super::compare::Compared>,
     pub(crate) health: Option<HealthView>,
+    /// The rig's sensors and their expired calibrations' warnings.
+    pub(crate) sensors: Option<(crate::sensors::SensorsView, Vec<String>)>,
     /// Elapsed time at which the gap or CRC counters last went up.
     pub(crate) last_gap_at: Option<f64>,
     pub(crate) last_crc_at: Option<f64>,
@@ -317,6 +322,7 @@ impl Dashboard {
             sim_spectra: None,
             compared: None,
             health: None,
+            sensors: None,
             last_gap_at: None,
             last_crc_at: None,
             chosen: Vec::new(),
@@ -402,6 +408,10 @@ impl Dashboard {
             } => self.channels(source, channels, fs_hz),
             Event::Samples { source, t_s, values } => self.samples(source, &t_s, &values),
             Event::Health(h) => self.health(h),
+            Event::Sensors(v) => {
+                let warnings = v.warnings();
+                self.sensors = Some((v, warnings));
+            }
             Event::Status(s) => self.status = s,
             Event::End(why) => {
                 self.ended = Some(why);
@@ -600,6 +610,16 @@ impl Dashboard {
     }
 
     /// The latest precession angle is near the lock angle.
+    /// The fields whose sensor's calibration had expired ([`Event::Sensors`]).
+    pub fn expired_sensors(&self) -> Vec<&str> {
+        self.sensors.as_ref().map_or_else(Vec::new, |(v, _)| {
+            crate::sensors::expired(&v.sensors, v.judged_at_ns)
+                .into_iter()
+                .map(|(f, _)| f)
+                .collect()
+        })
+    }
+
     pub fn near_lock(&self) -> Option<f64> {
         let i = self.measured.index(&self.settings.precession)?;
         let v = *self.measured.cols.get(i)?.back()?;

@@ -170,6 +170,10 @@ impl Dashboard {
         if let Some(v) = self.near_lock() {
             warnings.push(format!("PRECESSION {:.0} deg NEAR LOCK", v.to_degrees()));
         }
+        let expired = self.expired_sensors();
+        if !expired.is_empty() {
+            warnings.push(format!("CALIBRATION EXPIRED: {}", expired.join(", ")));
+        }
         if !warnings.is_empty() {
             spans.push(Span::raw("  "));
             spans.push(Span::styled(
@@ -463,16 +467,6 @@ impl Dashboard {
 
     fn health_panel(&self, area: Rect, buf: &mut Buffer) {
         let inner = titled_panel(self, Panel::Health, area, buf);
-        let Some(h) = &self.health else {
-            let m = &self.measured;
-            let text = if m.frames > 0 {
-                format!("{} frames (no acquisition health: a recording)", m.frames)
-            } else {
-                "no data yet".into()
-            };
-            Paragraph::new(text).render(inner, buf);
-            return;
-        };
         let warn = Style::default().fg(Color::White).bg(WARN).bold();
         let ok = Style::default();
         let flag = |bad: bool| if bad { warn } else { ok };
@@ -481,6 +475,32 @@ impl Dashboard {
                 Span::styled(format!("{k:<11}"), Style::default().fg(Color::DarkGray)),
                 Span::styled(v, s),
             ])
+        };
+        // The sensors, under the counters: the expired calibrations first.
+        let mut sensors = Vec::new();
+        if let Some((v, warnings)) = &self.sensors {
+            sensors.extend(warnings.iter().map(|w| Line::from(Span::styled(w.clone(), warn))));
+            let expired = self.expired_sensors();
+            sensors.extend(v.sensors.iter().map(|(field, s)| {
+                let bad = expired.contains(&field.as_str());
+                row(
+                    "sensor",
+                    format!("{field}: {}", crate::sensors::describe(s)),
+                    flag(bad),
+                )
+            }));
+        }
+        let Some(h) = &self.health else {
+            let m = &self.measured;
+            let text = if m.frames > 0 {
+                format!("{} frames (no acquisition health: a recording)", m.frames)
+            } else {
+                "no data yet".into()
+            };
+            let mut lines = vec![Line::from(text)];
+            lines.extend(sensors);
+            Paragraph::new(lines).render(inner, buf);
+            return;
         };
         let mut lines = vec![
             row(
@@ -549,6 +569,7 @@ impl Dashboard {
                 flag(self.gap_just_now() || self.crc_just_now()),
             ));
         }
+        lines.extend(sensors);
         Paragraph::new(lines).render(inner, buf);
     }
 

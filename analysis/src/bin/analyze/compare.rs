@@ -73,6 +73,7 @@ pub fn run(a: CompareArgs) -> anyhow::Result<Done> {
         text,
         json: out.json.clone(),
         table: out.table.clone(),
+        uff: None,
     })?;
     Ok(Done {
         pass: out.pass,

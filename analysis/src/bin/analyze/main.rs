@@ -143,12 +143,46 @@ impl SpectralArgs {
 
     /// Writes the table if `--parquet`, then prints the JSON or the text.
     fn print(&self, out: &Output) -> anyhow::Result<()> {
-        commands::write_parquet(&out.table, self.parquet.as_deref())?;
+        commands::write_parquet(&out.table, self.parquet.as_deref(), false)?;
+        self.show(out)
+    }
+
+    /// [`SpectralArgs::print`], and the UFF file if `--uff` (`--force`: over existing files).
+    fn print_with(&self, out: &Output, export: &Export) -> anyhow::Result<()> {
+        commands::write_parquet(&out.table, self.parquet.as_deref(), export.force).map_err(hint)?;
+        commands::write_uff(out, export.uff.as_deref(), export.force).map_err(hint)?;
+        self.show(out)
+    }
+
+    /// Prints the JSON or the text.
+    fn show(&self, out: &Output) -> anyhow::Result<()> {
         if self.json {
             print(&format!("{}\n", out.json))
         } else {
             print(&out.text)
         }
+    }
+}
+
+/// `spectra` and `frf`: the UFF file, and whether their files may be overwritten.
+#[derive(Args, Clone)]
+struct Export {
+    /// Also write the result as Universal File Format dataset 58 (ASCII) for modal software
+    /// and pyuff: spectra one PSD record per field; frf H1 (complex) and the coherence.
+    #[arg(long, value_name = "FILE")]
+    uff: Option<PathBuf>,
+    /// Overwrite an existing --uff or --parquet file.
+    #[arg(long)]
+    force: bool,
+}
+
+impl Export {
+    /// An existing output refused before the work.
+    fn check(&self, spectral: &SpectralArgs) -> anyhow::Result<()> {
+        for p in [&self.uff, &spectral.parquet].into_iter().flatten() {
+            recording::refuse_existing(p, self.force).map_err(hint)?;
+        }
+        Ok(())
     }
 }
 
@@ -169,6 +203,8 @@ enum Command {
         #[arg(long, value_delimiter = ',')]
         fields: Vec<String>,
         #[command(flatten)]
+        export: Export,
+        #[command(flatten)]
         spectral: SpectralArgs,
     },
     /// Transmission input -> output: H1, H2, coherence, bands, and the linearized model's FRF.
@@ -182,6 +218,8 @@ enum Command {
         /// Tandem parameter file for the analytic FRF (default: MODEL.md's set).
         #[arg(long)]
         params: Option<PathBuf>,
+        #[command(flatten)]
+        export: Export,
         #[command(flatten)]
         spectral: SpectralArgs,
     },
@@ -318,11 +356,13 @@ fn run(cli: Cli) -> anyhow::Result<Outcome> {
             file,
             topic,
             fields,
+            export,
             spectral,
         } => {
+            export.check(&spectral)?;
             let s = spectral.load(&file, &topic)?;
             let lost = warn(&s.integrity);
-            spectral.print(&commands::spectra(&s, &fields, &spectral.options())?)?;
+            spectral.print_with(&commands::spectra(&s, &fields, &spectral.options())?, &export)?;
             Ok(Outcome::of(true, lost))
         }
         Command::Frf {
@@ -330,13 +370,15 @@ fn run(cli: Cli) -> anyhow::Result<Outcome> {
             io: Transmission { topic, input, output },
             band,
             params,
+            export,
             spectral,
         } => {
             let band = analysis::metrics::parse_band(&band)?;
+            export.check(&spectral)?;
             let s = spectral.load(&file, &topic)?;
             let lost = warn(&s.integrity);
             let out = commands::frf(&s, &input, &output, band, params.as_deref(), &spectral.options())?;
-            spectral.print(&out)?;
+            spectral.print_with(&out, &export)?;
             Ok(Outcome::of(true, lost))
         }
         Command::Metrics {

@@ -8,6 +8,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 use analysis::AnalysisError;
+use analysis::sensors::SensorsView;
 use analysis::tui::{self, ChannelInfo, Dashboard, Event, EventSender, HealthView, Settings, Source};
 use anyhow::{Context, bail};
 use datasets::{Columns, Health};
@@ -74,9 +75,20 @@ impl Rows {
     }
 }
 
-/// A channel as rows, its health record, and the integrity note of a recording that is not
-/// whole (said on stderr here, and shown in the dashboard as its last fault).
-fn load(path: &Path, topic: &str) -> anyhow::Result<(Rows, Option<Health>, Option<String>)> {
+/// A channel loaded for playback ([`load`]).
+struct Loaded {
+    rows: Rows,
+    health: Option<Health>,
+    /// The integrity note of a recording that is not whole.
+    note: Option<String>,
+    /// The rig's sensors, judged at the run's start.
+    sensors: Option<SensorsView>,
+}
+
+/// A channel as rows, its health record, the integrity note of a recording that is not
+/// whole (said on stderr here, and shown in the dashboard as its last fault), and the rig's
+/// sensors judged at the run's start.
+fn load(path: &Path, topic: &str) -> anyhow::Result<Loaded> {
     let pb = analysis::recording::load_playback(path, topic).map_err(|e| match e {
         AnalysisError::NotIncreasing { .. } => {
             anyhow::anyhow!("{e}; `analyze spectra --resample` tells where")
@@ -85,7 +97,12 @@ fn load(path: &Path, topic: &str) -> anyhow::Result<(Rows, Option<Health>, Optio
     })?;
     super::warn(&pb.integrity);
     let note = pb.integrity.map(|i| i.note);
-    Ok((Rows::from_columns(&pb.columns), pb.health, note))
+    Ok(Loaded {
+        rows: Rows::from_columns(&pb.columns),
+        health: pb.health,
+        note,
+        sensors: pb.sensors,
+    })
 }
 
 /// Plays the recording in the dashboard; true if a recording read is not whole (data lost).
@@ -99,7 +116,12 @@ pub fn run(a: TuiArgs) -> anyhow::Result<bool> {
     if !(a.window.is_finite() && a.window > 0.0) {
         bail!("--window {}: expected a length above 0 s", a.window);
     }
-    let (meas, health, meas_note) = load(&a.file, &a.io.topic)?;
+    let Loaded {
+        rows: meas,
+        health,
+        note: meas_note,
+        sensors,
+    } = load(&a.file, &a.io.topic)?;
     // A force stabilizer's recording: its own names, unless the user gave others.
     let (tandem, force) = (Profile::Tandem, Profile::Force);
     let mut a = a;
@@ -117,7 +139,7 @@ pub fn run(a: TuiArgs) -> anyhow::Result<bool> {
     let mut sim_note = None;
     let sim = match &a.sim {
         Some(p) => {
-            let (s, _, note) = load(p, &a.sim_topic)?;
+            let Loaded { rows: s, note, .. } = load(p, &a.sim_topic)?;
             sim_note = note;
             if s.seq != meas.seq {
                 return Err(AnalysisError::FramesDiffer {
@@ -169,6 +191,9 @@ pub fn run(a: TuiArgs) -> anyhow::Result<bool> {
         pause_flag: Some(Arc::clone(&paused)),
         ..settings
     });
+    if let Some(v) = sensors {
+        app.handle(Event::Sensors(v));
+    }
     if let Some((label, frf)) = &compared {
         let abs: Vec<f64> = frf.h1.iter().map(|h| h.norm()).collect();
         app.set_comparison(&run_id(&a.file), label, &frf.f_hz, &abs, &frf.coherence);
