@@ -83,6 +83,10 @@ pub struct LogOptions {
     /// Writer flush interval: what a killed process may lose (0.9 s, so that with the
     /// 50 ms loop a kill -9 loses less than 1 s).
     pub flush_interval: Duration,
+    /// `sensors.toml`: the channels it lists are recorded as `(counts - offset) /
+    /// sensitivity`, from the wire's raw counts (the descriptor's scale and offset undone);
+    /// the file is attached to every part file and kept in its `rig` record.
+    pub sensors: Option<datasets::SensorFile>,
 }
 
 impl LogOptions {
@@ -101,6 +105,7 @@ impl LogOptions {
             split_bytes: None,
             start_timeout: Duration::from_secs(5),
             flush_interval: Duration::from_millis(900),
+            sensors: None,
         }
     }
 }
@@ -582,6 +587,9 @@ pub struct Logger<'a> {
     connected: bool,
     last_fault: Option<(f64, String)>,
     last_values: Vec<f64>,
+    /// Per descriptor channel: its descriptor scale and offset and its sensor, where
+    /// `sensors.toml` lists it.
+    calibration: Vec<Option<(f64, f64, datasets::Sensor)>>,
     run: RunInfo,
     tap: Option<Box<SampleTap<'a>>>,
     /// The counters when the last file was finished (zero at the start): a file's `health`
@@ -620,6 +628,7 @@ impl<'a> Logger<'a> {
             note: opts.note.clone(),
             tool: "acquire".into(),
             tool_version: env!("CARGO_PKG_VERSION").into(),
+            ..RunInfo::default()
         };
         Ok(Self {
             opts,
@@ -639,6 +648,7 @@ impl<'a> Logger<'a> {
             connected: true,
             last_fault: None,
             last_values: Vec::new(),
+            calibration: Vec::new(),
             run,
             tap: None,
             file_base: Default::default(),
@@ -663,7 +673,11 @@ impl<'a> Logger<'a> {
         let fields = d
             .channels
             .iter()
-            .map(|c| Field::new(&c.name, &c.unit, &format!("{} from the rig", c.name)))
+            .map(|c| {
+                let sensor = self.opts.sensors.as_ref().and_then(|s| s.get(&c.name));
+                let unit = sensor.map_or(c.unit.as_str(), |s| s.unit.as_str());
+                Field::new(&c.name, unit, &format!("{} from the rig", c.name))
+            })
             .collect();
         let layout = ChannelLayout::new(RIG_SAMPLES, RIG_SAMPLES_SCHEMA, fields)?;
         let mut writer = WriterOptions::new()
@@ -706,6 +720,16 @@ impl<'a> Logger<'a> {
                 .collect(),
             ..RigInfo::default()
         };
+        let mut rig = rig;
+        if let Some(sensors) = &self.opts.sensors {
+            sensors.fill(&mut rig);
+            writer.attach(
+                datasets::SENSORS_ATTACHMENT,
+                "application/toml",
+                sensors.text.as_bytes(),
+                self.clock.epoch_ns,
+            )?;
+        }
         writer.write_metadata(&rig)?;
         writer.flush()?;
         self.files.push(path);
@@ -795,7 +819,38 @@ impl<'a> Logger<'a> {
         }
     }
 
+    /// The calibration of a descriptor's channels; a sensor for a channel the rig does not
+    /// have is an error.
+    fn calibration_of(&self, d: &Descriptor) -> Result<Vec<Option<(f64, f64, datasets::Sensor)>>> {
+        let Some(sensors) = &self.opts.sensors else {
+            return Ok(Vec::new());
+        };
+        sensors.check_fields(d.channels.iter().map(|c| c.name.as_str()))?;
+        Ok(d.channels
+            .iter()
+            .map(|c| sensors.get(&c.name).map(|s| (c.scale, c.offset, s.clone())))
+            .collect())
+    }
+
     fn write_batch(&mut self, b: &Batch) -> Result<()> {
+        let calibrated: Vec<f64>;
+        let values_in: &[f64] = if self.calibration.iter().any(Option::is_some) && !b.seqs.is_empty() {
+            let n_ch = b.values.len() / b.seqs.len();
+            calibrated = b
+                .values
+                .iter()
+                .enumerate()
+                .map(|(i, &v)| match self.calibration.get(i % n_ch) {
+                    // The wire's raw counts (the descriptor's scale and offset undone), then
+                    // the sensor's calibration.
+                    Some(Some((scale, offset, s))) => datasets::sensors::apply(s, (v - offset) / scale),
+                    _ => v,
+                })
+                .collect();
+            &calibrated
+        } else {
+            &b.values
+        };
         self.counters = b.counters;
         if let Some(f) = &b.fault {
             let t = b.host_ns.saturating_sub(self.clock.epoch_ns) as f64 * 1e-9;
@@ -810,7 +865,7 @@ impl<'a> Logger<'a> {
         let Some(f) = self.file.as_mut() else {
             return Ok(());
         };
-        let n_ch = b.values.len() / b.seqs.len();
+        let n_ch = values_in.len() / b.seqs.len();
         let host_s = (b.host_ns - self.clock.epoch_ns) as f64 * 1e-9;
         for (i, (&seq, &dev)) in b.seqs.iter().zip(&b.device_s).enumerate() {
             // A rig without a clock (text lines without a time column): the host's.
@@ -824,7 +879,7 @@ impl<'a> Logger<'a> {
             let publish_time_ns = (self.clock.epoch_ns + (publish_s * 1e9) as u64).min(b.host_ns);
             f.health.observe(seq, device_time_s, b.host_ns);
             self.health_all.observe(seq, device_time_s, b.host_ns);
-            let values = &b.values[i * n_ch..(i + 1) * n_ch];
+            let values = &values_in[i * n_ch..(i + 1) * n_ch];
             f.writer.write_frame(
                 f.channel,
                 &Frame {
@@ -838,7 +893,7 @@ impl<'a> Logger<'a> {
         }
         self.last_values.clear();
         self.last_values
-            .extend_from_slice(&b.values[b.values.len() - n_ch..]);
+            .extend_from_slice(&values_in[values_in.len() - n_ch..]);
         if let Some(tap) = self.tap.as_mut() {
             if b.device_s.iter().any(|t| t.is_nan()) {
                 let t: Vec<f64> = b
@@ -846,9 +901,9 @@ impl<'a> Logger<'a> {
                     .iter()
                     .map(|&t| if t.is_nan() { host_s } else { t })
                     .collect();
-                tap(&t, &b.values);
+                tap(&t, values_in);
             } else {
-                tap(&b.device_s, &b.values);
+                tap(&b.device_s, values_in);
             }
         }
         Ok(())
@@ -992,6 +1047,7 @@ impl<'a> Logger<'a> {
                             self.opts.split_bytes = Some(u64::MAX);
                         }
                     }
+                    self.calibration = self.calibration_of(&d)?;
                     self.descriptor = Some(d);
                 }
                 Ok(Msg::Disconnected { host_ns, reason }) => {

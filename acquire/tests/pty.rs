@@ -891,3 +891,89 @@ fn a_head_start_of_the_rig_does_not_bend_the_clock_map() {
         "drift {drift} ppm for a clock 30 ppm fast: {v}"
     );
 }
+
+#[test]
+fn sensors_toml_calibrates_a_text_rigs_raw_counts() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("cal.mcap");
+    let toml = "[sensor.frame_angle_rad]\nsensitivity = 1000.0\nsource_unit = \"counts\"\n\
+                unit = \"rad\"\noffset = 12\nserial = \"ENC-7\"\ncalibrated = 2025-06-01\n\
+                interval_days = 365\n";
+    let sensors = dir.path().join("sensors.toml");
+    std::fs::write(&sensors, toml).unwrap();
+    let (mut master, slave) = serialport::TTYPort::pair().unwrap();
+    let path = slave.name().unwrap();
+    let counts = |k: u32| (k * 7 % 2000) as f64;
+    let rig = std::thread::Builder::new()
+        .name("text-rig".into())
+        .spawn(move || {
+            std::thread::sleep(Duration::from_millis(400)); // the host opens the port
+            let mut text = String::from("seq,t_ms,base_angle_rad,frame_angle_rad\n");
+            for k in 0..300u32 {
+                text.push_str(&format!("{k},{},{},{}\n", k * 2, k as f64 * 1e-3, counts(k)));
+            }
+            for chunk in text.as_bytes().chunks(700) {
+                master.write_all(chunk).unwrap();
+                std::thread::sleep(Duration::from_millis(10));
+            }
+            std::thread::sleep(Duration::from_millis(1500));
+            master
+        })
+        .unwrap();
+    let o = run(acquire().args([
+        "--port",
+        &path,
+        "--duration",
+        "1.5s",
+        "--out",
+        p(&out),
+        "--sensors",
+        p(&sensors),
+    ]));
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let _master = rig.join().unwrap();
+    let rec = Recording::open(&out).unwrap();
+    let cols = rec.read_columns("/rig/samples", TimeRange::ALL).unwrap();
+    assert_eq!(cols.len(), 300);
+    let want: Vec<f64> = (0..300).map(|k| (counts(k) - 12.0) / 1000.0).collect();
+    assert_eq!(cols.field("frame_angle_rad").unwrap(), want);
+    let base: Vec<f64> = (0..300).map(|k| k as f64 * 1e-3).collect();
+    assert_eq!(
+        cols.field("base_angle_rad").unwrap(),
+        base,
+        "not in sensors.toml: as sent"
+    );
+    let rig: datasets::RigInfo = rec.metadata().unwrap().unwrap();
+    assert_eq!(rig.sensors_toml, toml);
+    assert_eq!(rig.sensors["frame_angle_rad"].serial, "ENC-7");
+    assert_eq!(rig.calibration["frame_angle_rad"].scale, 1e-3);
+    assert_eq!(rig.calibration["frame_angle_rad"].offset, -12.0 / 1000.0);
+    let att: Vec<_> = rec
+        .attachments()
+        .iter()
+        .filter(|a| a.name == "sensors.toml")
+        .collect();
+    assert_eq!(att.len(), 1);
+    assert_eq!(att[0].data, toml.as_bytes());
+
+    // A misspelt key: one line, before anything runs.
+    std::fs::write(
+        &sensors,
+        "[sensor.frame_angle_rad]\nsensitivity = 1.0\nunit = \"rad\"\nofset = 2\n",
+    )
+    .unwrap();
+    let o = run(acquire().args([
+        "--port",
+        &path,
+        "--out",
+        p(&dir.path().join("x.mcap")),
+        "--sensors",
+        p(&sensors),
+    ]));
+    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("ofset") && stderr(&o).trim_end().lines().count() == 1,
+        "{}",
+        stderr(&o)
+    );
+}

@@ -231,6 +231,7 @@ fn write_run(path: &Path, id: &str, seconds: f64, seed: u64, gain: f64, fs: f64)
         note: "compare test".into(),
         tool: "analysis tests".into(),
         tool_version: "0".into(),
+        ..RunInfo::default()
     })
     .unwrap();
     w.finish().unwrap();

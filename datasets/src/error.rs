@@ -93,6 +93,85 @@ pub enum DatasetError {
         offset: u64,
         reason: String,
     },
+    #[error("{path}: cannot import a {ext:?} file (known: .tdms, .csv, .tsv, .txt)")]
+    UnknownImportFormat { path: PathBuf, ext: String },
+    #[error("{path}: {reason}")]
+    SourceHeader { path: PathBuf, reason: String },
+    #[error("{path}: line {line}, column {column} ({name}): {text:?} is not a number")]
+    SourceCell {
+        path: PathBuf,
+        line: u64,
+        column: usize,
+        name: String,
+        text: String,
+    },
+    #[error("{path}: line {line}: {got} cells, the header has {expected}")]
+    SourceRow {
+        path: PathBuf,
+        line: u64,
+        expected: usize,
+        got: usize,
+    },
+    #[error("{path}: line {line}: the time {reason}")]
+    SourceTime {
+        path: PathBuf,
+        line: u64,
+        reason: String,
+    },
+    #[error("{path}: the source gives no time base (no time column, no sample interval)")]
+    NoTimeBase { path: PathBuf },
+    #[error("{path}: the source gives its own time base; a sample rate is for sources without one")]
+    TimeBaseGiven { path: PathBuf },
+    #[error(
+        "{path}: the profile {profile} needs the field {field:?}, and no source channel maps to it (source channels: {channels})"
+    )]
+    MissingField {
+        path: PathBuf,
+        profile: String,
+        field: String,
+        channels: String,
+    },
+    #[error("{path}: no source channel {channel:?} (source channels: {channels})")]
+    UnknownSourceChannel {
+        path: PathBuf,
+        channel: String,
+        channels: String,
+    },
+    #[error("{path}: the source has no value channels")]
+    NoSourceChannels { path: PathBuf },
+    #[error("{path}: TDMS import is not built yet (placeholder reader)")]
+    TdmsNotBuilt { path: PathBuf },
+    #[error("{path}: line {line}: {reason}")]
+    SensorsFile {
+        path: PathBuf,
+        line: usize,
+        reason: String,
+    },
+    #[error("{path}: sensor {field:?}: {reason}")]
+    BadSensor {
+        path: PathBuf,
+        field: String,
+        reason: String,
+    },
+    #[error("{path}: sensor {field:?} is for a field that is not recorded (fields: {fields})")]
+    SensorNotImported {
+        path: PathBuf,
+        field: String,
+        fields: String,
+    },
+    #[error("{path}: sensor {field:?} takes {sensor_unit:?}, the source states {source_unit:?}")]
+    UnitMismatch {
+        path: PathBuf,
+        field: String,
+        sensor_unit: String,
+        source_unit: String,
+    },
+    #[error("{out}: import failed, nothing was written")]
+    ImportFailed {
+        out: PathBuf,
+        #[source]
+        source: Box<DatasetError>,
+    },
     #[error("invalid setting {name}: {reason}")]
     BadSetting { name: &'static str, reason: String },
     #[cfg(feature = "polars")]

@@ -262,7 +262,7 @@ impl<'a> FrameView<'a> {
     }
 }
 
-fn check_field_name(name: &str) -> Result<()> {
+pub(crate) fn check_field_name(name: &str) -> Result<()> {
     let bad = || DatasetError::BadFieldName {
         name: name.to_owned(),
     };

@@ -41,6 +41,7 @@ mod mcap_write;
 mod meta;
 mod reader;
 mod recover;
+pub mod sensors;
 mod summary;
 pub mod synth;
 #[cfg(feature = "polars")]
@@ -63,6 +64,7 @@ pub use reader::{
     TimeRange,
 };
 pub use recover::{RecoveryReport, recover};
+pub use sensors::{SENSORS_ATTACHMENT, SensorFile};
 pub use writer::{ChannelId, Compression, Frame, RecordingWriter, WriteSummary, WriterOptions};
 
 /// SHA-256 of a file, as lower-case hex (for provenance records).

@@ -31,6 +31,16 @@ pub struct RunInfo {
     /// Which tool wrote the file (`datasets synth`, `acquire`, `replay`).
     pub tool: String,
     pub tool_version: String,
+    /// The file a run was imported from (`datasets import`): its name, size and SHA-256.
+    #[serde(default, skip_serializing_if = "String::is_empty")]
+    pub source_file: String,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub source_size_bytes: Option<u64>,
+    #[serde(default, skip_serializing_if = "String::is_empty")]
+    pub source_sha256: String,
+    /// The imported file's properties (file, group and channel properties, a CSV preamble).
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub source_properties: BTreeMap<String, String>,
 }
 
 impl MetadataRecord for RunInfo {
@@ -407,6 +417,7 @@ mod tests {
             note: "\"quoted\" {not json".into(),
             tool: "true".into(),
             tool_version: "null".into(),
+            ..RunInfo::default()
         };
         let map = to_map(&run).unwrap();
         assert_eq!(map["run_id"], "run-0001");

@@ -242,6 +242,7 @@ pub fn write_synth(path: &Path, spec: &SynthSpec, overwrite: bool) -> Result<Wri
         ),
         tool: "datasets synth".into(),
         tool_version: env!("CARGO_PKG_VERSION").into(),
+        ..RunInfo::default()
     })?;
     let mut rig = RigInfo {
         profile: "synth".into(),

@@ -82,6 +82,10 @@ struct RecordArgs {
     /// Give up if no descriptor (or text sample) came within this long.
     #[arg(long, default_value = "5s")]
     start_timeout: String,
+    /// Calibrate the channels it lists: (raw counts - offset) / sensitivity; attached to
+    /// every file and kept in its `rig` record.
+    #[arg(long, value_name = "sensors.toml")]
+    sensors: Option<PathBuf>,
     /// Print the run's report as JSON on stdout.
     #[arg(long)]
     json: bool,
@@ -273,6 +277,11 @@ fn record(args: RecordArgs) -> Result<ExitCode> {
         .map(|s| vocab::value::parse_size(s).map_err(|e| anyhow!("--split-size {e}")))
         .transpose()?;
     opts.start_timeout = duration("--start-timeout", &args.start_timeout)?;
+    opts.sensors = args
+        .sensors
+        .as_deref()
+        .map(datasets::SensorFile::read)
+        .transpose()?;
     // Bad settings and existing outputs are refused before anything runs or is created.
     opts.check()?;
     install_signals()?;

@@ -16,7 +16,7 @@ use datasets::{Completeness, DatasetError, Recording, RecordingInfo, TimeRange, 
 #[command(
     name = "datasets",
     version,
-    about = "gyrorig recordings: list, inspect, export, recover, synthesize"
+    about = "gyrorig recordings: list, inspect, export, recover, import, synthesize"
 )]
 struct Cli {
     #[command(subcommand)]
@@ -78,6 +78,27 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Import a lab's file (CSV/TSV, TDMS) as a recording in acquire's layout.
+    Import {
+        /// The source: .csv, .tsv, .txt (CSV/TSV with a header row) or .tdms.
+        src: PathBuf,
+        #[arg(long, value_name = "RUN.mcap")]
+        out: PathBuf,
+        /// Require this profile's excitation and response fields.
+        #[arg(long, value_name = "tandem|force", value_parser = parse_profile)]
+        profile: Option<vocab::Profile>,
+        /// Record the source channel CHANNEL as the field FIELD (repeatable).
+        #[arg(long = "map", value_name = "FIELD=CHANNEL", value_parser = parse_map)]
+        map: Vec<(String, String)>,
+        /// Calibrate the fields it lists: SI = (source - offset) / sensitivity.
+        #[arg(long, value_name = "sensors.toml")]
+        sensors: Option<PathBuf>,
+        /// Sample rate [Hz] of a source without a time column or sample interval.
+        #[arg(long, value_name = "HZ")]
+        rate: Option<f64>,
+        #[arg(long)]
+        force: bool,
+    },
     /// Write a deterministic reference recording: white-noise base angle through a known
     /// second-order transmissibility (its parameters in the `synth` metadata).
     Synth {
@@ -122,6 +143,9 @@ fn main() -> ExitCode {
 fn hint(e: &(dyn std::error::Error + 'static)) -> Option<String> {
     match datasets::find_cause::<DatasetError>(e)? {
         DatasetError::OutputExists { .. } => Some("use --force to overwrite".into()),
+        DatasetError::NoTimeBase { .. } => Some("give the sample rate with --rate HZ".into()),
+        DatasetError::TimeBaseGiven { .. } => Some("leave out --rate".into()),
+        DatasetError::MissingField { .. } => Some("map a channel to it with --map FIELD=CHANNEL".into()),
         DatasetError::Truncated { .. } | DatasetError::CountMismatch { .. } => {
             Some("run `datasets recover`".into())
         }
@@ -275,6 +299,28 @@ fn run(cli: Cli) -> anyhow::Result<Outcome> {
                 Outcome::Done
             })
         }
+        Command::Import {
+            src,
+            out: path,
+            profile,
+            map,
+            sensors,
+            rate,
+            force,
+        } => {
+            let settings = datasets::import::ImportSettings {
+                source: src,
+                out: path,
+                profile,
+                map,
+                sensors,
+                rate_hz: rate,
+                overwrite: force,
+            };
+            let s = datasets::import::import(&settings)?;
+            out(&render_import(&s))?;
+            Ok(Outcome::Done)
+        }
         Command::Synth {
             out: path,
             seconds,
@@ -306,6 +352,50 @@ fn run(cli: Cli) -> anyhow::Result<Outcome> {
             Ok(Outcome::Done)
         }
     }
+}
+
+fn parse_profile(arg: &str) -> Result<vocab::Profile, String> {
+    arg.parse().map_err(|e: vocab::VocabError| e.to_string())
+}
+
+/// `FIELD=CHANNEL`.
+fn parse_map(arg: &str) -> Result<(String, String), String> {
+    match arg.split_once('=') {
+        Some((f, c)) if !f.trim().is_empty() && !c.trim().is_empty() => {
+            Ok((f.trim().to_owned(), c.trim().to_owned()))
+        }
+        _ => Err(format!("{arg:?} is not FIELD=CHANNEL")),
+    }
+}
+
+fn render_import(s: &datasets::import::ImportSummary) -> String {
+    let h = &s.health;
+    let mut text = format!(
+        "imported {} frames ({}) into {}\nprofile {}, nominal {:.6} Hz; start {} (from {})\n",
+        s.frames,
+        s.format,
+        s.out.display(),
+        s.profile,
+        s.sample_rate_hz,
+        s.start_time_utc,
+        s.start_from
+    );
+    for (field, channel) in &s.fields {
+        let cal = if s.calibrated.contains(field) {
+            "  (sensors.toml)"
+        } else {
+            ""
+        };
+        text += &format!("  {field:<24} <- {channel:?}{cal}\n");
+    }
+    for skipped in &s.skipped {
+        text += &format!("  skipped {skipped}\n");
+    }
+    text += &format!(
+        "time base: fs {:.6} Hz, jitter rms {:.3e} s max {:.3e} s, gaps {} ({} samples missing)\n",
+        h.fs_device_hz, h.jitter_rms_s, h.jitter_max_s, h.gaps, h.frames_missing
+    );
+    text
 }
 
 /// The catalog's main columns, every row (the Parquet/CSV/JSON outputs carry all columns).

@@ -117,6 +117,7 @@ pub fn write(run: &LabRun) {
         note: format!("template {}", run.index % 7),
         tool: if run.simulation { "replay" } else { "acquire" }.into(),
         tool_version: "0".into(),
+        ..RunInfo::default()
     })
     .unwrap();
     w.write_metadata(&RigInfo {

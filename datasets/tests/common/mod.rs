@@ -68,6 +68,7 @@ pub fn write_sample(path: &Path, n: u64, chunk_size: u64) -> Expected {
         note: "bench day: 5-9 Hz band, new springs".into(),
         tool: "test".into(),
         tool_version: "0".into(),
+        ..RunInfo::default()
     };
     let mut rig = RigInfo {
         profile: "tandem".into(),
