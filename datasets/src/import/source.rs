@@ -50,6 +50,14 @@ pub struct SourceInfo {
 pub trait Source {
     fn info(&self) -> &SourceInfo;
 
+    /// The time base and absolute start of the channels `selected`: `info()`'s, unless the
+    /// source knows them per channel (TDMS: each channel's own `wf_increment` and
+    /// `wf_start_time`, so a channel of another rate elsewhere in the file does not matter).
+    fn time_for(&self, selected: &[usize]) -> (TimeBase, Option<i64>) {
+        let _ = selected;
+        (self.info().time, self.info().start_time_ns)
+    }
+
     /// Reads on from where the last call ended, for the channels `selected` (indices into
     /// `info().channels`; the same slice on every call): appends up to `max_rows` rows to
     /// `values`, row-major with `selected.len()` values a row, and with `TimeBase::Column` each

@@ -263,6 +263,10 @@ impl Source for TdmsSource {
         &self.info
     }
 
+    fn time_for(&self, selected: &[usize]) -> (TimeBase, Option<i64>) {
+        (self.time_base_for(selected), self.start_time_for(selected))
+    }
+
     fn read_rows(
         &mut self,
         selected: &[usize],
