@@ -174,6 +174,32 @@ fn main() {
         }
     }
     println!("peak RSS of the streaming reads: {:.0} MB", peak_rss_mb());
+    // The whole import, as `datasets import` runs it: read, write the MCAP recording (zstd
+    // chunks), health; the output removed between runs.
+    for ((name, _), path) in layouts.iter().zip(&paths) {
+        let out = dir.path().join("import.mcap");
+        let best = (0..2)
+            .map(|_| {
+                let settings = datasets::import::ImportSettings {
+                    source: path.clone(),
+                    out: out.clone(),
+                    overwrite: true,
+                    ..Default::default()
+                };
+                let t = Instant::now();
+                let s = datasets::import::import(&settings).unwrap();
+                let secs = t.elapsed().as_secs_f64();
+                assert_eq!(s.frames as usize, seconds * RATE);
+                secs
+            })
+            .fold(f64::INFINITY, f64::min);
+        let mb = std::fs::metadata(&out).unwrap().len() as f64 / 1e6;
+        println!(
+            "{name}, whole import into {mb:.0} MB of MCAP: {best:.3} s, {:.1} M samples/s (best of 2)",
+            (seconds * RATE * CHANNELS) as f64 / best / 1e6
+        );
+    }
+    println!("peak RSS with the imports: {:.0} MB", peak_rss_mb());
     for ((name, _), path) in layouts.iter().zip(&paths) {
         let (secs, samples, sum) = read(path, true, 4096);
         println!(

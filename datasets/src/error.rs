@@ -152,6 +152,8 @@ pub enum DatasetError {
     },
     #[error("{path}: the source gives no time base (no time column, no sample interval)")]
     NoTimeBase { path: PathBuf },
+    #[error("{path}: the channels to import have different sample intervals ({intervals})")]
+    MixedTimeBase { path: PathBuf, intervals: String },
     #[error("{path}: the source gives its own time base; a sample rate is for sources without one")]
     TimeBaseGiven { path: PathBuf },
     #[error(

@@ -149,6 +149,9 @@ fn hint(e: &(dyn std::error::Error + 'static)) -> Option<String> {
         DatasetError::OutputExists { .. } => Some("use --force to overwrite".into()),
         DatasetError::NoTimeBase { .. } => Some("give the sample rate with --rate HZ".into()),
         DatasetError::TimeBaseGiven { .. } => Some("leave out --rate".into()),
+        DatasetError::MixedTimeBase { .. } | DatasetError::UnequalLengths { .. } => {
+            Some("import the channels of one rate: --map them and add --only-mapped".into())
+        }
         DatasetError::MissingField { .. } => Some("map a channel to it with --map FIELD=CHANNEL".into()),
         DatasetError::Truncated { .. } | DatasetError::CountMismatch { .. } => {
             Some("run `datasets recover`".into())

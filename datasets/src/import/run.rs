@@ -123,6 +123,22 @@ pub fn import_from(
     let selected: Vec<usize> = plan.fields.iter().map(|p| p.channel).collect();
     let dt_given = match (source.time_for(&selected).0, settings.rate_hz) {
         (TimeBase::Unknown, None) => {
+            // No common time base, but the channels have their own: they differ.
+            let own: Vec<String> = selected
+                .iter()
+                .filter_map(|&i| match source.time_for(&[i]).0 {
+                    TimeBase::Uniform { dt_s } => {
+                        Some(format!("{} {dt_s} s", source.info().channels[i].name))
+                    }
+                    _ => None,
+                })
+                .collect();
+            if !own.is_empty() {
+                return Err(DatasetError::MixedTimeBase {
+                    path: path.to_path_buf(),
+                    intervals: own.join(", "),
+                });
+            }
             return Err(DatasetError::NoTimeBase {
                 path: path.to_path_buf(),
             });
