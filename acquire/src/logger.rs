@@ -591,7 +591,7 @@ pub struct Logger<'a> {
     last_values: Vec<f64>,
     /// Per descriptor channel: its descriptor scale and offset and its sensor, where
     /// `sensors.toml` lists it.
-    calibration: Vec<Option<(f64, f64, datasets::Sensor)>>,
+    calibration: Vec<Option<Calibrated>>,
     run: RunInfo,
     /// The sensors of the rig record last written, for the live view.
     sensors: std::collections::BTreeMap<String, datasets::Sensor>,
@@ -605,6 +605,16 @@ pub struct Logger<'a> {
 /// rig has no clock) and the rows of values. Runs on the writer's thread: keep it cheap and
 /// never block in it.
 pub type SampleTap<'a> = dyn FnMut(&[f64], &[f64]) + Send + 'a;
+
+/// A channel `sensors.toml` calibrates: the descriptor's scale and offset, to undo, and whether
+/// the wire carries integer counts.
+#[derive(Debug, Clone)]
+struct Calibrated {
+    scale: f64,
+    offset: f64,
+    counts: bool,
+    sensor: datasets::Sensor,
+}
 
 impl<'a> Logger<'a> {
     /// `stop` ends the run (Ctrl-C); `source_done`, when set, says the source has sent all it
@@ -828,14 +838,21 @@ impl<'a> Logger<'a> {
 
     /// The calibration of a descriptor's channels; a sensor for a channel the rig does not
     /// have is an error.
-    fn calibration_of(&self, d: &Descriptor) -> Result<Vec<Option<(f64, f64, datasets::Sensor)>>> {
+    fn calibration_of(&self, d: &Descriptor) -> Result<Vec<Option<Calibrated>>> {
         let Some(sensors) = &self.opts.sensors else {
             return Ok(Vec::new());
         };
         sensors.check_fields(d.channels.iter().map(|c| c.name.as_str()))?;
         Ok(d.channels
             .iter()
-            .map(|c| sensors.get(&c.name).map(|s| (c.scale, c.offset, s.clone())))
+            .map(|c| {
+                sensors.get(&c.name).map(|s| Calibrated {
+                    scale: c.scale,
+                    offset: c.offset,
+                    counts: matches!(c.encoding, "i16" | "i32"),
+                    sensor: s.clone(),
+                })
+            })
             .collect())
     }
 
@@ -848,9 +865,12 @@ impl<'a> Logger<'a> {
                 .iter()
                 .enumerate()
                 .map(|(i, &v)| match self.calibration.get(i % n_ch) {
-                    // The wire's raw counts (the descriptor's scale and offset undone), then
-                    // the sensor's calibration.
-                    Some(Some((scale, offset, s))) => datasets::sensors::apply(s, (v - offset) / scale),
+                    // The wire's raw counts (the descriptor's scale and offset undone, and an
+                    // integer encoding's count made whole again: exact), then the sensor's.
+                    Some(Some(c)) => {
+                        let raw = (v - c.offset) / c.scale;
+                        datasets::sensors::apply(&c.sensor, if c.counts { raw.round() } else { raw })
+                    }
                     _ => v,
                 })
                 .collect();

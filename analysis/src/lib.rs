@@ -30,8 +30,8 @@
 //! assert_eq!((f.len(), segments), (129, 31));
 //! ```
 
-#[cfg(feature = "cli")]
 pub mod averaging;
+#[cfg(feature = "cli")]
 pub mod commands;
 pub mod compare;
 mod error;

@@ -173,6 +173,8 @@ pub enum DatasetError {
     },
     #[error("{path}: the source has no value channels")]
     NoSourceChannels { path: PathBuf },
+    #[error("{path}: no channel to import (left out: {skipped})")]
+    NothingToImport { path: PathBuf, skipped: String },
     #[error("{path}: line {line}: {reason}")]
     SensorsFile {
         path: PathBuf,

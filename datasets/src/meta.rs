@@ -119,8 +119,7 @@ impl Sensor {
 
     /// The due date as `YYYY-MM-DD`.
     pub fn due_date(&self) -> Option<String> {
-        self.due_day()
-            .map(|d| utc_rfc3339((d as u64) * 86_400 * 1_000_000_000)[..10].to_string())
+        self.due_day().map(civil_date)
     }
 
     /// Whether the calibration had run out at `ns_since_epoch` (the run's start, or now);
@@ -129,6 +128,23 @@ impl Sensor {
         let due = self.due_day()?;
         Some(ns_since_epoch.div_euclid(86_400 * 1_000_000_000) > due)
     }
+}
+
+/// `YYYY-MM-DD` of a day number since 1970-01-01 (H. Hinnant's civil_from_days); days far
+/// outside the calendar's range saturate instead of overflowing.
+pub fn civil_date(day: i64) -> String {
+    let z = day.saturating_add(719_468);
+    let era = z.div_euclid(146_097);
+    let doe = z.rem_euclid(146_097);
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let d = doy - (153 * mp + 2) / 5 + 1;
+    let m = if mp < 10 { mp + 3 } else { mp - 9 };
+    let y = yoe
+        .saturating_add(era.saturating_mul(400))
+        .saturating_add(i64::from(m <= 2));
+    format!("{y:04}-{m:02}-{d:02}")
 }
 
 /// Days since 1970-01-01 of a `YYYY-MM-DD` date (H. Hinnant's days_from_civil).
@@ -405,6 +421,34 @@ mod tests {
         assert_eq!(s.expired_at(due + day - 1), Some(false));
         assert_eq!(s.expired_at(due + day), Some(true));
         assert_eq!(Sensor::default().expired_at(0), None);
+        // Before 1970 and far ahead: dates, not an overflow.
+        for (date, days) in [
+            ("1960-01-01", 0),
+            ("1969-12-31", 1),
+            ("2024-02-28", 1),
+            ("9999-01-01", 200_000),
+        ] {
+            let s = Sensor {
+                calibrated: date.into(),
+                interval_days: Some(days),
+                ..Sensor::default()
+            };
+            let due = s.due_date().unwrap();
+            assert_eq!(
+                civil_day(&due),
+                if due.len() == 10 {
+                    Some(civil_day(date).unwrap() + i64::from(days))
+                } else {
+                    None
+                },
+                "{date} + {days}: {due}"
+            );
+        }
+        assert_eq!(civil_date(civil_day("1969-12-31").unwrap() + 1), "1970-01-01");
+        assert_eq!(civil_date(civil_day("2024-02-28").unwrap() + 1), "2024-02-29");
+        assert_eq!(civil_date(-3653), "1960-01-01");
+        let _ = civil_date(i64::MAX);
+        let _ = civil_date(i64::MIN);
     }
 
     #[test]

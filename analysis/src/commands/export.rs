@@ -10,26 +10,13 @@ use crate::recording::Signals;
 use crate::spectral::{Scaling, WelchSettings};
 use crate::uff::{Axis, Dof, FunctionType, Ordinate, Record, direction_of, id_date};
 
-/// ID lines 2-5 of every record of the run of `s`: the file and run id, the run's start,
-/// the settings, the tool (or, for a recording that is not whole, that it is not). The same
+/// ID lines 2-5 of every record of the run of `s`: the file and run id, the run's start
+/// ([`run_name`]), the settings, the tool (or, for a recording that is not whole, that it is not). The same
 /// whether `s` is streamed or in memory.
-fn ids(s: &Signals, ws: &WelchSettings, segments: usize, edof: f64) -> Result<[String; 4]> {
-    let run = Recording::open(&s.path)?.metadata::<datasets::RunInfo>()?;
-    let file = s.path.file_name().map_or_else(
-        || s.path.display().to_string(),
-        |n| n.to_string_lossy().into_owned(),
-    );
-    let (run_id, date) = match &run {
-        Some(r) => (r.run_id.clone(), id_date(&r.start_time_utc).unwrap_or_default()),
-        None => (String::new(), String::new()),
-    };
-    Ok([
-        if run_id.is_empty() {
-            file
-        } else {
-            format!("{file} run {run_id}")
-        },
-        date,
+fn ids(s: &Signals, run: &RunName, ws: &WelchSettings, segments: usize, edof: f64) -> [String; 4] {
+    [
+        run.0.clone(),
+        run.1.clone(),
         format!(
             "welch {} nperseg {} noverlap {} nfft {}: {segments} segments, edof {edof:.1}",
             ws.window.scipy_name(),
@@ -46,7 +33,34 @@ fn ids(s: &Signals, ws: &WelchSettings, segments: usize, edof: f64) -> Result<[S
             ),
             Some(i) => format!("{} recording: part of the run only ({})", i.kind, s.columns.topic),
         },
-    ])
+    ]
+}
+
+/// ID lines 2 and 3: the file with its run id, and the run's start.
+type RunName = (String, String);
+
+/// The run's name, read once for all records. A run record that cannot be read leaves the
+/// run id and date out: it must not fail the spectra it names.
+fn run_name(s: &Signals) -> RunName {
+    let run = Recording::open(&s.path)
+        .ok()
+        .and_then(|r| r.metadata::<datasets::RunInfo>().ok().flatten());
+    let file = s.path.file_name().map_or_else(
+        || s.path.display().to_string(),
+        |n| n.to_string_lossy().into_owned(),
+    );
+    let (run_id, date) = match &run {
+        Some(r) => (r.run_id.clone(), id_date(&r.start_time_utc).unwrap_or_default()),
+        None => (String::new(), String::new()),
+    };
+    (
+        if run_id.is_empty() {
+            file
+        } else {
+            format!("{file} run {run_id}")
+        },
+        date,
+    )
 }
 
 /// The node and direction of field `name` of `s` (see [`Dof`]).
@@ -75,6 +89,7 @@ pub(super) struct Psd<'a> {
 /// spectrum) for `--spectrum`; response and reference the field itself.
 pub(super) fn psd_uff(s: &Signals, ws: &WelchSettings, spectra: &[Psd<'_>]) -> Result<String> {
     let density = ws.scaling == Scaling::Density;
+    let run = run_name(s);
     let mut records = Vec::with_capacity(spectra.len());
     for (i, p) in spectra.iter().enumerate() {
         let name = p.name;
@@ -85,7 +100,7 @@ pub(super) fn psd_uff(s: &Signals, ws: &WelchSettings, spectra: &[Psd<'_>]) -> R
             (FunctionType::AutoSpectrum, "Auto spectrum")
         };
         records.push(Record {
-            id: id5(format!("{what} {name}"), ids(s, ws, p.segments, p.edof)?),
+            id: id5(format!("{what} {name}"), ids(s, &run, ws, p.segments, p.edof)),
             function: kind,
             function_id: u32::try_from(i + 1).unwrap_or(u32::MAX),
             response: at,
@@ -110,7 +125,7 @@ pub(super) fn frf_uff(
     frf: &Frf,
 ) -> Result<String> {
     let (reference, response) = (dof(s, input)?, dof(s, output)?);
-    let rest = ids(s, ws, frf.segments, frf.edof)?;
+    let rest = ids(s, &run_name(s), ws, frf.segments, frf.edof);
     let f0_hz = frf.f_hz.first().copied().unwrap_or(0.0);
     let h1 = Record {
         id: id5(format!("H1 {output} / {input}"), rest.clone()),

@@ -75,6 +75,7 @@ pub(crate) fn plan(
     info: &SourceInfo,
     map: &[(String, String)],
     only_mapped: bool,
+    unreadable: &dyn Fn(usize) -> Option<String>,
     profile: Option<vocab::Profile>,
     sensors: Option<&SensorFile>,
 ) -> Result<Plan> {
@@ -124,6 +125,14 @@ pub(crate) fn plan(
                 plan.skipped.push(format!("{:?} (not mapped)", ch.name));
                 continue;
             }
+            None if ch.len == Some(0) => {
+                plan.skipped.push(format!("{:?} (empty)", ch.name));
+                continue;
+            }
+            None if let Some(why) = unreadable(i) => {
+                plan.skipped.push(format!("{:?} ({why})", ch.name));
+                continue;
+            }
             None => match sanitize(&ch.name) {
                 Some(n) if !taken(&plan, &n) => n,
                 Some(n) => {
@@ -155,6 +164,12 @@ pub(crate) fn plan(
             channel: i,
             field: Field::new(&name, &unit, &description),
             sensor,
+        });
+    }
+    if plan.fields.is_empty() {
+        return Err(DatasetError::NothingToImport {
+            path: path.to_path_buf(),
+            skipped: plan.skipped.join(", "),
         });
     }
     let names = || plan.fields.iter().map(|p| p.field.name.as_str());

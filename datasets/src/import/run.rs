@@ -112,11 +112,13 @@ pub fn import_from(
 ) -> Result<ImportSummary> {
     check_output(&settings.out, settings.overwrite)?;
     let path = settings.source.as_path();
+    let unreadable = |i: usize| source.unreadable(i);
     let plan = plan(
         path,
         source.info(),
         &settings.map,
         settings.only_mapped,
+        &unreadable,
         settings.profile,
         sensors,
     )?;

@@ -53,6 +53,13 @@ pub trait Source {
     /// The time base and absolute start of the channels `selected`: `info()`'s, unless the
     /// source knows them per channel (TDMS: each channel's own `wf_increment` and
     /// `wf_start_time`, so a channel of another rate elsewhere in the file does not matter).
+    /// Why the channel `index` cannot be read as numbers (a TDMS string, timestamp or empty
+    /// channel), if it cannot: the importer leaves such a channel out unless it is asked for.
+    fn unreadable(&self, index: usize) -> Option<String> {
+        let _ = index;
+        None
+    }
+
     fn time_for(&self, selected: &[usize]) -> (TimeBase, Option<i64>) {
         let _ = selected;
         (self.info().time, self.info().start_time_ns)
