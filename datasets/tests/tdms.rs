@@ -1,8 +1,8 @@
 //! The TDMS reader against files no one here wrote: every scenario of nptdms's own test suite,
 //! files written by nptdms's `TdmsWriter`, the NI-written sample files nptdms ships; each
 //! compared value for value with what nptdms reads (tests/tdms_oracle.py). Then truncated
-//! files (every segment boundary, inside lead-ins, metadata and raw data) and bit flips: whole
-//! segments or a one-line error, never a panic.
+//! files (every segment boundary, inside lead-ins, metadata and raw data: whole values, as
+//! nptdms reads them, or a one-line error) and bit flips: never a panic.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)] // tests fail by panicking
 
 use std::collections::BTreeSet;
@@ -225,6 +225,73 @@ fn properties_units_and_waveform_timing() {
 }
 
 #[test]
+fn wf_start_offset_is_added_to_the_start_time_as_nptdms_does() {
+    check_file("offset").unwrap();
+    let src = open_tdms(&path_of("offset")).unwrap();
+    let want = oracle().files["offset"]["start_ns"].as_i64().unwrap();
+    // wf_start_time ...10:00:00.123456 (nptdms writes µs) + 2.25 s.
+    assert_eq!(want, 1_793_613_602_373_456_000);
+    assert_eq!(src.info().start_time_ns, Some(want));
+    assert_eq!(src.start_time_for(&[0]), Some(want));
+}
+
+#[test]
+fn segments_without_metadata_that_flip_interleaving_or_endianness_read_as_nptdms_reads_them() {
+    // Four segments: contiguous, interleaved, big-endian, contiguous; metadata in the first.
+    check_file("flip").unwrap();
+    let mut src = open_tdms(&path_of("flip")).unwrap();
+    let rows = read_all(&mut src, &[0, 1], 5).unwrap();
+    let want: Vec<f64> = (1..=12)
+        .flat_map(|i| [3.0 * i as f64, -1000.0 * i as f64])
+        .collect();
+    assert_eq!(rows, want);
+}
+
+#[test]
+fn void_channels_with_values_are_refused_not_read_as_zeros() {
+    // nptdms refuses the whole file; we refuse the void channel and read the other.
+    assert!(oracle().files["void"]["error"].as_str().unwrap().contains("Void"));
+    let path = path_of("void");
+    let src = open_tdms(&path).unwrap();
+    let names: Vec<&str> = src.info().channels.iter().map(|c| c.name.as_str()).collect();
+    assert_eq!(names, ["v", "x"]);
+    let file_len = std::fs::metadata(&path).unwrap().len();
+    assert!(
+        src.info().channels[0].len.unwrap() <= file_len,
+        "a length bounded by the file"
+    );
+    let e = read_all(&mut open_tdms(&path).unwrap(), &[0], 10).unwrap_err();
+    assert!(matches!(e, DatasetError::NotNumeric { .. }), "{e}");
+    assert!(one_line(&e).contains("void"), "{e}");
+    let x = read_all(&mut open_tdms(&path).unwrap(), &[1], 3).unwrap();
+    assert_eq!(x, [7.0, 8.0, 9.0, 10.0, 7.0, 8.0, 9.0, 10.0]);
+}
+
+#[test]
+fn a_closed_segment_cut_short_is_read_to_the_end_of_the_file_as_nptdms_does() {
+    check_file("props_cut").unwrap();
+    let src = open_tdms(&path_of("props_cut")).unwrap();
+    let note = src.info().properties.get("tdms_import_note_0").expect("a note");
+    assert!(note.contains("the file ends after"), "{note}");
+}
+
+#[test]
+fn eighty_thousand_channels_open() {
+    // Channel c{i} in group g{i % 400} holds the one value i % 100 (tests/tdms_oracle.py).
+    let path = oracle().dir.path().join("many.tdms");
+    let src = open_tdms(&path).unwrap();
+    let channels = &src.info().channels;
+    assert_eq!(channels.len(), 80_000);
+    // Group by group: g0 holds c0, c400, c800, ...; g399 ends with c79999.
+    assert_eq!(
+        (channels[1].name.as_str(), channels[79_999].name.as_str()),
+        ("c400", "c79999")
+    );
+    let x = read_all(&mut open_tdms(&path).unwrap(), &[79_999, 1], 10).unwrap();
+    assert_eq!(x, [99.0, 0.0]);
+}
+
+#[test]
 fn ni_written_files() {
     // Big-endian LabVIEW data; digital lines as u8 in three groups of one channel name.
     check_file("ni_big_endian").unwrap();
@@ -275,12 +342,19 @@ fn boundaries(bytes: &[u8]) -> Vec<usize> {
 }
 
 #[test]
-fn truncated_files_give_whole_segments_or_one_line_errors() {
+fn truncated_files_give_whole_values_or_one_line_errors() {
     let bytes = std::fs::read(path_of("props")).unwrap();
     let segs = boundaries(&bytes);
     assert_eq!((segs.len(), *segs.last().unwrap()), (4, bytes.len()));
     let cut_path = oracle().dir.path().join("cut.tdms");
     let meta = u64::from_le_bytes(bytes[20..28].try_into().unwrap()) as usize;
+    // The full file's values of each channel (compared with nptdms elsewhere).
+    let full: Vec<Vec<f64>> = (0..11)
+        .map(|i| read_all(&mut open_tdms(&path_of("props")).unwrap(), &[i], 1000).unwrap())
+        .collect();
+    // Each segment: 500 values of each channel one after the other (f64, f32, i16, i32, i8,
+    // u8, u16, u32, i64, u64, f64), the metadata the same length in every segment.
+    let sizes = [8usize, 4, 2, 4, 1, 1, 2, 4, 8, 8, 8];
     let mut cuts = vec![];
     for w in segs.windows(2) {
         let (a, b) = (w[0], w[1]);
@@ -293,27 +367,46 @@ fn truncated_files_give_whole_segments_or_one_line_errors() {
             a + 28 + meta - 1,
             a + 28 + meta,
             a + 28 + meta + 9,
+            a + 28 + meta + 4000 + 2001,
             b - 1,
         ]);
     }
     cuts.push(bytes.len());
     for cut in cuts {
         std::fs::write(&cut_path, &bytes[..cut]).unwrap();
-        let whole = segs.iter().position(|&s| s == cut);
-        match (open_tdms(&cut_path), whole) {
-            (Err(e), Some(0)) => assert!(matches!(e, DatasetError::NotTdms { .. }), "empty: {e}"),
-            (Ok(mut src), Some(k)) => {
-                assert_eq!(src.info().channels.len(), 11, "cut {cut}");
-                let all: Vec<usize> = (0..11).collect();
-                let rows = read_all(&mut src, &all, 333).unwrap();
-                assert_eq!(rows.len(), 500 * k * 11, "cut {cut}");
-            }
-            (Err(e), None) => {
+        let k = segs.iter().rposition(|&s| s <= cut).unwrap();
+        let data = segs[k] + 28 + meta;
+        match open_tdms(&cut_path) {
+            Err(e) if cut == 0 => assert!(matches!(e, DatasetError::NotTdms { .. }), "empty: {e}"),
+            Err(e) => {
                 let line = one_line(&e);
                 assert!(matches!(e, DatasetError::Truncated { .. }), "cut {cut}: {line}");
+                assert!(
+                    cut > segs[k] && cut < data,
+                    "cut {cut}: refused with its metadata whole: {line}"
+                );
             }
-            (Ok(_), None) => panic!("cut at {cut} (inside a segment) opened"),
-            (Err(e), Some(_)) => panic!("cut at a boundary {cut}: {e}"),
+            Ok(_) if cut > segs[k] && cut < data => panic!("cut at {cut} (in a lead-in or metadata) opened"),
+            Ok(src) => {
+                assert_eq!(src.info().channels.len(), 11, "cut {cut}");
+                // Whole values of the cut-off segment: each channel's as far as its bytes go.
+                let rest = if cut == segs[k] { 0 } else { cut - data };
+                let mut offset = 0;
+                for (i, &size) in sizes.iter().enumerate() {
+                    let n = (rest.saturating_sub(offset) / size).min(500);
+                    offset += 500 * size;
+                    let want = &full[i][..500 * k + n];
+                    assert_eq!(
+                        src.info().channels[i].len,
+                        Some(want.len() as u64),
+                        "cut {cut} {i}"
+                    );
+                    let got = read_all(&mut open_tdms(&cut_path).unwrap(), &[i], 333).unwrap();
+                    assert_eq!(got, want, "cut {cut} channel {i}");
+                }
+                let noted = src.info().properties.contains_key("tdms_import_note_0");
+                assert_eq!(noted, cut != segs[k], "cut {cut}: noted");
+            }
         }
     }
 }

@@ -183,6 +183,66 @@ with TdmsWriter(path) as w:
                      ChannelObject("g", "value", np.array([1.0, 2.0, 3.0]))])
 record("strings", path)
 
+# wf_start_offset: nptdms's absolute time track starts at wf_start_time + wf_start_offset.
+path = os.path.join(out, "offset.tdms")
+with TdmsWriter(path) as w:
+    w.write_segment([ChannelObject("g", "x", rng.normal(size=10),
+                                   {"wf_increment": 0.5, "wf_start_time": t0, "wf_start_offset": 2.25})])
+record("offset", path)
+track = TdmsFile.read(path)["g"]["x"].time_track(absolute_time=True, accuracy="ns")
+oracle["offset"]["start_ns"] = int(track[0].astype("datetime64[ns]").astype("int64"))
+
+# Hand-built files (lead-in, metadata and raw data written here, byte by byte).
+import struct  # noqa: E402
+
+
+def segment(toc, meta, raw, big=False):
+    e = ">" if big else "<"
+    return b"TDSm" + struct.pack("<I", toc) + struct.pack(e + "IQQ", 4713, len(meta) + len(raw), len(meta)) + meta + raw
+
+
+def metadata(objects):
+    """objects: (path, type code, values); no properties."""
+    b = [struct.pack("<I", len(objects))]
+    for p, code, n in objects:
+        name = p.encode()
+        b.append(struct.pack("<I", len(name)) + name + struct.pack("<IIIQ", 20, code, 1, n) + struct.pack("<I", 0))
+    return b"".join(b)
+
+
+META, NEW, RAW, INTER, BIG = 2, 4, 8, 32, 64
+# Segments without metadata that flip the interleaved and big-endian bits of the layout.
+a = np.arange(1, 13, dtype=np.int16) * 3
+b = np.arange(1, 13, dtype=np.int32) * -1000
+rows = lambda i: b"".join(struct.pack("<hi", int(x), int(y)) for x, y in zip(a[i:i + 3], b[i:i + 3]))
+with open(os.path.join(out, "flip.tdms"), "wb") as fh:
+    fh.write(segment(META | NEW | RAW, metadata([("/'g'/'a'", 2, 3), ("/'g'/'b'", 3, 3)]),
+                     a[0:3].tobytes() + b[0:3].tobytes()))
+    fh.write(segment(RAW | INTER, b"", rows(3)))
+    fh.write(segment(RAW | BIG, b"", a[6:9].astype(">i2").tobytes() + b[6:9].astype(">i4").tobytes(), big=True))
+    fh.write(segment(RAW, b"", a[9:12].tobytes() + b[9:12].tobytes()))
+record("flip", os.path.join(out, "flip.tdms"))
+
+# A void channel that states 2^64 - 1 values beside an i32 channel.
+x = np.arange(4, dtype=np.int32) + 7
+with open(os.path.join(out, "void.tdms"), "wb") as fh:
+    for _ in range(2):
+        fh.write(segment(META | NEW | RAW, metadata([("/'g'/'v'", 0, 2**64 - 1), ("/'g'/'x'", 3, 4)]),
+                         x.tobytes()))
+record("void", os.path.join(out, "void.tdms"))
+
+# 80,000 channels of one i8 value each in 400 groups (a structure quadratic work would show in).
+many = [(f"/'g{i % 400}'/'c{i}'", 1, 1) for i in range(80000)]
+with open(os.path.join(out, "many.tdms"), "wb") as fh:
+    fh.write(segment(META | NEW | RAW, metadata(many), bytes(i % 100 for i in range(80000))))
+
+# props.tdms cut inside its last segment's raw data: nptdms reads it to the end of the file.
+with open(os.path.join(out, "props.tdms"), "rb") as fh:
+    whole = fh.read()
+with open(os.path.join(out, "props_cut.tdms"), "wb") as fh:
+    fh.write(whole[:len(whole) - 5001])
+record("props_cut", os.path.join(out, "props_cut.tdms"))
+
 data_dir = os.path.join(os.path.dirname(nptdms.__file__), "test", "data")
 for name in ("big_endian", "raw1", "Digital_Input"):
     record(f"ni_{name}", os.path.join(data_dir, f"{name}.tdms"))

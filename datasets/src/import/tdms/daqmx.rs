@@ -152,6 +152,12 @@ pub(super) fn layout(objects: &[(usize, &DaqmxIndex)], cur: &Cursor<'_>) -> Resu
         if d.unsupported.is_some() {
             continue;
         }
+        if d.data_type.size().is_none_or(|s| s == 0) {
+            return Err(cur.error(format!(
+                "DAQmx value of a {}-byte type",
+                d.data_type.size().unwrap_or(0)
+            )));
+        }
         if d.byte_offset + d.data_type.size().unwrap_or(0) > u64::from(w) {
             return Err(cur.error(format!("DAQmx value at byte {} of a {w}-byte row", d.byte_offset)));
         }

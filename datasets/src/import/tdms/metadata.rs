@@ -29,6 +29,8 @@ pub(super) struct Object {
     pub(super) len: u64,
     /// `wf_start_time`, ns since the Unix epoch.
     pub(super) start_ns: Option<i64>,
+    /// A raw data index of type void with values: no values to read (refused as not numeric).
+    pub(super) void_values: bool,
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -71,6 +73,7 @@ pub(super) fn read_metadata(
     objects: &mut Vec<Object>,
     by_path: &mut HashMap<String, usize>,
     list: &mut Vec<(usize, bool)>,
+    in_list: &mut HashMap<usize, usize>,
 ) -> Result<()> {
     let count = cur.u32()?;
     // Each object takes at least 12 bytes: a bad count fails at the end of the block.
@@ -126,6 +129,7 @@ pub(super) fn read_metadata(
             _ => {
                 let ix = read_raw_index(cur, &obj_path)?;
                 let o = &mut objects[id];
+                o.void_values |= ix.data_type == DataType::Void && ix.values > 0;
                 if !o.types.contains(&ix.data_type) {
                     o.types.push(ix.data_type);
                 }
@@ -133,9 +137,12 @@ pub(super) fn read_metadata(
                 true
             }
         };
-        match list.iter_mut().find(|(o, _)| *o == id) {
+        match in_list.get(&id).and_then(|&i| list.get_mut(i)) {
             Some(slot) => slot.1 = has_data,
-            None => list.push((id, has_data)),
+            None => {
+                in_list.insert(id, list.len());
+                list.push((id, has_data));
+            }
         }
         let n_props = cur.u32()?;
         for _ in 0..n_props {
@@ -208,13 +215,15 @@ pub(super) fn make_layout(
             entries,
             chunk_bytes,
             big_endian: lead.toc & TOC_BIG_ENDIAN != 0,
+            interleaved: false,
         });
     }
     for &(id, has_data) in list {
         let Some(ix) = objects[id].last_index.clone().filter(|_| has_data) else {
             continue;
         };
-        if ix.values == 0 && ix.bytes == 0 {
+        // Void values take no bytes and have nothing to read (the channel is refused).
+        if (ix.values == 0 && ix.bytes == 0) || ix.data_type == DataType::Void {
             continue;
         }
         let size = ix.data_type.size();
@@ -254,5 +263,6 @@ pub(super) fn make_layout(
         entries,
         chunk_bytes,
         big_endian: lead.toc & TOC_BIG_ENDIAN != 0,
+        interleaved,
     })
 }

@@ -14,7 +14,7 @@ mod read;
 mod segments;
 mod types;
 
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, HashMap};
 use std::fs::File;
 use std::path::{Path, PathBuf};
 
@@ -64,11 +64,14 @@ pub fn open_source(path: &Path) -> Result<TdmsSource> {
     let structure = segments::read_structure(&file, path, file_len)?;
     // Group by group (in the order groups first appear), as NI's tools and nptdms list them.
     let objects = &structure.objects;
-    let group_rank = |g: &Option<String>| objects.iter().position(|o| o.group == *g).unwrap_or(0);
+    let mut group_rank: HashMap<&Option<String>, usize> = HashMap::new();
+    for (i, o) in objects.iter().enumerate() {
+        group_rank.entry(&o.group).or_insert(i);
+    }
     let mut channel_objects: Vec<usize> = (0..objects.len())
         .filter(|&i| objects[i].channel.is_some())
         .collect();
-    channel_objects.sort_by_key(|&i| (group_rank(&objects[i].group), i));
+    channel_objects.sort_by_key(|&i| (group_rank.get(&objects[i].group).copied().unwrap_or(0), i));
     let mut pieces = vec![Vec::new(); structure.objects.len()];
     for (s, seg) in structure.segments.iter().enumerate() {
         for (e, entry) in seg.layout.entries.iter().enumerate() {
@@ -92,13 +95,17 @@ pub fn open_source(path: &Path) -> Result<TdmsSource> {
 }
 
 fn make_info(st: &Structure, channel_objects: &[usize]) -> SourceInfo {
-    let name_of = |o: usize| st.objects[o].channel.clone().unwrap_or_default();
+    let name_of = |o: usize| st.objects[o].channel.as_deref().unwrap_or_default();
+    let mut uses: HashMap<&str, usize> = HashMap::new();
+    for &o in channel_objects {
+        *uses.entry(name_of(o)).or_insert(0) += 1;
+    }
     let channels: Vec<SourceChannel> = channel_objects
         .iter()
         .map(|&o| {
             let obj = &st.objects[o];
-            let plain = name_of(o);
-            let repeated = channel_objects.iter().filter(|&&p| name_of(p) == plain).count() > 1;
+            let plain = name_of(o).to_string();
+            let repeated = uses.get(plain.as_str()).is_some_and(|&n| n > 1);
             let mut properties = obj.properties.clone();
             let unit = properties.remove("unit_string");
             SourceChannel {
@@ -130,7 +137,7 @@ fn make_info(st: &Structure, channel_objects: &[usize]) -> SourceInfo {
     let readable: Vec<usize> = (0..channels.len())
         .filter(|&i| {
             let o = &st.objects[channel_objects[i]];
-            o.unsupported.is_none() && o.types.iter().all(|t| t.is_numeric())
+            o.unsupported.is_none() && !o.void_values && o.types.iter().all(|t| t.is_numeric())
         })
         .collect();
     let mut info = SourceInfo {
@@ -165,10 +172,22 @@ fn time_base_of(info: &SourceInfo, selected: &[usize]) -> TimeBase {
     dt.map_or(TimeBase::Unknown, |dt_s| TimeBase::Uniform { dt_s })
 }
 
+/// The earliest `wf_start_time` + `wf_start_offset` (as nptdms's time track) of the channels.
 fn start_of(st: &Structure, channel_objects: &[usize], selected: &[usize]) -> Option<i64> {
     selected
         .iter()
-        .filter_map(|&i| st.objects.get(*channel_objects.get(i)?)?.start_ns)
+        .filter_map(|&i| {
+            let obj = st.objects.get(*channel_objects.get(i)?)?;
+            let offset_s = match obj.properties.get("wf_start_offset") {
+                Some(v) => v.parse::<f64>().ok().filter(|x| x.is_finite())?,
+                None => 0.0,
+            };
+            let offset_ns = (offset_s * 1e9).round();
+            if offset_ns.abs() >= 9.0e18 {
+                return None;
+            }
+            obj.start_ns?.checked_add(offset_ns as i64)
+        })
         .min()
 }
 
@@ -179,7 +198,8 @@ impl TdmsSource {
         time_base_of(&self.info, selected)
     }
 
-    /// The earliest `wf_start_time` of these channels, ns since the Unix epoch.
+    /// The earliest `wf_start_time` (plus `wf_start_offset`) of these channels, ns since the
+    /// Unix epoch.
     pub fn start_time_for(&self, selected: &[usize]) -> Option<i64> {
         start_of(&self.structure, &self.channel_objects, selected)
     }
@@ -193,6 +213,13 @@ impl TdmsSource {
         let count = self.info.channels.len();
         let mut scalings = Vec::new();
         let mut lengths = Vec::new();
+        let mut groups: HashMap<&str, usize> = HashMap::new();
+        for (x, o) in self.structure.objects.iter().enumerate() {
+            if let (Some(g), None) = (&o.group, &o.channel) {
+                groups.entry(g.as_str()).or_insert(x);
+            }
+        }
+        let file = self.structure.objects.iter().find(|x| x.group.is_none());
         for &i in selected {
             let (Some(c), Some(&o)) = (self.info.channels.get(i), self.channel_objects.get(i)) else {
                 return Err(DatasetError::NoSourceChannel {
@@ -213,7 +240,7 @@ impl TdmsSource {
             if let Some(t) = obj
                 .types
                 .iter()
-                .find(|t| !t.is_numeric() && **t != DataType::Void)
+                .find(|t| !t.is_numeric() && (**t != DataType::Void || obj.void_values))
             {
                 return Err(DatasetError::NotNumeric {
                     path: self.path.clone(),
@@ -221,13 +248,10 @@ impl TdmsSource {
                     kind: t.kind(),
                 });
             }
-            let group = obj.group.as_ref().and_then(|g| {
-                self.structure
-                    .objects
-                    .iter()
-                    .find(|x| x.channel.is_none() && x.group.as_ref() == Some(g))
-            });
-            let file = self.structure.objects.iter().find(|x| x.group.is_none());
+            let group = obj
+                .group
+                .as_deref()
+                .and_then(|g| self.structure.objects.get(*groups.get(g)?));
             let empty = BTreeMap::new();
             let levels = [
                 &obj.properties,

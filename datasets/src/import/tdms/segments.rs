@@ -39,6 +39,8 @@ pub(super) struct Layout {
     pub(super) entries: Vec<Entry>,
     pub(super) chunk_bytes: u64,
     pub(super) big_endian: bool,
+    /// Rows of one value per channel (never for DAQmx: nptdms reads those as chunks).
+    pub(super) interleaved: bool,
 }
 
 #[derive(Debug, Clone)]
@@ -82,7 +84,9 @@ pub(super) struct LeadIn {
 }
 
 /// The lead-ins of the data file, checked against its size.
-fn lead_ins(file: &File, path: &Path, file_len: u64) -> Result<Vec<LeadIn>> {
+/// A closed segment that states more bytes than the file holds is read, as nptdms reads it,
+/// as an incomplete last segment to the end of the file (noted in `notes`).
+fn lead_ins(file: &File, path: &Path, file_len: u64, notes: &mut Vec<String>) -> Result<Vec<LeadIn>> {
     if file_len == 0 {
         return Err(DatasetError::NotTdms {
             path: path.to_path_buf(),
@@ -113,14 +117,20 @@ fn lead_ins(file: &File, path: &Path, file_len: u64) -> Result<Vec<LeadIn>> {
                 }
             });
         }
-        let lead = parse_lead_in(&b);
+        let mut lead = parse_lead_in(&b);
         let meta_end = pos + LEAD_IN;
-        let end = if lead.incomplete {
-            file_len
-        } else {
-            match meta_end.checked_add(lead.next_offset) {
-                Some(e) if e <= file_len => e,
-                _ => return Err(truncated),
+        let end = match meta_end.checked_add(lead.next_offset) {
+            Some(e) if !lead.incomplete && e <= file_len => e,
+            _ => {
+                if !lead.incomplete {
+                    notes.push(format!(
+                        "the segment at byte {pos} states {} bytes but the file ends after {}: read to the end of the file as far as whole values go",
+                        lead.next_offset,
+                        file_len - meta_end
+                    ));
+                    lead.incomplete = true;
+                }
+                file_len
             }
         };
         if lead.raw_offset > end - meta_end {
@@ -210,21 +220,28 @@ fn index_metadata(path: &Path, leads: &[LeadIn]) -> Option<Vec<u8>> {
 
 /// Reads the structure of the TDMS file at `path` (open as `file`, `file_len` bytes).
 pub(super) fn read_structure(file: &File, path: &Path, file_len: u64) -> Result<Structure> {
-    let leads = lead_ins(file, path, file_len)?;
+    let mut notes = Vec::new();
+    let leads = lead_ins(file, path, file_len, &mut notes)?;
     let index = index_metadata(path, &leads);
     let mut st = Structure {
         used_index_file: index.is_some(),
+        notes,
         ..Structure::default()
     };
     let mut by_path: HashMap<String, usize> = HashMap::new();
     // The previous segment's object list: (object, has data this segment).
     let mut list: Vec<(usize, bool)> = Vec::new();
+    // Where each object is in `list`.
+    let mut in_list: HashMap<usize, usize> = HashMap::new();
     let mut layout: Option<Arc<Layout>> = None;
+    // The interleaved and big-endian bits the layout was made for.
+    let mut layout_bits = 0u32;
     let mut index_pos = 0usize;
     let mut meta_buf = Vec::new();
     for lead in &leads {
         let meta_pos = lead.pos + LEAD_IN;
         let big_endian = lead.toc & TOC_BIG_ENDIAN != 0;
+        let bits = lead.toc & (TOC_INTERLEAVED | TOC_BIG_ENDIAN);
         if lead.toc & TOC_META_DATA != 0 {
             let len = lead.raw_offset as usize; // checked against the file size above
             let meta: &[u8] = match &index {
@@ -244,15 +261,28 @@ pub(super) fn read_structure(file: &File, path: &Path, file_len: u64) -> Result<
             };
             if lead.toc & TOC_NEW_OBJ_LIST != 0 || layout.is_none() {
                 list.clear();
+                in_list.clear();
             }
-            read_metadata(&mut cur, &mut st.objects, &mut by_path, &mut list)?;
+            read_metadata(&mut cur, &mut st.objects, &mut by_path, &mut list, &mut in_list)?;
             layout = Some(Arc::new(make_layout(&st.objects, &list, lead, &cur)?));
+            layout_bits = bits;
         } else if layout.is_none() {
             return Err(DatasetError::TdmsFormat {
                 path: path.to_path_buf(),
                 offset: lead.pos,
                 reason: "the first segment has no metadata".into(),
             });
+        } else if bits != layout_bits {
+            // The previous objects, laid out as this segment's flags say (as nptdms does).
+            let cur = Cursor {
+                buf: &[],
+                pos: 0,
+                big_endian,
+                base: meta_pos,
+                path,
+            };
+            layout = Some(Arc::new(make_layout(&st.objects, &list, lead, &cur)?));
+            layout_bits = bits;
         }
         index_pos += 28 + lead.raw_offset as usize;
         let Some(layout) = layout.clone() else { continue };
@@ -275,8 +305,7 @@ pub(super) fn read_structure(file: &File, path: &Path, file_len: u64) -> Result<
             }
             continue;
         }
-        let interleaved = lead.toc & TOC_INTERLEAVED != 0;
-        if interleaved {
+        if layout.interleaved {
             // Interleaved data is rows of one value per channel to the segment's end (as
             // nptdms reads it; chunk boundaries do not show in the bytes).
             let row = layout.entries.first().map_or(1, |e| e.stride.max(1));

@@ -87,7 +87,7 @@ impl DataType {
             DataType::Bool => "boolean",
             DataType::Timestamp => "timestamp",
             DataType::ComplexF32 | DataType::ComplexF64 => "complex",
-            DataType::Void => "no",
+            DataType::Void => "void (untyped)",
             DataType::DaqmxRaw => "DAQmx raw",
             DataType::Other(_) => "unknown-type",
             _ => "numeric",
