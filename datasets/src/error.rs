@@ -144,6 +144,12 @@ pub enum DatasetError {
         expected: usize,
         got: usize,
     },
+    #[error("{path}: line {line} is longer than {max_bytes} bytes (is this a text file?)")]
+    SourceLineTooLong {
+        path: PathBuf,
+        line: u64,
+        max_bytes: usize,
+    },
     #[error("{path}: line {line}: the time {reason}")]
     SourceTime {
         path: PathBuf,

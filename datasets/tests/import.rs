@@ -446,3 +446,125 @@ fn sensors_toml_calibrates_and_travels_with_the_recording() {
     ]);
     assert_fails(&e, "sensor \"p1_pa\" takes \"V\", the source states \"mV\"");
 }
+
+/// Unix epoch times with no unit stated, in s, ms, µs or ns: the unit is told by the size, the
+/// start comes from the file (2025-06-01T14:30:00Z, `date -u -d ... +%s` -> 1748788200) and
+/// 1 kHz rows are 1 ms apart. (ms were taken as s: the start saturated to 2262 and the rate
+/// was 1 Hz; µs were taken as relative seconds.)
+#[test]
+fn epoch_times_without_a_unit_in_s_ms_us_ns() {
+    let dir = tempfile::tempdir().unwrap();
+    let start_s: i64 = 1_748_788_200;
+    for (unit, per_s) in [
+        ("s", 1i64),
+        ("ms", 1_000),
+        ("us", 1_000_000),
+        ("ns", 1_000_000_000),
+    ] {
+        let mut text = String::from("timestamp,base_angle_rad,frame_angle_rad\n");
+        for k in 0..5i64 {
+            let t = if unit == "s" {
+                format!("{start_s}.{k:03}")
+            } else {
+                (start_s * per_s + k * per_s / 1000).to_string()
+            };
+            text.push_str(&format!("{t},{k},{}\n", 2 * k));
+        }
+        let src = write(dir.path(), &format!("epoch_{unit}.csv"), text.as_bytes());
+        let out = dir.path().join(format!("epoch_{unit}.mcap"));
+        let summary = import(&settings(&src, &out)).unwrap();
+        assert_eq!(summary.start_time_utc, "2025-06-01T14:30:00.000000000Z", "{unit}");
+        assert_eq!(summary.start_from, "the source", "{unit}");
+        let b = read_back(&out);
+        assert_eq!(b.run.start_time_ns, 1_748_788_200_000_000_000, "{unit}");
+        assert_eq!(b.run.start_time_utc, summary.start_time_utc, "{unit}");
+        assert!(
+            (b.rig.sample_rate_hz - 1000.0).abs() < 1e-3,
+            "{unit}: {}",
+            b.rig.sample_rate_hz
+        );
+        for (k, t) in b.cols.device_time_s.iter().enumerate() {
+            // Exact from the text (f64 seconds near 1.7e9 would be 0.24 µs apart).
+            assert!((t - k as f64 * 1e-3).abs() < 1e-15, "{unit}: row {k}: {t}");
+        }
+        assert_eq!(
+            b.cols.field("frame_angle_rad").unwrap(),
+            [0.0, 2.0, 4.0, 6.0, 8.0]
+        );
+    }
+}
+
+/// A stated unit is used: `[ms]` epoch times are absolute; small `[ms]` times are relative
+/// even above 1e8 ms (27.8 h); epoch ms under `[s]` are past the year 2262, an error.
+#[test]
+fn epoch_times_with_a_stated_unit() {
+    let dir = tempfile::tempdir().unwrap();
+    let ms = write(
+        dir.path(),
+        "ms.csv",
+        b"Time [ms],x_rad\n1748788200000,1\n1748788200001,2\n1748788200002,3\n",
+    );
+    let out = dir.path().join("ms.mcap");
+    let summary = import(&settings(&ms, &out)).unwrap();
+    assert_eq!(summary.start_time_utc, "2025-06-01T14:30:00.000000000Z");
+    assert!(
+        (summary.sample_rate_hz - 1000.0).abs() < 1e-6,
+        "{}",
+        summary.sample_rate_hz
+    );
+
+    let rel = write(
+        dir.path(),
+        "rel.csv",
+        b"t_ms,x_rad\n200000000,1\n200000001,2\n200000002,3\n",
+    );
+    let out = dir.path().join("rel.mcap");
+    let summary = import(&settings(&rel, &out)).unwrap();
+    assert_eq!(summary.start_from, "the file's modification time");
+    assert_eq!(read_back(&out).cols.device_time_s, vec![0.0, 1e-3, 2e-3]);
+
+    let wrong = write(
+        dir.path(),
+        "wrong.csv",
+        b"Time [s],x_rad\n1748788200000,1\n1748788200001,2\n",
+    );
+    let out = dir.path().join("wrong.mcap");
+    let e = datasets(&["import", p(&wrong), "--out", p(&out)]);
+    assert_fails(
+        &e,
+        "line 2: the time 1748788200000 is 1.7487882e12 s after 1970, past the year 2262",
+    );
+    assert!(!out.exists());
+}
+
+/// A line of 2 MiB (a crashed logger's NUL-filled tail) is refused in one line naming it.
+#[test]
+fn an_overlong_line_is_an_error_naming_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut bytes = b"time,x_rad\n0,1\n0.001,2\n".to_vec();
+    bytes.extend(std::iter::repeat_n(0u8, 2 << 20));
+    bytes.push(b'\n');
+    let src = write(dir.path(), "crashed.csv", &bytes);
+    let out = dir.path().join("run.mcap");
+    let e = datasets(&["import", p(&src), "--out", p(&out)]);
+    assert_fails(&e, "line 4 is longer than 1048576 bytes");
+    assert!(!out.exists());
+    // In the preamble too (a binary file named .csv).
+    let src = write(dir.path(), "binary.csv", &bytes[23..]);
+    let e = datasets(&["import", p(&src), "--out", p(&out)]);
+    assert_fails(&e, "line 1 is longer than 1048576 bytes");
+}
+
+/// A preamble line that is a time with non-ASCII text after it (`+€a`) is text, not a panic.
+#[test]
+fn non_ascii_after_a_time_in_the_preamble() {
+    let dir = tempfile::tempdir().unwrap();
+    let text = "Rig 2\n2025-06-01T14:30+€a\nStarted\t2025-06-01T14:30+€\ntime\tx_rad\n0\t1\n0.001\t2\n";
+    let src = write(dir.path(), "notes.tsv", text.as_bytes());
+    let out = dir.path().join("run.mcap");
+    let summary = import(&settings(&src, &out)).unwrap();
+    assert_eq!(summary.frames, 2);
+    assert_eq!(summary.fields[0].0, "x_rad");
+    let b = read_back(&out);
+    assert_eq!(b.run.source_properties["preamble/Started"], "2025-06-01T14:30+€");
+}

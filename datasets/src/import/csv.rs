@@ -8,26 +8,39 @@
 //!   no other). `name[unit]` gives the channel's unit; a `Comment` column is ignored.
 //! - Time: the column named `time`, `t`, `time_s`, `t_ms`, `timestamp`, `Time [s]`, `zeit`,
 //!   `x_value` (LabVIEW), ... (case and unit aside), or the first column holding ISO 8601
-//!   times. Its unit is `s`, `ms`, `us`/`µs`, `ns` or `min` (from `[unit]` or the name's
-//!   suffix, default s). ISO times (`2025-06-01T14:30:00.25Z`, a space for the `T`, an
-//!   offset or none = UTC) and numbers above 1e8 s (Unix epoch times) are absolute: they give
-//!   the start time. The time must increase from row to row (an error names the line).
+//!   times (in `time`). Its unit is `s`, `ms`, `us`/`µs`, `ns` or `min`, from `[unit]`,
+//!   `(unit)` or the name's suffix (`t_ms`). ISO times (`2025-06-01T14:30:00.25Z`, a space
+//!   for the `T`, an offset or none = UTC) are absolute: they give the start time.
+//! - Epoch times: a first time above 1e8 s (1973-03-03) is a Unix epoch time and gives the
+//!   start. With a unit stated, that is the value in its unit (`[ms]` 1.7e12 is an epoch
+//!   time, `[ms]` 2e8 is 55.6 h from the start); with none, a value above 1e8 has its unit
+//!   told by its size: up to 1e11 s, 1e14 ms, 1e17 µs, above that ns. A start past what i64
+//!   ns hold (year 2262, e.g. epoch ms under `[s]`) is an error. Plain decimal text is read
+//!   exactly, so epoch times keep their ns and their differences.
+//! - Rows: the time must increase from row to row (an error names the line); a line is at
+//!   most 1 MiB (an error names the line: a crashed logger's NUL tail, a binary file).
 //! - Cells: a cell that is no number in an imported column is an error naming its line and
 //!   column; blank lines and `#` lines between rows are skipped.
 
 use std::collections::BTreeMap;
-use std::io::{BufRead, BufReader};
+use std::io::{BufRead, BufReader, Read};
 use std::path::{Path, PathBuf};
 
 use super::source::{Source, SourceChannel, SourceInfo, TimeBase};
 use crate::error::{DatasetError, Result};
 
+mod cells;
+mod time;
+use cells::{header_names, is_ignored, parse_number, property, split, trimmed, unit_of, unquote};
+pub use time::parse_iso;
+use time::{Decimal, EPOCH_THRESHOLD_S, epoch_ns, epoch_unit, is_time_name, time_unit};
+
 /// Preamble lines read before giving up finding the first data row.
 const MAX_PREAMBLE_LINES: usize = 5000;
 /// Properties kept from the preamble.
 const MAX_PROPERTIES: usize = 200;
-/// A numeric time column above this many seconds is a Unix epoch time (1973-03-03).
-const EPOCH_THRESHOLD_S: f64 = 1e8;
+/// The longest line read (a NUL-filled tail of a crashed logger, a binary file named .csv).
+const MAX_LINE_BYTES: usize = 1 << 20;
 
 #[derive(Debug, Clone, Copy, PartialEq)]
 enum Delim {
@@ -49,10 +62,11 @@ enum Column {
     Ignored,
 }
 
-/// The time of the first row: a number (in its unit) or ns since the epoch (ISO text).
+/// The time of the first row: a number (in its unit; also as a [`Decimal`], if it is one, for
+/// exact differences of epoch times) or ns since the epoch (ISO text).
 #[derive(Debug, Clone, Copy, PartialEq)]
 enum FirstTime {
-    Number(f64),
+    Number(f64, Option<Decimal>),
     Iso(i128),
 }
 
@@ -88,7 +102,7 @@ pub fn open_source(path: &Path) -> Result<CsvSource> {
         reason,
     };
     loop {
-        let Some(line) = read_line(&mut reader, &mut raw, path)? else {
+        let Some(line) = read_line(&mut reader, &mut raw, path, line_no + 1)? else {
             return Err(header_error(if preamble.is_empty() {
                 "the file is empty".into()
             } else {
@@ -182,12 +196,17 @@ fn build(
             let factor = if iso {
                 1.0
             } else {
-                time_factor(&name, unit.as_deref()).ok_or_else(|| {
+                let unit = time_unit(&name, unit.as_deref()).ok_or_else(|| {
                     header_error(format!(
                         "time column {raw_name:?}: unit {:?} is not s, ms, us, ns or min",
                         unit.as_deref().unwrap_or("")
                     ))
-                })?
+                })?;
+                // No unit given: an epoch time's unit is told by its size.
+                match parse_number(cell, delim).and_then(epoch_unit) {
+                    Some(to_s) if !unit.stated => to_s,
+                    _ => unit.to_s,
+                }
             };
             time_column = Some((i, factor));
             columns.push(Column::Time);
@@ -253,7 +272,22 @@ impl CsvSource {
     fn absolute_start(&self, cell: &str, factor: f64, line: u64) -> Result<Option<i64>> {
         if let Some(v) = parse_number(cell, self.delim) {
             let s = v * factor;
-            return Ok((s > EPOCH_THRESHOLD_S && s < 1e13).then(|| (s * 1e9).round() as i64));
+            if s.is_nan() || s <= EPOCH_THRESHOLD_S {
+                return Ok(None);
+            }
+            // Exact from the text where it can be; f64 would round epoch ns.
+            let ns_per_unit = (factor * 1e9).round() as i128;
+            let exact = Decimal::parse(cell)
+                .and_then(|d| d.ns(ns_per_unit))
+                .map(|ns| i64::try_from(ns).ok());
+            return exact
+                .unwrap_or_else(|| epoch_ns(s))
+                .map(Some)
+                .ok_or_else(|| DatasetError::SourceTime {
+                    path: self.path.clone(),
+                    line,
+                    reason: format!("{cell} is {s:e} s after 1970, past the year 2262 (is its unit right?)"),
+                });
         }
         match parse_iso(cell) {
             Some(ns) => Ok(i64::try_from(ns).ok()),
@@ -281,7 +315,8 @@ impl CsvSource {
             return Ok(Some(p));
         }
         loop {
-            let Some(line) = read_line(&mut self.reader, &mut self.raw, &self.path)? else {
+            let next = self.line_no + 1;
+            let Some(line) = read_line(&mut self.reader, &mut self.raw, &self.path, next)? else {
                 return Ok(None);
             };
             self.line_no += 1;
@@ -296,12 +331,16 @@ impl CsvSource {
     fn row_time(&mut self, line: u64, cell: &str, factor: f64) -> Result<f64> {
         let col = self.time_column.map_or(0, |t| t.0);
         let t = match self.first_time {
-            None | Some(FirstTime::Number(_)) if parse_number(cell, self.delim).is_some() => {
+            None | Some(FirstTime::Number(..)) if parse_number(cell, self.delim).is_some() => {
                 let v = parse_number(cell, self.delim).unwrap_or(0.0);
+                let dec = Decimal::parse(cell);
                 match self.first_time {
-                    Some(FirstTime::Number(v0)) => (v - v0) * factor,
+                    Some(FirstTime::Number(v0, d0)) => {
+                        let exact = dec.zip(d0).and_then(|(d, d0)| d.minus(d0));
+                        exact.unwrap_or(v - v0) * factor
+                    }
                     _ => {
-                        self.first_time = Some(FirstTime::Number(v));
+                        self.first_time = Some(FirstTime::Number(v, dec));
                         0.0
                     }
                 }
@@ -390,16 +429,42 @@ impl Source for CsvSource {
     }
 }
 
-/// One line without its end, or `None` at the end of the file. Text that is no UTF-8 is read
-/// as Latin-1 (as older Windows DAQ software writes `µs`).
-fn read_line(reader: &mut impl BufRead, raw: &mut Vec<u8>, path: &Path) -> Result<Option<String>> {
+/// Line `line_no` without its end, or `None` at the end of the file; a line longer than
+/// [`MAX_LINE_BYTES`] is an error. Text that is no UTF-8 is read as Latin-1 (as older Windows
+/// DAQ software writes `µs`).
+fn read_line(
+    reader: &mut impl BufRead,
+    raw: &mut Vec<u8>,
+    path: &Path,
+    line_no: u64,
+) -> Result<Option<String>> {
     raw.clear();
-    let n = reader.read_until(b'\n', raw).map_err(|source| DatasetError::Io {
-        path: path.to_path_buf(),
-        source,
-    })?;
+    // The line, its `\r\n` and one byte more tell a line that is too long.
+    let limit = MAX_LINE_BYTES as u64 + 3;
+    let n = reader
+        .by_ref()
+        .take(limit)
+        .read_until(b'\n', raw)
+        .map_err(|source| DatasetError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
     if n == 0 {
         return Ok(None);
+    }
+    let ends = raw.ends_with(b"\n");
+    if ends {
+        raw.pop();
+    }
+    if raw.ends_with(b"\r") {
+        raw.pop();
+    }
+    if raw.len() > MAX_LINE_BYTES || (!ends && n as u64 == limit) {
+        return Err(DatasetError::SourceLineTooLong {
+            path: path.to_path_buf(),
+            line: line_no,
+            max_bytes: MAX_LINE_BYTES,
+        });
     }
     while matches!(raw.last(), Some(b'\n' | b'\r')) {
         raw.pop();
@@ -410,283 +475,41 @@ fn read_line(reader: &mut impl BufRead, raw: &mut Vec<u8>, path: &Path) -> Resul
     }))
 }
 
-/// Splits a line at a delimiter (`"` quotes a cell holding the delimiter).
-fn split(line: &str, delim: Delim) -> Vec<&str> {
-    let sep = match delim {
-        Delim::Tab => '\t',
-        Delim::Semicolon => ';',
-        Delim::Comma => ',',
-        Delim::Blanks => return line.split_whitespace().collect(),
-    };
-    let mut cells = Vec::new();
-    let mut start = 0;
-    let mut quoted = false;
-    for (i, c) in line.char_indices() {
-        if c == '"' {
-            quoted = !quoted;
-        } else if c == sep && !quoted {
-            cells.push(&line[start..i]);
-            start = i + 1;
-        }
-    }
-    cells.push(&line[start..]);
-    cells
-}
-
-/// A header row's names: with blanks as the delimiter, a `[unit]` stays with its name.
-fn split_header(line: &str, delim: Delim) -> Vec<String> {
-    let cells = split(line, delim);
-    if delim != Delim::Blanks {
-        return cells.into_iter().map(|c| unquote(c).to_owned()).collect();
-    }
-    let mut names: Vec<String> = Vec::new();
-    for c in cells {
-        match names.last_mut() {
-            Some(last) if c.starts_with('[') => {
-                last.push(' ');
-                last.push_str(c);
-            }
-            _ => names.push(c.to_owned()),
-        }
-    }
-    names
-}
-
-/// Cells trimmed and unquoted, without the empty cells at the end of the row.
-fn trimmed(cells: Vec<&str>) -> Vec<&str> {
-    let mut cells: Vec<&str> = cells.into_iter().map(unquote).collect();
-    while cells.last().is_some_and(|c| c.is_empty()) {
-        cells.pop();
-    }
-    cells
-}
-
-/// A header row's names, without the empty names at its end.
-fn header_names(line: &str, delim: Delim) -> Vec<String> {
-    let mut names = split_header(line, delim);
-    while names.last().is_some_and(|c| c.trim().is_empty()) {
-        names.pop();
-    }
-    names
-}
-
-fn unquote(cell: &str) -> &str {
-    let c = cell.trim();
-    c.strip_prefix('"')
-        .and_then(|c| c.strip_suffix('"'))
-        .unwrap_or(c)
-        .trim()
-}
-
-fn is_ignored(name: &str) -> bool {
-    matches!(
-        unquote(name).to_ascii_lowercase().as_str(),
-        "comment" | "comments" | ""
-    )
-}
-
-/// A number, with a decimal comma where the delimiter is not the comma.
-fn parse_number(cell: &str, delim: Delim) -> Option<f64> {
-    let c = unquote(cell);
-    if c.is_empty() {
-        return None;
-    }
-    if delim != Delim::Comma && c.contains(',') {
-        if c.matches(',').count() != 1 || c.contains('.') {
-            return None;
-        }
-        return c.replace(',', ".").parse().ok();
-    }
-    c.parse().ok()
-}
-
-/// `name[unit]` -> (name, unit).
-fn unit_of(raw: &str) -> (String, Option<String>) {
-    let raw = unquote(raw);
-    if let (Some(open), true) = (raw.find('['), raw.ends_with(']')) {
-        let unit = raw[open + 1..raw.len() - 1].trim();
-        return (
-            raw[..open].trim().to_owned(),
-            (!unit.is_empty()).then(|| unit.to_owned()),
-        );
-    }
-    (raw.to_owned(), None)
-}
-
-/// The name without a `(unit)` at its end, lower case.
-fn bare_name(name: &str) -> String {
-    let n = name.trim();
-    let n = match (n.rfind('('), n.ends_with(')')) {
-        (Some(open), true) => n[..open].trim(),
-        _ => n,
-    };
-    n.to_lowercase()
-}
-
-fn is_time_name(name: &str) -> bool {
-    matches!(
-        bare_name(name).as_str(),
-        "time"
-            | "t"
-            | "time_s"
-            | "t_s"
-            | "time_ms"
-            | "t_ms"
-            | "time_us"
-            | "t_us"
-            | "time_ns"
-            | "t_ns"
-            | "timestamp"
-            | "time stamp"
-            | "datetime"
-            | "date/time"
-            | "date_time"
-            | "zeit"
-            | "x_value"
-            | "elapsed"
-            | "elapsed time"
-            | "relative time"
-    )
-}
-
-/// Factor from the time column's unit to seconds.
-fn time_factor(name: &str, unit: Option<&str>) -> Option<f64> {
-    let lower = name.trim().to_lowercase();
-    let from_parens = lower
-        .strip_suffix(')')
-        .and_then(|n| n.rsplit_once('('))
-        .map(|(_, u)| u.trim().to_owned());
-    let name = bare_name(name);
-    let unit = unit.map(str::to_owned).or(from_parens).unwrap_or_else(|| {
-        if name.ends_with("_ms") {
-            "ms".into()
-        } else if name.ends_with("_us") {
-            "us".into()
-        } else if name.ends_with("_ns") {
-            "ns".into()
-        } else {
-            "s".into()
-        }
-    });
-    match unit.trim() {
-        "s" | "sec" | "secs" | "seconds" => Some(1.0),
-        "ms" => Some(1e-3),
-        "us" | "µs" | "μs" => Some(1e-6),
-        "ns" => Some(1e-9),
-        "min" => Some(60.0),
-        _ => None,
-    }
-}
-
-/// A preamble line as a property: `key<delim>value`, `# key: value`, `key = value`.
-fn property(line: &str, delim: Delim) -> Option<(String, String)> {
-    let t = line.trim().trim_start_matches('#').trim();
-    let (k, v) = split_once_any(t, delim)?;
-    let (k, v) = (unquote(k), unquote(v));
-    (!k.is_empty() && !v.is_empty() && k.len() <= 64).then(|| (k.to_owned(), v.to_owned()))
-}
-
-fn split_once_any(t: &str, delim: Delim) -> Option<(&str, &str)> {
-    let sep = match delim {
-        Delim::Tab => "\t",
-        Delim::Semicolon => ";",
-        Delim::Comma => ",",
-        Delim::Blanks => " ",
-    };
-    t.split_once('\t')
-        .or_else(|| t.split_once(sep))
-        .or_else(|| t.split_once(':'))
-        .or_else(|| t.split_once('='))
-}
-
-/// ISO 8601 date and time: `YYYY-MM-DD[T ]hh:mm[:ss[.frac]][Z|±hh[:mm]]`, no zone = UTC; ns
-/// since the Unix epoch.
-pub fn parse_iso(cell: &str) -> Option<i128> {
-    let c = unquote(cell);
-    if c.len() < 16 || c.as_bytes().get(10).is_none_or(|b| *b != b'T' && *b != b' ') {
-        return None;
-    }
-    let day = crate::meta::civil_day(&c[..10])?;
-    let rest = &c[11..];
-    let (clock, zone_s) = match rest.find(['Z', 'z', '+', '-']) {
-        Some(i) => {
-            let zone = &rest[i..];
-            let off = if zone.eq_ignore_ascii_case("z") {
-                0
-            } else {
-                let sign = if zone.starts_with('-') { -1 } else { 1 };
-                let z = zone[1..].replace(':', "");
-                if z.len() != 4 && z.len() != 2 {
-                    return None;
-                }
-                let h: i64 = z[..2].parse().ok()?;
-                let m: i64 = if z.len() == 4 { z[2..].parse().ok()? } else { 0 };
-                sign * (h * 3600 + m * 60)
-            };
-            (&rest[..i], off)
-        }
-        None => (rest, 0),
-    };
-    let mut parts = clock.splitn(3, ':');
-    let h: i64 = parts.next()?.parse().ok()?;
-    let m: i64 = parts.next()?.parse().ok()?;
-    let (s, frac_ns) = match parts.next() {
-        None => (0, 0),
-        Some(sec) => {
-            let (whole, frac) = sec.split_once(['.', ',']).unwrap_or((sec, ""));
-            if whole.len() != 2 || frac.len() > 9 || !frac.bytes().all(|b| b.is_ascii_digit()) {
-                return None;
-            }
-            let s: i64 = whole.parse().ok()?;
-            let ns: i64 = if frac.is_empty() {
-                0
-            } else {
-                format!("{frac:0<9}").parse().ok()?
-            };
-            (s, ns)
-        }
-    };
-    if h > 23 || m > 59 || s > 60 {
-        return None;
-    }
-    let secs = day * 86_400 + h * 3600 + m * 60 + s - zone_s;
-    Some(i128::from(secs) * 1_000_000_000 + i128::from(frac_ns))
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
 
+    /// A line is read at most `MAX_LINE_BYTES` (and a few) at a time: 64 MiB with no line end
+    /// is an error naming the line, with the buffer still small.
     #[test]
-    fn iso_times_and_decimal_commas() {
-        // date -u -d 2025-06-01T14:30:00Z +%s -> 1748788200
-        let base = 1_748_788_200i128 * 1_000_000_000;
-        assert_eq!(parse_iso("2025-06-01T14:30:00Z"), Some(base));
-        assert_eq!(parse_iso("2025-06-01 14:30:00.25"), Some(base + 250_000_000));
-        assert_eq!(parse_iso("2025-06-01T16:30:00.000000001+02:00"), Some(base + 1));
-        assert_eq!(parse_iso("2025-06-01T14:30"), Some(base));
-        assert_eq!(parse_iso("2025-06-31T14:30:00"), None);
-        assert_eq!(parse_iso("1.5"), None);
-        assert_eq!(parse_number("1,5", Delim::Semicolon), Some(1.5));
-        assert_eq!(parse_number("1,5", Delim::Comma), None);
-        assert_eq!(parse_number("1,000.5", Delim::Tab), None);
-        assert_eq!(parse_number("\"-2e-3\"", Delim::Comma), Some(-2e-3));
+    fn a_line_is_read_bounded() {
+        let mut reader = BufReader::new(std::io::repeat(0).take(64 << 20));
+        let mut raw = Vec::new();
+        let e = read_line(&mut reader, &mut raw, Path::new("x.csv"), 7).unwrap_err();
+        assert!(matches!(
+            e,
+            DatasetError::SourceLineTooLong {
+                line: 7,
+                max_bytes: MAX_LINE_BYTES,
+                ..
+            }
+        ));
+        assert!(raw.len() <= MAX_LINE_BYTES + 3, "{}", raw.len());
+        let text = vec![b'1'; MAX_LINE_BYTES];
+        let bytes = [&text[..], b"\r\n2\n"].concat();
+        let mut reader = BufReader::new(bytes.as_slice());
+        let line = read_line(&mut reader, &mut raw, Path::new("x.csv"), 1).unwrap();
+        assert_eq!(line.map(|l| l.len()), Some(MAX_LINE_BYTES));
+        let line = read_line(&mut reader, &mut raw, Path::new("x.csv"), 2).unwrap();
+        assert_eq!(line.as_deref(), Some("2"));
     }
 
+    /// A preamble cell that is almost a time with non-ASCII text (it panicked in `parse_iso`).
     #[test]
-    fn header_units_and_time_names() {
-        assert_eq!(unit_of("Time [s]"), ("Time".into(), Some("s".into())));
-        assert_eq!(unit_of("\"AI 1 [V]\""), ("AI 1".into(), Some("V".into())));
-        assert!(is_time_name("Time") && is_time_name("X_Value") && is_time_name("Zeit"));
-        assert!(!is_time_name("base_angle_rad"));
-        assert_eq!(time_factor("t_ms", None), Some(1e-3));
-        assert_eq!(time_factor("Time (ms)", None), Some(1e-3));
-        assert_eq!(time_factor("Time", Some("µs")), Some(1e-6));
-        assert_eq!(time_factor("Time", Some("h")), None);
-        assert_eq!(
-            split_header("Time [s]   Voltage [V]  x", Delim::Blanks),
-            ["Time [s]", "Voltage [V]", "x"]
-        );
-        assert_eq!(split("\"a,b\",c", Delim::Comma), ["\"a,b\"", "c"]);
+    fn a_preamble_cell_with_non_ascii_is_no_data_row() {
+        let preamble = [(1, "time\tx".to_owned())];
+        assert_eq!(data_row("2025-06-01T14:30+€a\t1", &preamble), None);
+        assert_eq!(data_row("2025-06-01T14:30+€a", &preamble), None);
+        assert_eq!(data_row("0,5\t1", &preamble), Some((Delim::Tab, 0)));
     }
 }
