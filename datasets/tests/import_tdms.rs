@@ -30,6 +30,9 @@ with TdmsWriter(path) as w:
             seg.append(ChannelObject("Slow", "Temp", np.array([20.0, 20.1, 20.2]),
                                      properties={"wf_increment": 1.0, "unit_string": "degC"}))
         w.write_segment(seg)
+with TdmsWriter(path.replace(".tdms", "_text.tdms")) as w:
+    w.write_segment([ChannelObject("Rig", "AI0", ai0[:1000], properties=wf),
+                     ChannelObject("Rig", "Operator", ["A. Novak"])])
 f = TdmsFile.read(path)
 print(json.dumps({
     "ai0": [float(v) for v in f["Rig"]["AI0"][:]],
@@ -83,7 +86,8 @@ fn a_labview_style_tdms_imports_with_its_timing_and_sensors() {
     let run = dir.path().join("run.mcap");
     let map = ["--map", "base_angle_rad=AI0", "--map", "frame_angle_rad=AI1"];
 
-    // Every channel kept: the slow one is sampled at 1 Hz against 1 kHz, and the import says so.
+    // Every channel kept but the text one (left out, said in the summary): the slow one is
+    // sampled at 1 Hz against 1 kHz, and the import says so.
     let mut args = vec!["import", p(&src), "--out", p(&run), "--profile", "tandem"];
     args.extend(map);
     assert_fails(
@@ -95,7 +99,7 @@ fn a_labview_style_tdms_imports_with_its_timing_and_sensors() {
         .unwrap()
         .map(|e| e.unwrap().file_name())
         .collect();
-    assert_eq!(names.len(), 1, "only the source is left: {names:?}");
+    assert_eq!(names.len(), 2, "only the sources are left: {names:?}");
 
     let sensors = dir.path().join("sensors.toml");
     std::fs::write(
@@ -108,6 +112,16 @@ fn a_labview_style_tdms_imports_with_its_timing_and_sensors() {
     args.extend(["--only-mapped", "--sensors", p(&sensors)]);
     let ok = datasets(&args);
     assert!(ok.status.success(), "{}", String::from_utf8_lossy(&ok.stderr));
+    // A text channel beside the numbers is left out, and the summary says why.
+    let text = datasets::import::import(&datasets::import::ImportSettings {
+        source: dir.path().join("bench_text.tdms"),
+        out: dir.path().join("text.mcap"),
+        ..Default::default()
+    })
+    .unwrap();
+    assert_eq!(text.frames, 1000);
+    assert_eq!(text.fields, [("ai0".to_string(), "AI0".to_string())]);
+    assert_eq!(text.skipped, ["\"Operator\" (string values, not numbers)"]);
 
     let rec = Recording::open(&run).unwrap();
     let cols = rec.read_columns("/rig/samples", TimeRange::ALL).unwrap();

@@ -291,6 +291,19 @@ impl Source for TdmsSource {
         (self.time_base_for(selected), self.start_time_for(selected))
     }
 
+    /// What `read_rows` would refuse of this channel alone: an unsupported layout or scaler,
+    /// or values that are not numbers.
+    fn unreadable(&self, index: usize) -> Option<String> {
+        let obj = self.structure.objects.get(*self.channel_objects.get(index)?)?;
+        if let Some(why) = &obj.unsupported {
+            return Some(format!("{why} is not supported"));
+        }
+        obj.types
+            .iter()
+            .find(|t| !t.is_numeric() && (**t != DataType::Void || obj.void_values))
+            .map(|t| format!("{} values, not numbers", t.kind()))
+    }
+
     fn read_rows(
         &mut self,
         selected: &[usize],
