@@ -133,6 +133,13 @@ impl Sensor {
 /// `YYYY-MM-DD` of a day number since 1970-01-01 (H. Hinnant's civil_from_days); days far
 /// outside the calendar's range saturate instead of overflowing.
 pub fn civil_date(day: i64) -> String {
+    let (y, m, d) = civil_from_days(day);
+    format!("{y:04}-{m:02}-{d:02}")
+}
+
+/// (year, month, day) of a day number since 1970-01-01, for any sign (H. Hinnant's
+/// civil_from_days); days beyond the calendar's i64 years saturate.
+pub(crate) fn civil_from_days(day: i64) -> (i64, i64, i64) {
     let z = day.saturating_add(719_468);
     let era = z.div_euclid(146_097);
     let doe = z.rem_euclid(146_097);
@@ -144,7 +151,7 @@ pub fn civil_date(day: i64) -> String {
     let y = yoe
         .saturating_add(era.saturating_mul(400))
         .saturating_add(i64::from(m <= 2));
-    format!("{y:04}-{m:02}-{d:02}")
+    (y, m, d)
 }
 
 /// Days since 1970-01-01 of a `YYYY-MM-DD` date (H. Hinnant's days_from_civil).
@@ -379,18 +386,8 @@ pub fn from_map<T: MetadataRecord>(map: &BTreeMap<String, String>) -> Result<T> 
 pub fn utc_rfc3339(ns_since_epoch: u64) -> String {
     let secs = ns_since_epoch / 1_000_000_000;
     let nanos = ns_since_epoch % 1_000_000_000;
-    let days = (secs / 86_400) as i64;
     let sod = secs % 86_400;
-    // Days to civil date (H. Hinnant's algorithm), valid for the whole u64 range of seconds.
-    let z = days + 719_468;
-    let era = z.div_euclid(146_097);
-    let doe = z.rem_euclid(146_097);
-    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
-    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
-    let mp = (5 * doy + 2) / 153;
-    let day = doy - (153 * mp + 2) / 5 + 1;
-    let month = if mp < 10 { mp + 3 } else { mp - 9 };
-    let year = yoe + era * 400 + i64::from(month <= 2);
+    let (year, month, day) = civil_from_days((secs / 86_400) as i64);
     format!(
         "{year:04}-{month:02}-{day:02}T{:02}:{:02}:{:02}.{nanos:09}Z",
         sod / 3600,

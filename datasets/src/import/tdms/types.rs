@@ -126,18 +126,10 @@ pub(super) fn timestamp_text(secs_1904: i64, fraction: u64) -> String {
         None => (i128::from(secs_1904) + 1, 0),
     };
     let secs = secs - i128::from(TDMS_TO_UNIX_S);
-    let days = secs.div_euclid(86_400);
     let sod = secs.rem_euclid(86_400);
-    // Days to civil date (H. Hinnant's algorithm), as in `meta::utc_rfc3339`, for any sign.
-    let z = days + 719_468;
-    let era = z.div_euclid(146_097);
-    let doe = z.rem_euclid(146_097);
-    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
-    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
-    let mp = (5 * doy + 2) / 153;
-    let day = doy - (153 * mp + 2) / 5 + 1;
-    let month = if mp < 10 { mp + 3 } else { mp - 9 };
-    let year = yoe + era * 400 + i128::from(month <= 2);
+    // Seconds from an i64 count (plus one) over 86 400: the days fit an i64 with room.
+    let days = i64::try_from(secs.div_euclid(86_400)).unwrap_or(i64::MAX);
+    let (year, month, day) = crate::meta::civil_from_days(days);
     format!(
         "{year:04}-{month:02}-{day:02}T{:02}:{:02}:{:02}.{frac_ns:09}Z",
         sod / 3600,
