@@ -683,12 +683,11 @@ impl Welch {
                 nperseg: self.s.nperseg,
             });
         }
+        // Checked first: a maximum passes over a NaN (f64::max), so the result cannot tell.
+        let used = (k - 1) * (self.s.nperseg - self.s.noverlap()) + self.s.nperseg;
+        check_finite(&x[..used], "x")?;
         let mut p = PeakHold::new(self.bins());
         self.each_segment(x, x, k, |a, b| p.add(a, b));
-        if !p.pxx.iter().all(|v| v.is_finite()) {
-            let used = (k - 1) * (self.s.nperseg - self.s.noverlap()) + self.s.nperseg;
-            check_finite(&x[..used], "x")?;
-        }
         let pxy = p.pxx.iter().map(|&v| C64::new(v, 0.0)).collect();
         let k = p.segments();
         Ok(self.finish(p.pxx.clone(), p.pxx, pxy, k))

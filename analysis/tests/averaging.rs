@@ -113,6 +113,11 @@ fn exponential_and_peak_hold_follow_their_definitions_over_scipys_segments() {
     assert_eq!(px.segments, 155);
     let err = peak.cross(&x, &y).unwrap_err().to_string();
     assert!(err.contains("peak hold"), "{err}");
+    // A NaN in a segment used is an error, not a line the maximum passed over.
+    let mut bad = x.clone();
+    bad[5000] = f64::NAN;
+    let err = peak.auto(&bad).unwrap_err().to_string();
+    assert!(err.contains("5000"), "{err}");
 }
 
 #[test]
