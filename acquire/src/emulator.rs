@@ -611,6 +611,11 @@ impl Pty {
         bytes.len() as u64
     }
 
+    /// Bytes sent that the host has not read (yet).
+    pub fn unread(&self) -> u64 {
+        self._keep.bytes_to_read().map_or(0, u64::from)
+    }
+
     /// Whatever the host has sent, without waiting.
     fn receive(&mut self, buf: &mut Vec<u8>) {
         let mut chunk = [0u8; 256];
@@ -754,7 +759,7 @@ fn serve_rig(
             && let Some(p) = pty.take()
         {
             // What the host had not read yet goes with the cable; counted as it goes.
-            let queued = p._keep.bytes_to_read().map_or(0, u64::from);
+            let queued = p.unread();
             drop(p);
             let from = report.bytes_sent.saturating_sub(queued);
             let lost = &mut report.lost_in_transit;

@@ -128,7 +128,17 @@ pub fn record(
     // Everything that can be refused is, before the emulator runs: its rig, the output.
     cfg.validate()?;
     log.profile = Some(cfg.profile);
-    let pty = Pty::open(None)?;
+    // The host opens the emulated port through a link of its own, re-pointed when a pulled
+    // cable comes back: a pty's number is the kernel's lowest free one, so without the link a
+    // host reopening `/dev/pts/N` after a pull may find nothing there, or another program's pty.
+    let link_dir = tempfile::Builder::new()
+        .prefix("gyrorig-emulated-")
+        .tempdir()
+        .map_err(|source| AcquireError::Io {
+            what: "a folder for the emulated rig's port link".into(),
+            source,
+        })?;
+    let pty = Pty::open(Some(&link_dir.path().join("rig")))?;
     log.port = pty.path().display().to_string();
     let emu_duration = log.duration.take().map(|d| d.as_secs_f64());
     let source_done = AtomicBool::new(false);
@@ -170,7 +180,11 @@ pub fn record(
             }
             let Some(handle) = emu.take() else { return Ok(()) };
             stop.store(true, Ordering::SeqCst);
-            let (r, _pty) = join(handle)?;
+            let (mut r, pty) = join(handle)?;
+            // The reader has ended: what is still queued on the port, the host never took.
+            if let Some(p) = &pty {
+                r.injected.bytes_unheard += p.unread();
+            }
             w.write_metadata(&emulator_record(cfg, truth_file.is_some(), &r))?;
             if let Some(bytes) = &truth_file {
                 w.attach(TRUTH_ATTACHMENT, "application/toml", bytes, 0)?;
