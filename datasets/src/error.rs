@@ -64,6 +64,8 @@ pub enum DatasetError {
     },
     #[error("{path}: already exists")]
     OutputExists { path: PathBuf },
+    #[error("{what}: not a gyrorig event: {reason}")]
+    BadEvent { what: String, reason: String },
     #[error("the recording writer is finished; no more writes")]
     WriterFinished,
     #[error("the recording writer failed earlier ({first_error}); no more writes")]

@@ -11,6 +11,7 @@ use mcap::records::{self, Record};
 
 use crate::chunk::{self, Chunk, Message, OP_MESSAGE, OP_MESSAGE_INDEX};
 use crate::error::{DatasetError, IoContext, Result};
+use crate::events::{EVENT_MESSAGE_ENCODING, EVENTS_TOPIC, Event};
 use crate::layout::{ChannelLayout, MESSAGE_ENCODING};
 use crate::meta::{self, MetadataRecord};
 
@@ -134,6 +135,8 @@ pub struct Recording {
     metadata: Vec<records::Metadata>,
     attachments: Vec<AttachmentData>,
     time_bounds: Option<(u64, u64)>,
+    /// The `/events` channel's MCAP id and message count, if the run has events.
+    events: Option<(u16, u64)>,
 }
 
 impl std::fmt::Debug for Recording {
@@ -187,9 +190,15 @@ impl Recording {
         let mut channels = Vec::new();
         let mut ids: Vec<_> = summary.channels.keys().copied().collect();
         ids.sort_unstable();
+        let mut events = None;
         for id in ids {
             let ch = &summary.channels[&id];
-            channels.push(channel_info(ch, counts.get(&id).copied().unwrap_or(0))?);
+            let n = counts.get(&id).copied().unwrap_or(0);
+            if is_events(ch) {
+                events = Some((id, n));
+                continue;
+            }
+            channels.push(channel_info(ch, n)?);
         }
         let mut chunks: Vec<ChunkRef> = summary
             .chunk_indexes
@@ -240,6 +249,7 @@ impl Recording {
             metadata,
             attachments,
             time_bounds,
+            events,
         })
     }
 
@@ -253,6 +263,7 @@ impl Recording {
         let mut attachments = Vec::new();
         let mut counts: BTreeMap<u16, u64> = BTreeMap::new();
         let mut time_bounds: Option<(u64, u64)> = None;
+        let mut events: Option<u16> = None;
         let mut completeness = None;
         let mut scratch = Vec::new();
         let mut add_record = |record: Record<'_>,
@@ -272,7 +283,9 @@ impl Recording {
                         }),
                     );
                 }
-                Record::Channel(c) if !channels.iter().any(|ch| ch.mcap_id == c.id) => {
+                Record::Channel(c)
+                    if !channels.iter().any(|ch| ch.mcap_id == c.id) && events != Some(c.id) =>
+                {
                     let channel = mcap::Channel {
                         id: c.id,
                         topic: c.topic,
@@ -280,7 +293,11 @@ impl Recording {
                         message_encoding: c.message_encoding,
                         metadata: c.metadata,
                     };
-                    channels.push(channel_info(&channel, 0)?);
+                    if is_events(&channel) {
+                        events = Some(channel.id);
+                    } else {
+                        channels.push(channel_info(&channel, 0)?);
+                    }
                 }
                 Record::Message { header, .. } => {
                     count_message(header.channel_id, header.log_time, counts, time_bounds)
@@ -372,6 +389,7 @@ impl Recording {
         for ch in &mut channels {
             ch.frames = counts.get(&ch.mcap_id).copied().unwrap_or(0);
         }
+        let events = events.map(|id| (id, counts.get(&id).copied().unwrap_or(0)));
         Ok(Self {
             path,
             map,
@@ -382,6 +400,7 @@ impl Recording {
             metadata,
             attachments,
             time_bounds,
+            events,
         })
     }
 
@@ -475,6 +494,52 @@ impl Recording {
 
     pub fn attachments(&self) -> &[AttachmentData] {
         &self.attachments
+    }
+
+    /// The run's events (`/events`), in time order; none if it has none. With a message
+    /// index, only the chunks that hold events are opened.
+    pub fn events(&self) -> Result<Vec<Event>> {
+        let Some((id, count)) = self.events else {
+            return Ok(Vec::new());
+        };
+        let mut out = Vec::new();
+        let mut scratch = Vec::new();
+        for c in &self.chunks {
+            if let Some(offsets) = self.message_indexes.get(c.index)
+                && !offsets.is_empty()
+                && !offsets.iter().any(|(i, _)| *i == id)
+            {
+                continue;
+            }
+            let damaged = |reason: String| DatasetError::Damaged {
+                path: self.path.clone(),
+                offset: c.offset as u64,
+                reason,
+            };
+            let records = decode_chunk_at(&self.map, *c, &mut scratch).map_err(damaged)?;
+            for r in chunk::records(&records) {
+                let (op, body) = r.map_err(damaged)?;
+                if op != OP_MESSAGE {
+                    continue;
+                }
+                let m = Message::parse(body).map_err(damaged)?;
+                if m.channel_id == id {
+                    let what = format!("{}: event {}", self.path.display(), out.len() + 1);
+                    out.push(Event::from_json(m.data, &what)?);
+                }
+            }
+            chunk::recycle(records, &mut scratch);
+        }
+        if out.len() as u64 != count {
+            return Err(DatasetError::CountMismatch {
+                path: self.path.clone(),
+                topic: EVENTS_TOPIC.to_owned(),
+                summary: count,
+                found: out.len() as u64,
+            });
+        }
+        out.sort_by_key(|e| e.time_ns);
+        Ok(out)
     }
 
     /// The chunks whose time span overlaps `range`, in file order.
@@ -630,6 +695,11 @@ impl Recording {
             found,
         })
     }
+}
+
+/// Whether `ch` is a run's `/events` channel (JSON events, not frames).
+pub(crate) fn is_events(ch: &mcap::Channel<'_>) -> bool {
+    ch.topic == EVENTS_TOPIC && ch.message_encoding == EVENT_MESSAGE_ENCODING
 }
 
 pub(crate) fn channel_info(ch: &mcap::Channel<'_>, frames: u64) -> Result<ChannelInfo> {

@@ -15,7 +15,7 @@ use std::path::Path;
 use mcap::sans_io::{SummaryReadEvent, SummaryReader, SummaryReaderOptions};
 
 use crate::meta::{Health, MetadataRecord, Provenance, RigInfo, RunInfo, from_map};
-use crate::reader::{MAGIC, channel_info, record_at, summary_records_fit_in};
+use crate::reader::{MAGIC, channel_info, is_events, record_at, summary_records_fit_in};
 
 /// The end of the file read first: the whole of a small recording, the footer and summary of
 /// most others.
@@ -105,6 +105,9 @@ pub(crate) fn read(path: &Path) -> Option<SummaryParts> {
     let mut channels = Vec::with_capacity(ids.len());
     for id in ids {
         let frames = stats.channel_message_counts.get(&id).copied().unwrap_or(0);
+        if is_events(&summary.channels[&id]) {
+            continue;
+        }
         let info = channel_info(&summary.channels[&id], frames).ok()?;
         channels.push((info.topic, info.frames));
     }

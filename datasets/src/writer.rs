@@ -18,6 +18,9 @@ use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
 use crate::error::{DatasetError, IoContext, Result, create_output};
+use crate::events::{
+    EVENT_MESSAGE_ENCODING, EVENT_SCHEMA, EVENT_SCHEMA_ENCODING, EVENT_SCHEMA_NAME, EVENTS_TOPIC, Event,
+};
 use crate::layout::{ChannelLayout, MESSAGE_ENCODING, SCHEMA_ENCODING};
 use crate::mcap_write::{
     self, AttachmentInfo, ChannelRecord, Codec, FileSink, OpenChunk, Pipeline, RecordKind, SchemaRecord,
@@ -141,6 +144,7 @@ impl WriterOptions {
             last_flush: Instant::now(),
             unflushed: false,
             frames_written: 0,
+            events: None,
         })
     }
 }
@@ -193,6 +197,8 @@ pub struct RecordingWriter {
     last_flush: Instant,
     unflushed: bool,
     frames_written: u64,
+    /// The `/events` channel's MCAP id once an event was written, and the events written.
+    events: Option<(u16, u32)>,
 }
 
 impl std::fmt::Debug for RecordingWriter {
@@ -346,6 +352,52 @@ impl RecordingWriter {
         } else {
             Ok(())
         }
+    }
+
+    /// Writes one event on the `/events` channel (added with the first event), in the open
+    /// chunk beside the frames: it is as safe from a crash as the frames around it.
+    pub fn write_event(&mut self, event: &Event) -> Result<()> {
+        self.ready()?;
+        let (mcap_id, n) = match self.events {
+            Some(e) => e,
+            None => {
+                let id = next_id(self.schemas.len(), mcap::McapError::TooManySchemas).at(&self.path)?;
+                let schema = SchemaRecord {
+                    id,
+                    name: EVENT_SCHEMA_NAME.to_owned(),
+                    encoding: EVENT_SCHEMA_ENCODING.to_owned(),
+                    data: EVENT_SCHEMA.as_bytes().to_vec(),
+                };
+                self.chunk.push_schema(&schema);
+                self.schemas.push(schema);
+                let cid =
+                    next_id(self.mcap_channels.len(), mcap::McapError::TooManyChannels).at(&self.path)?;
+                let channel = ChannelRecord {
+                    id: cid,
+                    schema_id: id,
+                    topic: EVENTS_TOPIC.to_owned(),
+                    message_encoding: EVENT_MESSAGE_ENCODING.to_owned(),
+                    metadata: BTreeMap::new(),
+                };
+                self.chunk.push_channel(&channel);
+                self.mcap_channels.push(channel);
+                self.message_counts.push(0);
+                (cid, 0)
+            }
+        };
+        if self.chunk.len() > self.chunk_size {
+            self.close_chunk()?;
+        }
+        let t = event.time_ns;
+        self.chunk.push_message(mcap_id, n, t, t, &event.to_json());
+        self.message_counts[usize::from(mcap_id) - 1] += 1;
+        self.bounds = Some(match self.bounds {
+            None => (t, t),
+            Some((a, b)) => (a.min(t), b.max(t)),
+        });
+        self.events = Some((mcap_id, n.wrapping_add(1)));
+        self.unflushed = true;
+        self.tick()
     }
 
     /// Flushes if the flush interval has passed; call it when no frames arrive for a while.

@@ -1,6 +1,7 @@
 #!/usr/bin/env python3
 """Independent reader for the format checks: reads a gyrorig MCAP file with the python `mcap`
-package and its official ROS 2 decoder (no gyrorig code) and prints what it holds as JSON.
+package and its official ROS 2 decoder (no gyrorig code) and prints what it holds as JSON
+(the `/events` channel, JSON, with python's json).
 
 Floats are printed as the integer of their IEEE-754 bits, so that the comparison with what Rust wrote is bit for bit.
 Usage: mcap_dump.py FILE  (exit 1 with a message if the file cannot be read in full)
@@ -20,9 +21,23 @@ def bits(x):
 
 def main(path):
     out = {"channels": {}, "messages": [], "metadata": {}, "attachments": {}}
+    out["events"] = []
+    factory = DecoderFactory()
+    decoders = {}
     with open(path, "rb") as f:
-        reader = make_reader(f, decoder_factories=[DecoderFactory()])
-        for schema, channel, message, decoded in reader.iter_decoded_messages(log_time_order=False):
+        reader = make_reader(f)
+        for schema, channel, message in reader.iter_messages(log_time_order=False):
+            if channel.message_encoding == "json":
+                # The /events channel: foxglove.Log JSON, read with nothing but json.
+                event = json.loads(message.data)
+                out["events"].append(
+                    {"topic": channel.topic, "schema": schema.name, "schema_encoding": schema.encoding,
+                     "log_time": message.log_time, "event": event}
+                )
+                continue
+            if channel.id not in decoders:
+                decoders[channel.id] = factory.decoder_for(channel.message_encoding, schema)
+            decoded = decoders[channel.id](message.data)
             fields = [name for name in decoded.__slots__]
             out["channels"].setdefault(
                 channel.topic,
