@@ -17,7 +17,7 @@ use std::collections::BTreeMap;
 use std::io::{Read, Write};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::mpsc::{Receiver, RecvTimeoutError, SyncSender, TrySendError, sync_channel};
+use std::sync::mpsc::{Receiver, RecvTimeoutError, Sender, SyncSender, TrySendError, sync_channel};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
@@ -599,6 +599,11 @@ pub struct Logger<'a> {
     /// The counters when the last file was finished (zero at the start): a file's `health`
     /// counts from there, so that every byte and fault of a run is in exactly one file's.
     file_base: (WireCounters, HostDrops, u64),
+    /// Events for `/events` from anywhere (the dashboard, a signal, the limits), written into
+    /// the open file on the writer's thread; those before the first file wait for it.
+    events_tx: Sender<datasets::Event>,
+    events_rx: Receiver<datasets::Event>,
+    pending_events: Vec<datasets::Event>,
 }
 
 /// Sees every batch of samples once it is written: device times [s] (the host's where the
@@ -632,6 +637,7 @@ impl<'a> Logger<'a> {
             Output::File(f) => f.with_extension(""),
         };
         let clock = HostClock::new();
+        let (events_tx, events_rx) = std::sync::mpsc::channel();
         let run = RunInfo {
             run_id: stem
                 .file_name()
@@ -667,7 +673,45 @@ impl<'a> Logger<'a> {
             sensors: Default::default(),
             tap: None,
             file_base: Default::default(),
+            events_tx,
+            events_rx,
+            pending_events: Vec::new(),
         })
+    }
+
+    /// Where to send an event for the recording's `/events` channel, from any thread; it is
+    /// written into the file open when the logger next looks (within 50 ms), or the first.
+    pub fn event_sender(&self) -> Sender<datasets::Event> {
+        self.events_tx.clone()
+    }
+
+    /// The host clock now [ns since the Unix epoch], as frames' `log_time` is stamped.
+    pub fn host_now_ns(&self) -> u64 {
+        self.clock.now_ns()
+    }
+
+    /// Writes the events sent so far into the open file (if there is one yet).
+    fn write_events(&mut self) -> Result<()> {
+        self.pending_events.extend(self.events_rx.try_iter());
+        if let Some(f) = self.file.as_mut() {
+            for e in self.pending_events.drain(..) {
+                f.writer.write_event(&e)?;
+            }
+        }
+        Ok(())
+    }
+
+    /// A link fault as an event.
+    fn fault_event(
+        &mut self,
+        host_ns: u64,
+        level: datasets::Level,
+        text: String,
+        device_time_s: Option<f64>,
+    ) {
+        let mut e = datasets::Event::new(host_ns, datasets::EventKind::Fault, level, text);
+        e.device_time_s = device_time_s.filter(|t| t.is_finite());
+        self.pending_events.push(e);
     }
 
     fn path_of_part(&self) -> PathBuf {
@@ -882,6 +926,8 @@ impl<'a> Logger<'a> {
         if let Some(f) = &b.fault {
             let t = b.host_ns.saturating_sub(self.clock.epoch_ns) as f64 * 1e-9;
             self.last_fault = Some((t, f.clone()));
+            let (text, dev) = (f.clone(), b.device_s.first().copied());
+            self.fault_event(b.host_ns, datasets::Level::Warning, text, dev);
         }
         if b.seqs.is_empty() {
             return Ok(());
@@ -1014,7 +1060,9 @@ impl<'a> Logger<'a> {
         if let Ok(q) = queue_full.lock() {
             self.host_drops.queue_full = *q;
         }
+        let events = self.write_events();
         let finished = self.finish_file(hook, true);
+        events?;
         result?;
         finished?;
         let health = self.health_of(
@@ -1082,11 +1130,21 @@ impl<'a> Logger<'a> {
                     self.connected = false;
                     let t = host_ns.saturating_sub(self.clock.epoch_ns) as f64 * 1e-9;
                     self.last_fault = Some((t, format!("port lost: {reason}")));
+                    self.fault_event(
+                        host_ns,
+                        datasets::Level::Error,
+                        format!("port lost: {reason}"),
+                        None,
+                    );
                     if let Some(f) = self.file.as_mut() {
                         let _ = f.writer.flush();
                     }
                 }
-                Ok(Msg::Reconnected) => self.connected = true,
+                Ok(Msg::Reconnected) => {
+                    self.connected = true;
+                    let now = self.clock.now_ns();
+                    self.fault_event(now, datasets::Level::Info, "port back".into(), None);
+                }
                 Ok(Msg::Done(c)) => {
                     self.counters = c;
                     return Ok(());
@@ -1094,6 +1152,7 @@ impl<'a> Logger<'a> {
                 Err(RecvTimeoutError::Timeout) => {}
                 Err(RecvTimeoutError::Disconnected) => return Ok(()),
             }
+            self.write_events()?;
             if let Some(f) = self.file.as_mut() {
                 f.writer.tick()?;
             }

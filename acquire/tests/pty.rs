@@ -826,6 +826,33 @@ fn every_injected_fault_is_counted_by_its_definition_around_reconnects_too() {
             "{e:?}"
         );
         assert_eq!(e.disconnects, 2, "{e:?}");
+        // Each cable pull is an error event on /events, each return an info one, and the CRC
+        // failures and resyncs are warnings there, at most one per read.
+        let events = rec.events().unwrap();
+        let count = |level: datasets::Level, text: &str| {
+            events
+                .iter()
+                .filter(|ev| {
+                    ev.kind == datasets::EventKind::Fault && ev.level == level && ev.text.starts_with(text)
+                })
+                .count() as u64
+        };
+        assert_eq!(
+            count(datasets::Level::Error, "port lost"),
+            h.disconnects,
+            "{events:?}"
+        );
+        assert_eq!(
+            count(datasets::Level::Info, "port back"),
+            h.disconnects,
+            "{events:?}"
+        );
+        let warnings = count(datasets::Level::Warning, "");
+        assert!(
+            warnings > 0 && warnings <= h.crc_failures + h.framing_errors,
+            "{warnings} fault warnings for {h:?}"
+        );
+        assert!(events.windows(2).all(|w| w[0].time_ns <= w[1].time_ns));
         if e.bytes_unheard > 0 {
             eprintln!(
                 "seed {seed}: the host did not take {} bytes; relations not held",
