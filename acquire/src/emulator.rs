@@ -62,6 +62,9 @@ pub struct EmulatorConfig {
     pub tandem: TandemParams,
     pub force: ForceParams,
     pub faults: Faults,
+    /// Channels given a lower full scale (field, SI value): a 16-bit converter whose rails are
+    /// at that value, so that the excitation drives it into overloads (`--overload-at`).
+    pub overload_at: Vec<(String, f64)>,
 }
 
 impl Default for EmulatorConfig {
@@ -79,6 +82,7 @@ impl Default for EmulatorConfig {
             tandem: TandemParams::default(),
             force: ForceParams::default(),
             faults: Faults::default(),
+            overload_at: Vec::new(),
         }
     }
 }
@@ -133,6 +137,14 @@ impl EmulatorConfig {
                 "disconnect_every_s",
                 format!("{every} s must exceed the {} s a pull lasts", f.disconnect_for_s),
             );
+        }
+        for (name, v) in &self.overload_at {
+            if !(v.is_finite() && *v > 0.0) {
+                return bad(
+                    "overload_at",
+                    format!("{name}={v} (a full scale > 0 in the field's SI unit)"),
+                );
+            }
         }
         if self.extra_channels > 32 {
             return bad("extra_channels", format!("{} (at most 32)", self.extra_channels));
@@ -281,6 +293,8 @@ pub struct Rig {
     plant: Stream,
     noise: ChaCha8Rng,
     k: u64,
+    /// Per channel: samples at or beyond 98 % of an `overload_at` full scale.
+    overloads: Vec<u64>,
 }
 
 impl Rig {
@@ -347,6 +361,18 @@ impl Rig {
                 offset: 0.0,
             });
         }
+        for (name, full_scale) in &cfg.overload_at {
+            let Some(c) = channels.iter_mut().find(|c| &c.name == name) else {
+                let names: Vec<_> = channels.iter().map(|c| c.name.as_str()).collect();
+                return Err(AcquireError::Setting {
+                    name: "overload_at",
+                    reason: format!("{name} is not a channel of the rig ({})", names.join(", ")),
+                });
+            };
+            c.encoding = Encoding::I16;
+            c.scale = full_scale / f64::from(i16::MAX);
+            c.offset = 0.0;
+        }
         let descriptor = Descriptor {
             profile: cfg.profile.name().into(),
             tick_hz: TICK_HZ,
@@ -354,6 +380,7 @@ impl Rig {
             channels,
         };
         descriptor.validate()?;
+        let n_channels = descriptor.channels.len();
         Ok(Self {
             cfg: cfg.clone(),
             descriptor,
@@ -361,6 +388,7 @@ impl Rig {
             plant,
             noise: ChaCha8Rng::seed_from_u64(cfg.seed ^ 0x5e45_0e15),
             k: 0,
+            overloads: vec![0; n_channels],
         })
     }
 
@@ -371,6 +399,18 @@ impl Rig {
     /// Samples produced so far.
     pub fn samples(&self) -> u64 {
         self.k
+    }
+
+    /// Per channel given a lower full scale: the samples generated at or beyond 98 % of it.
+    pub fn overloads(&self) -> std::collections::BTreeMap<String, u64> {
+        self.cfg
+            .overload_at
+            .iter()
+            .filter_map(|(name, _)| {
+                let j = self.descriptor.channels.iter().position(|c| &c.name == name)?;
+                Some((name.clone(), self.overloads[j]))
+            })
+            .collect()
     }
 
     /// Host seconds from the first sample to sample `k`: the device clock runs `clock_ppm`
@@ -419,6 +459,13 @@ impl Rig {
             };
             let n: f64 = StandardNormal.sample(&mut self.noise);
             raw.push(c.quantize(v + sd * n));
+        }
+        for (name, _) in &self.cfg.overload_at {
+            if let Some(j) = self.descriptor.channels.iter().position(|c| &c.name == name)
+                && raw[j].abs() >= crate::overload::OVERLOAD_SHARE * f64::from(i16::MAX)
+            {
+                self.overloads[j] += 1;
+            }
         }
         self.k += 1;
         Ok(DeviceSample {
@@ -659,6 +706,8 @@ pub struct EmulatorReport {
     pub outages: Vec<(u64, u64)>,
     /// Sent, but never read by the host: the pty's queue at each cable pull.
     pub lost_in_transit: LostInTransit,
+    /// Per channel given a lower full scale: samples generated at or beyond 98 % of it.
+    pub overloads: std::collections::BTreeMap<String, u64>,
 }
 
 impl EmulatorReport {
@@ -875,6 +924,7 @@ fn serve_rig(
         let _ = d.flush();
     }
     report.injected = injector.injected;
+    report.overloads = rig.overloads();
     report.elapsed_s = start.elapsed().as_secs_f64();
     Ok((report, pty))
 }

@@ -40,6 +40,7 @@ pub mod dashboard;
 pub mod emulator;
 pub mod error;
 pub mod logger;
+pub mod overload;
 pub mod port;
 pub mod session;
 pub mod wire;

@@ -31,6 +31,7 @@ use vocab::topic::{RIG_SAMPLES, RIG_SAMPLES_SCHEMA};
 
 use crate::clock::ClockMap;
 use crate::error::{AcquireError, Result};
+use crate::overload::{FullScale, OverloadDetector};
 use crate::wire::{self, Descriptor, Event, Format, WireCounters, binary};
 
 /// How often a closed port is tried again.
@@ -87,6 +88,8 @@ pub struct LogOptions {
     /// sensitivity`, from the wire's raw counts (the descriptor's scale and offset undone);
     /// the file is attached to every part file and kept in its `rig` record.
     pub sensors: Option<datasets::SensorFile>,
+    /// One value held this long on a channel is a stuck run ([`crate::overload`]).
+    pub stuck_after: Duration,
 }
 
 impl LogOptions {
@@ -106,6 +109,7 @@ impl LogOptions {
             start_timeout: Duration::from_secs(5),
             flush_interval: Duration::from_millis(900),
             sensors: None,
+            stuck_after: Duration::from_millis(500),
         }
     }
 }
@@ -123,6 +127,9 @@ impl LogOptions {
         let bad = |name: &'static str, reason: String| Err(AcquireError::Setting { name, reason });
         if self.duration.is_some_and(|d| d.is_zero()) {
             return bad("duration", "0 s (nothing would be recorded)".into());
+        }
+        if self.stuck_after.is_zero() {
+            return bad("stuck_after", "0 s (every sample would be stuck)".into());
         }
         if let Some(d) = self.split_every
             && d < MIN_SPLIT_EVERY
@@ -316,6 +323,27 @@ impl LogReport {
             },
             self.disconnects
         ));
+        if !h.overloads.is_empty() || !h.stuck_runs.is_empty() {
+            let list = |m: &BTreeMap<String, u64>| {
+                m.iter()
+                    .map(|(k, v)| format!("{k} {v}"))
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            };
+            s.push_str(&format!(
+                "  OVERLOADS (samples at or beyond 98 % of full scale): {}; stuck runs: {}\n",
+                if h.overloads.is_empty() {
+                    "none".into()
+                } else {
+                    list(&h.overloads)
+                },
+                if h.stuck_runs.is_empty() {
+                    "none".into()
+                } else {
+                    list(&h.stuck_runs)
+                },
+            ));
+        }
         if self.elapsed_s > 0.0 && self.cpu_s > 0.0 {
             s.push_str(&format!(
                 "  cpu {:.2} s in {:.1} s ({:.2} % of a core)\n",
@@ -568,6 +596,8 @@ struct OpenFile {
     first_counters: WireCounters,
     first_drops: HostDrops,
     first_disconnects: u64,
+    /// The run's overload and stuck counts when the file was opened.
+    first_overloads: (Counts, Counts),
 }
 
 /// The logging run: owns the writer side; see the module doc.
@@ -604,7 +634,13 @@ pub struct Logger<'a> {
     events_tx: Sender<datasets::Event>,
     events_rx: Receiver<datasets::Event>,
     pending_events: Vec<datasets::Event>,
+    /// Overloads and stuck runs of the descriptor's channels, and the run's counts by name.
+    overload: Option<OverloadDetector>,
+    overloads: Counts,
+    stuck_runs: Counts,
 }
+
+type Counts = BTreeMap<String, u64>;
 
 /// Sees every batch of samples once it is written: device times [s] (the host's where the
 /// rig has no clock) and the rows of values. Runs on the writer's thread: keep it cheap and
@@ -676,7 +712,84 @@ impl<'a> Logger<'a> {
             events_tx,
             events_rx,
             pending_events: Vec::new(),
+            overload: None,
+            overloads: Counts::new(),
+            stuck_runs: Counts::new(),
         })
+    }
+
+    /// The detector of `d`'s channels: a sensor's full scale, else an integer converter's rails.
+    fn overload_of(&self, d: &Descriptor) -> OverloadDetector {
+        let full_scales = d
+            .channels
+            .iter()
+            .map(|c| {
+                let sensor = self.opts.sensors.as_ref().and_then(|s| s.get(&c.name));
+                match (sensor.and_then(|s| s.full_scale), c.encoding) {
+                    (Some(fs), _) => FullScale::Si(fs),
+                    (None, "i16") => FullScale::Counts(f64::from(i16::MAX)),
+                    (None, "i32") => FullScale::Counts(f64::from(i32::MAX)),
+                    _ => FullScale::None,
+                }
+            })
+            .collect();
+        let fs = if d.sample_rate_hz > 0.0 {
+            d.sample_rate_hz
+        } else {
+            1000.0
+        };
+        let stuck_after = (self.opts.stuck_after.as_secs_f64() * fs).round() as u64;
+        OverloadDetector::new(full_scales, stuck_after)
+    }
+
+    /// Overload and stuck checks of one sample's values (`wire`: as decoded, `si`: as recorded).
+    fn check_overloads(&mut self, wire: &[f64], si: &[f64], host_ns: u64, device_time_s: f64) {
+        let (Some(det), Some(d)) = (self.overload.as_mut(), self.descriptor.as_ref()) else {
+            return;
+        };
+        for (j, c) in d.channels.iter().enumerate() {
+            let (Some(&w), Some(&v)) = (wire.get(j), si.get(j)) else {
+                break;
+            };
+            let raw = if c.scale != 0.0 {
+                (w - c.offset) / c.scale
+            } else {
+                w
+            };
+            let step = det.observe(j, v, raw);
+            if step.overload {
+                *self.overloads.entry(c.name.clone()).or_default() += 1;
+            }
+            let mut found = Vec::new();
+            if step.overload_began {
+                found.push((
+                    datasets::Level::Error,
+                    format!(
+                        "OVERLOAD {} = {v} {} (at or beyond 98 % of full scale)",
+                        c.name, c.unit
+                    ),
+                ));
+            }
+            if step.stuck_began {
+                *self.stuck_runs.entry(c.name.clone()).or_default() += 1;
+                found.push((
+                    datasets::Level::Warning,
+                    format!(
+                        "STUCK {} held at {v} {} for {} s",
+                        c.name,
+                        c.unit,
+                        self.opts.stuck_after.as_secs_f64()
+                    ),
+                ));
+            }
+            for (level, text) in found {
+                let mut e = datasets::Event::new(host_ns, datasets::EventKind::Overload, level, text);
+                e.channel = Some(c.name.clone());
+                e.value = Some(v);
+                e.device_time_s = Some(device_time_s);
+                self.pending_events.push(e);
+            }
+        }
     }
 
     /// Where to send an event for the recording's `/events` channel, from any thread; it is
@@ -801,6 +914,7 @@ impl<'a> Logger<'a> {
             first_counters: self.file_base.0,
             first_drops: self.file_base.1,
             first_disconnects: self.file_base.2,
+            first_overloads: (self.overloads.clone(), self.stuck_runs.clone()),
         });
         self.part += 1;
         Ok(())
@@ -833,11 +947,34 @@ impl<'a> Logger<'a> {
         h
     }
 
+    /// `h` with the overload and stuck counts since `since` (the run's, without).
+    fn with_overloads(&self, mut h: Health, since: Option<&(Counts, Counts)>) -> Health {
+        let less = |now: &Counts, then: Option<&Counts>| -> Counts {
+            now.iter()
+                .map(|(k, &n)| (k.clone(), n - then.and_then(|t| t.get(k)).copied().unwrap_or(0)))
+                .filter(|(_, n)| *n > 0)
+                .collect()
+        };
+        h.overloads = less(&self.overloads, since.map(|s| &s.0));
+        h.stuck_runs = less(&self.stuck_runs, since.map(|s| &s.1));
+        if let (Some(det), Some(d)) = (&self.overload, &self.descriptor) {
+            h.overload_checked = d
+                .channels
+                .iter()
+                .zip(det.full_scales())
+                .filter(|(_, fs)| *fs != FullScale::None)
+                .map(|(c, _)| c.name.clone())
+                .collect();
+        }
+        h
+    }
+
     fn finish_file(&mut self, hook: &mut FinishHook<'_>, last: bool) -> Result<()> {
         let Some(mut f) = self.file.take() else {
             return Ok(());
         };
         let health = self.health_of(&f.health, (f.first_counters, f.first_drops, f.first_disconnects));
+        let health = self.with_overloads(health, Some(&f.first_overloads));
         self.file_base = (self.counters, self.host_drops, self.disconnects);
         let result = hook(&mut f.writer, last);
         f.writer.write_metadata(&health)?;
@@ -851,9 +988,12 @@ impl<'a> Logger<'a> {
             .last()
             .and_then(|p| std::fs::metadata(p).ok())
             .map_or(0, |m| m.len());
-        let health = self.health_of(
-            &self.health_all,
-            (WireCounters::default(), HostDrops::default(), 0),
+        let health = self.with_overloads(
+            self.health_of(
+                &self.health_all,
+                (WireCounters::default(), HostDrops::default(), 0),
+            ),
+            None,
         );
         Live {
             elapsed_s: self.clock.at.elapsed().as_secs_f64(),
@@ -964,6 +1104,18 @@ impl<'a> Logger<'a> {
                 },
             )?;
         }
+        if self.overload.is_some() {
+            for (i, &dev) in b.device_s.iter().enumerate() {
+                let device_time_s = if dev.is_nan() { host_s } else { dev };
+                let rows = i * n_ch..(i + 1) * n_ch;
+                self.check_overloads(
+                    &b.values[rows.clone()],
+                    &values_in[rows],
+                    b.host_ns,
+                    device_time_s,
+                );
+            }
+        }
         self.last_values.clear();
         self.last_values
             .extend_from_slice(&values_in[values_in.len() - n_ch..]);
@@ -1065,9 +1217,12 @@ impl<'a> Logger<'a> {
         events?;
         result?;
         finished?;
-        let health = self.health_of(
-            &self.health_all,
-            (WireCounters::default(), HostDrops::default(), 0),
+        let health = self.with_overloads(
+            self.health_of(
+                &self.health_all,
+                (WireCounters::default(), HostDrops::default(), 0),
+            ),
+            None,
         );
         Ok(LogReport {
             files: std::mem::take(&mut self.files),
@@ -1123,6 +1278,13 @@ impl<'a> Logger<'a> {
                         }
                     }
                     self.calibration = self.calibration_of(&d)?;
+                    if self
+                        .descriptor
+                        .as_ref()
+                        .is_none_or(|cur| cur.channels != d.channels)
+                    {
+                        self.overload = Some(self.overload_of(&d));
+                    }
                     self.descriptor = Some(d);
                 }
                 Ok(Msg::Disconnected { host_ns, reason }) => {

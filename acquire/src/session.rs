@@ -98,6 +98,7 @@ pub fn emulator_record(cfg: &EmulatorConfig, with_truth_file: bool, r: &Emulator
         injected: r.injected,
         bytes_sent: r.bytes_sent,
         descriptors_sent: r.descriptors_sent,
+        overloads: r.overloads.clone(),
     }
 }
 

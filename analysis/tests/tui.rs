@@ -109,6 +109,7 @@ fn health(elapsed: f64, crc: u64, gaps: u64) -> HealthView {
         file: Some("runs/run-0001.mcap".into()),
         file_bytes: 1_500_000,
         last_fault: (crc > 0).then(|| (elapsed - 1.0, "CRC mismatch".to_string())),
+        ..HealthView::default()
     }
 }
 
@@ -525,6 +526,35 @@ fn health_panel_shows_injected_faults_and_warns_while_recent() {
     assert!(!d.gap_just_now() && !d.crc_just_now());
     let s = screen(&d, 200, 60);
     assert!(s.contains("7 failures") && !s.contains("LINK GAP"), "{s}");
+}
+
+#[test]
+fn overloads_are_counted_in_the_health_panel_and_warned_while_recent() {
+    let mut d = fed(3.0, 0.0);
+    d.handle(Event::Health(health(2.0, 0, 0)));
+    let s = screen(&d, 200, 60);
+    assert!(s.contains("overload   none") && !s.contains("OVERLOAD"), "{s}");
+    let mut h = health(3.0, 0, 0);
+    h.overloads.insert("base_angle_rad".into(), 41);
+    h.stuck_runs.insert("frame_angle_rad".into(), 1);
+    d.handle(Event::Health(h.clone()));
+    let s = screen(&d, 200, 60);
+    for want in [
+        "base_angle_rad 41   stuck frame_angle_rad 1",
+        "OVERLOAD base_angle_rad, frame_angle_rad",
+    ] {
+        assert!(s.contains(want), "missing {want:?} in\n{s}");
+    }
+    // No new overloads for five seconds: the warning goes, the counts stay; a new one on one
+    // channel brings the warning back for that channel only.
+    h.elapsed_s = 8.5;
+    d.handle(Event::Health(h.clone()));
+    let s = screen(&d, 200, 60);
+    assert!(s.contains("base_angle_rad 41") && !s.contains("OVERLOAD"), "{s}");
+    h.elapsed_s = 9.0;
+    h.overloads.insert("base_angle_rad".into(), 42);
+    d.handle(Event::Health(h));
+    assert_eq!(d.overloaded_just_now(), ["base_angle_rad"]);
 }
 
 #[test]

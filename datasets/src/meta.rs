@@ -236,6 +236,15 @@ pub struct Health {
     /// True when the record was rebuilt by `datasets recover` from the saved frames.
     #[serde(default)]
     pub recovered: bool,
+    /// Samples at or beyond 98 % of their channel's full scale, per channel that had any.
+    #[serde(default)]
+    pub overloads: BTreeMap<String, u64>,
+    /// Runs of one value held longer than the stuck time, per channel that had any.
+    #[serde(default)]
+    pub stuck_runs: BTreeMap<String, u64>,
+    /// The channels checked for overloads (those with a full scale), by name.
+    #[serde(default)]
+    pub overload_checked: Vec<String>,
 }
 
 impl MetadataRecord for Health {
@@ -310,6 +319,10 @@ pub struct EmulatorRecord {
     pub injected: Injected,
     pub bytes_sent: u64,
     pub descriptors_sent: u64,
+    /// Per channel with a lowered full scale (`--overload-at`): the samples generated at or
+    /// beyond 98 % of it.
+    #[serde(default)]
+    pub overloads: BTreeMap<String, u64>,
 }
 
 impl MetadataRecord for EmulatorRecord {

@@ -86,6 +86,10 @@ struct RecordArgs {
     /// every file and kept in its `rig` record.
     #[arg(long, value_name = "sensors.toml")]
     sensors: Option<PathBuf>,
+    /// One value held this long on a channel counts as a stuck sensor (overloads are samples at
+    /// or beyond 98 % of a channel's full scale: its sensor's, else its converter's rails).
+    #[arg(long, default_value = "0.5s")]
+    stuck_after: String,
     /// Print the run's report as JSON on stdout.
     #[arg(long)]
     json: bool,
@@ -166,6 +170,10 @@ struct RigArgs {
     /// ...for this long.
     #[arg(long, default_value = "1s")]
     disconnect_for: String,
+    /// Give FIELD a 16-bit converter whose rails are at VALUE (its SI unit), to inject
+    /// overloads: FIELD=VALUE, repeatable.
+    #[arg(long, value_name = "FIELD=VALUE")]
+    overload_at: Vec<String>,
     /// Write every byte put on the wire to this file.
     #[arg(long)]
     dump: Option<PathBuf>,
@@ -200,6 +208,20 @@ fn emulator_config(a: &RigArgs) -> Result<(EmulatorConfig, Option<Vec<u8>>)> {
             disconnect_every_s: disconnect_every.transpose()?.map(|d| d.as_secs_f64()),
             disconnect_for_s: duration("--disconnect-for", &a.disconnect_for)?.as_secs_f64(),
         },
+        overload_at: a
+            .overload_at
+            .iter()
+            .map(|s| {
+                let (field, value) = s
+                    .split_once('=')
+                    .ok_or_else(|| anyhow!("--overload-at {s:?}: not FIELD=VALUE"))?;
+                let v: f64 = value
+                    .trim()
+                    .parse()
+                    .map_err(|_| anyhow!("--overload-at {s:?}: {value:?} is not a number"))?;
+                Ok((field.trim().to_owned(), v))
+            })
+            .collect::<Result<_>>()?,
         ..EmulatorConfig::default()
     };
     let mut truth_file = None;
@@ -281,6 +303,7 @@ fn record(args: RecordArgs) -> Result<ExitCode> {
         .map(|s| vocab::value::parse_size(s).map_err(|e| anyhow!("--split-size {e}")))
         .transpose()?;
     opts.start_timeout = duration("--start-timeout", &args.start_timeout)?;
+    opts.stuck_after = duration("--stuck-after", &args.stuck_after)?;
     opts.sensors = args
         .sensors
         .as_deref()
@@ -433,6 +456,8 @@ fn flag_of(setting: &str) -> &str {
         "garbage_per_s" => "--garbage-per-s",
         "disconnect_every_s" => "--disconnect-every",
         "extra_channels" => "--extra-channels",
+        "overload_at" => "--overload-at",
+        "stuck_after" => "--stuck-after",
         "duration" => "--duration",
         "split_every" => "--split-every",
         "split_bytes" => "--split-size",

@@ -374,6 +374,19 @@ pub fn build(d: &ReportData) -> Result<Report> {
             kv("CRC failures", h.crc_failures),
             kv("resyncs", h.resyncs),
             kv("drops", h.drops),
+            kv("disconnects", h.disconnects),
+            kv(
+                "overloads (samples at or beyond 98 % of full scale)",
+                counts(&h.overloads, &h.overload_checked),
+            ),
+            kv(
+                "stuck runs (one value held)",
+                if h.stuck_runs.is_empty() {
+                    "none".to_string()
+                } else {
+                    counts(&h.stuck_runs, &[])
+                },
+            ),
             kv("rebuilt by recover", h.recovered),
         ]),
         None => health.rows.push(kv("health record", "none in the recording")),
@@ -794,4 +807,19 @@ pub fn write(
     text(super::MANIFEST, &manifest.to_json()?)?;
     // The report last: a report.html in the directory means the files it refers to are there.
     text("report.html", &rendered.html)
+}
+
+/// Per-channel counts for the health table: `name n, ...`, `none` (saying which channels had a
+/// full scale to check), or `not checked` for a recording made before overloads were counted.
+fn counts(m: &std::collections::BTreeMap<String, u64>, checked: &[String]) -> String {
+    if !m.is_empty() {
+        m.iter()
+            .map(|(k, n)| format!("{k} {n}"))
+            .collect::<Vec<_>>()
+            .join(", ")
+    } else if checked.is_empty() {
+        "none found (no channel with a known full scale)".into()
+    } else {
+        format!("none (full scale known for {})", checked.join(", "))
+    }
 }

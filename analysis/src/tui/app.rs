@@ -56,6 +56,9 @@ pub struct HealthView {
     pub file_bytes: u64,
     /// The last fault, with its time [s since start].
     pub last_fault: Option<(f64, String)>,
+    /// Samples at or beyond 98 % of full scale, and stuck runs, per channel that had any.
+    pub overloads: std::collections::BTreeMap<String, u64>,
+    pub stuck_runs: std::collections::BTreeMap<String, u64>,
 }
 
 impl From<&datasets::Health> for HealthView {
@@ -76,6 +79,8 @@ impl From<&datasets::Health> for HealthView {
             resyncs: h.resyncs,
             drops: h.drops,
             disconnects: h.disconnects,
+            overloads: h.overloads.clone(),
+            stuck_runs: h.stuck_runs.clone(),
             ..HealthView::default()
         }
     }
@@ -307,6 +312,8 @@ pub struct Dashboard {
     /// Elapsed time at which the gap or CRC counters last went up.
     pub(crate) last_gap_at: Option<f64>,
     pub(crate) last_crc_at: Option<f64>,
+    /// Per channel: elapsed time at which its overload or stuck count last went up.
+    pub(crate) last_overload_at: std::collections::BTreeMap<String, f64>,
     /// Chosen channels (indices into the measured channels).
     pub(crate) chosen: Vec<usize>,
     pub(crate) window_s: f64,
@@ -341,6 +348,7 @@ impl Dashboard {
             sensors: None,
             last_gap_at: None,
             last_crc_at: None,
+            last_overload_at: Default::default(),
             chosen: Vec::new(),
             window_s,
             paused: false,
@@ -594,6 +602,21 @@ impl Dashboard {
     }
 
     fn health(&mut self, h: HealthView) {
+        type Counts = std::collections::BTreeMap<String, u64>;
+        let went_up = |now: &Counts, old: Option<&Counts>| {
+            now.iter()
+                .filter(|(k, n)| old.and_then(|o| o.get(*k)).is_none_or(|o| *n > o))
+                .map(|(k, _)| k.clone())
+                .collect::<Vec<_>>()
+        };
+        let mut up = went_up(&h.overloads, self.health.as_ref().map(|o| &o.overloads));
+        up.extend(went_up(
+            &h.stuck_runs,
+            self.health.as_ref().map(|o| &o.stuck_runs),
+        ));
+        for name in up {
+            self.last_overload_at.insert(name, h.elapsed_s);
+        }
         if let Some(old) = &self.health {
             if h.gaps > old.gaps || h.disconnects > old.disconnects {
                 self.last_gap_at = Some(h.elapsed_s);
@@ -615,6 +638,15 @@ impl Dashboard {
     /// A gap (or a disconnect) in the last five seconds.
     pub fn gap_just_now(&self) -> bool {
         recent(self.last_gap_at, self.health.as_ref())
+    }
+
+    /// The channels whose overload or stuck count went up in the last five seconds.
+    pub fn overloaded_just_now(&self) -> Vec<&str> {
+        self.last_overload_at
+            .iter()
+            .filter(|(_, t)| recent(Some(**t), self.health.as_ref()))
+            .map(|(k, _)| k.as_str())
+            .collect()
     }
 
     /// A CRC failure or resync in the last five seconds.

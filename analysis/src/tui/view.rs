@@ -187,6 +187,10 @@ impl Dashboard {
                 v.to_degrees()
             ));
         }
+        let overloaded = self.overloaded_just_now();
+        if !overloaded.is_empty() {
+            warnings.push(format!("OVERLOAD {}", overloaded.join(", ")));
+        }
         let expired = self.expired_sensors();
         if !expired.is_empty() {
             warnings.push(format!("CALIBRATION EXPIRED: {}", expired.join(", ")));
@@ -568,6 +572,21 @@ impl Dashboard {
                 flag(self.crc_just_now()),
             ),
             row("drops", format!("{}", h.drops), flag(h.drops > 0)),
+            row(
+                "overload",
+                if h.overloads.is_empty() && h.stuck_runs.is_empty() {
+                    "none".to_string()
+                } else {
+                    let list = |m: &std::collections::BTreeMap<String, u64>| {
+                        m.iter()
+                            .map(|(k, n)| format!("{k} {n}"))
+                            .collect::<Vec<_>>()
+                            .join(", ")
+                    };
+                    format!("{}   stuck {}", list(&h.overloads), list(&h.stuck_runs))
+                },
+                flag(!h.overloads.is_empty() || !h.stuck_runs.is_empty()),
+            ),
             row(
                 "link",
                 format!(
