@@ -108,4 +108,66 @@ fn main() {
         ingest * 1e3,
         ingest / 60.0 * 100.0
     );
+    live_model(&names);
+}
+
+/// The live model overlay's share: the same 60 s (a band-limited base angle, 1-15 Hz, as the
+/// rig's excitation is) taken with and without the nominal model stepped beside it.
+fn live_model(names: &[(&str, &str)]) {
+    let base = |t: f64| {
+        [1.3, 3.7, 5.9, 8.1, 12.7]
+            .iter()
+            .enumerate()
+            .map(|(i, f)| 0.004 * (2.0 * std::f64::consts::PI * f * t + i as f64).sin())
+            .sum::<f64>()
+    };
+    let batches: Vec<(Vec<f64>, Vec<f64>)> = (0..6000)
+        .map(|k| {
+            let t: Vec<f64> = (0..10).map(|i| (k * 10 + i) as f64 / FS).collect();
+            let v = t
+                .iter()
+                .flat_map(|&t| {
+                    let b = base(t);
+                    let mut row = vec![0.001 * b; CH];
+                    row[0] = b;
+                    row[1] = 0.5 * b;
+                    row
+                })
+                .collect();
+            (t, v)
+        })
+        .collect();
+    let mut took = [0.0; 2];
+    for (i, with_model) in [false, true].into_iter().enumerate() {
+        let mut d = Dashboard::new(Settings::default());
+        if with_model {
+            d = d.with_live_model(analysis::tui::LiveSpec {
+                params: analysis::live_model::LiveParams::Tandem(Box::default()),
+                replay: replay::engine::ReplaySettings::default(),
+            });
+        }
+        d.handle(Event::Channels {
+            source: Source::Measured,
+            channels: names.iter().map(|(n, u)| ChannelInfo::new(*n, *u)).collect(),
+            fs_hz: FS,
+        });
+        let t0 = Instant::now();
+        for (t, v) in &batches {
+            d.handle(Event::Samples {
+                source: Source::Measured,
+                t_s: t.clone(),
+                values: v.clone(),
+            });
+        }
+        took[i] = t0.elapsed().as_secs_f64();
+        if with_model {
+            assert!(d.live_numbers().is_some() && d.live_stopped().is_none());
+        }
+    }
+    println!(
+        "live model (nominal tandem, Tsit5) beside 60 s of 1 kHz x {CH}: {:.1} ms with, {:.1} ms without: the model costs {:.3} % of one core at real time",
+        took[1] * 1e3,
+        took[0] * 1e3,
+        (took[1] - took[0]) / 60.0 * 100.0
+    );
 }

@@ -28,7 +28,14 @@ pub struct LiveDashboard {
 impl LiveDashboard {
     /// Takes over the terminal and shows `profile`'s excitation and response (a real rig
     /// without a profile: the tandem rig's fields). `stop` is set when the view ends.
-    pub fn start(profile: Option<Profile>, average: Average, stop: &'static AtomicBool) -> Result<Self> {
+    /// With `live`, the model is stepped beside the measurement (traces, |H1|, fit and FRF
+    /// error in the title).
+    pub fn start(
+        profile: Option<Profile>,
+        average: Average,
+        live: Option<analysis::tui::LiveSpec>,
+        stop: &'static AtomicBool,
+    ) -> Result<Self> {
         let mut settings = Settings {
             title: "acquire".into(),
             quit_on_end: true,
@@ -45,6 +52,9 @@ impl LiveDashboard {
             .name("acquire-dashboard".into())
             .spawn(move || {
                 let mut app = Dashboard::new(settings);
+                if let Some(spec) = live {
+                    app = app.with_live_model(spec);
+                }
                 let r = tui::run(&mut app, &rx, &input_tx, FPS);
                 // The user quit (or the run ended): either way the run stops, cleanly.
                 stop.store(true, Ordering::SeqCst);

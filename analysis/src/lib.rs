@@ -36,6 +36,8 @@ pub mod commands;
 pub mod compare;
 mod error;
 pub mod frf;
+#[cfg(feature = "live-model")]
+pub mod live_model;
 pub mod metrics;
 #[cfg(feature = "cli")]
 pub mod recording;

@@ -103,6 +103,10 @@ struct RecordArgs {
     /// to follow a rig that changes during the run.
     #[arg(long, value_name = "MODE", default_value = "linear", value_parser = analysis::tui::live_average)]
     average: analysis::spectral::Average,
+    /// Step this model (a replay parameter file) live beside the measurement: its response in
+    /// the traces and |H1|, its fit and FRF error in the dashboard's title.
+    #[arg(long, value_name = "params.toml")]
+    params: Option<PathBuf>,
     #[command(flatten)]
     rig: RigArgs,
 }
@@ -241,6 +245,22 @@ fn emulator_config(a: &RigArgs) -> Result<(EmulatorConfig, Option<Vec<u8>>)> {
     Ok((cfg, truth_file))
 }
 
+/// The live model of `--params` for `profile`'s rig.
+fn live_spec(path: &Path, profile: Profile) -> Result<analysis::tui::LiveSpec> {
+    let file = replay::params::ParamFile::load(path).context("--params")?;
+    let missing = || format!("--params {}: no [{profile}] parameters", path.display());
+    let params = match profile {
+        Profile::Tandem => {
+            analysis::live_model::LiveParams::Tandem(Box::new(file.tandem.with_context(missing)?))
+        }
+        Profile::Force => analysis::live_model::LiveParams::Force(file.force.with_context(missing)?),
+    };
+    Ok(analysis::tui::LiveSpec {
+        params,
+        replay: replay::engine::ReplaySettings::default(),
+    })
+}
+
 /// The wire dump, created through the one checked path (an existing file needs `force`).
 fn open_dump(path: Option<&Path>, force: bool) -> Result<Option<std::io::BufWriter<std::fs::File>>> {
     path.map(|p| Ok(std::io::BufWriter::new(session::create_output(p, force)?)))
@@ -336,8 +356,13 @@ fn record(args: RecordArgs) -> Result<ExitCode> {
         && !args.no_dashboard
         && std::io::stdout().is_terminal()
         && std::env::var("TERM").is_ok_and(|t| !t.is_empty() && t != "dumb");
+    let live = args
+        .params
+        .as_deref()
+        .map(|p| live_spec(p, profile.unwrap_or_default()))
+        .transpose()?;
     let mut dash = if dashboard {
-        Some(LiveDashboard::start(profile, args.average, &STOP)?)
+        Some(LiveDashboard::start(profile, args.average, live, &STOP)?)
     } else {
         None
     };

@@ -329,6 +329,8 @@ pub struct Dashboard {
     /// Batches the display had to skip because it fell behind (set by the loop).
     pub(crate) display_drops: u64,
     pub(crate) bad_samples: u64,
+    /// The live model overlay, if one was given ([`Dashboard::with_live_model`]).
+    pub(crate) live: Option<super::live::Live>,
 }
 
 impl Dashboard {
@@ -361,6 +363,7 @@ impl Dashboard {
             ended: None,
             display_drops: 0,
             bad_samples: 0,
+            live: None,
         }
     }
 
@@ -461,6 +464,7 @@ impl Dashboard {
                 self.welch = self.new_welch(fs_hz);
                 self.spectra = None;
                 self.pending_exc.clear();
+                self.start_live(fs_hz);
             }
             Source::Simulated => {
                 if self.simulated.channels == channels && self.simulated.fs_hz == fs_hz {
@@ -525,6 +529,7 @@ impl Dashboard {
                         self.spectra = self.view_of(false);
                     }
                 }
+                self.step_live(&t[..rows], &x, &y);
             }
             Source::Simulated => {
                 let Some(y) = column(&self.simulated, &self.settings.response) else {

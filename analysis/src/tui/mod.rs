@@ -12,11 +12,15 @@
 
 mod app;
 mod compare;
+mod live;
 mod term;
 mod view;
 
 pub use app::{ChannelInfo, Dashboard, Event, Flow, HealthView, Panel, Playback, Settings, Source};
 pub use compare::segment_samples;
+pub use live::LiveNumbers;
+#[cfg(feature = "live-model")]
+pub use live::LiveSpec;
 pub use term::{EventSender, channel, run};
 
 /// A live view's average (`--average` of the dashboards): linear or exponential, the two that

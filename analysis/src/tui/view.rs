@@ -164,6 +164,17 @@ impl Dashboard {
             spans.push(Span::raw(" vs "));
             spans.push(Span::styled("simulated", Style::default().fg(SIMULATED)));
         }
+        if let Some(n) = self.live_numbers() {
+            spans.push(Span::styled(
+                format!(
+                    "  model fit {:.1} % · FRF error {:.3} ({} avg)",
+                    n.fit_percent, n.frf_error, n.averages
+                ),
+                Style::default().fg(SIMULATED),
+            ));
+        } else if let Some(why) = self.live_stopped() {
+            spans.push(Span::styled(format!("  {why}"), Style::default().fg(WARN)));
+        }
         // Each warning names what it concerns: the link (every channel), the transmission's
         // pair of channels, or the one channel.
         let mut warnings = Vec::new();

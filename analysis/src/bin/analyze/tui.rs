@@ -18,8 +18,12 @@ use vocab::Profile;
 pub struct TuiArgs {
     file: PathBuf,
     /// The simulated recording to overlay (`replay RUN.mcap --out SIM.mcap`).
-    #[arg(long)]
+    #[arg(long, conflicts_with = "params")]
     sim: Option<PathBuf>,
+    /// Step this model (a replay parameter file) live beside the playback instead: its
+    /// response in the traces and |H1|, its fit and FRF error in the title.
+    #[arg(long, value_name = "params.toml")]
+    params: Option<PathBuf>,
     #[command(flatten)]
     io: super::Transmission,
     #[arg(long, default_value = vocab::topic::SIM_TANDEM)]
@@ -156,6 +160,24 @@ pub fn run(a: TuiArgs) -> anyhow::Result<bool> {
         }
         None => None,
     };
+    let live = match &a.params {
+        Some(p) => {
+            let profile = Profile::from_fields(meas.channels.iter().map(|c| c.name.as_str()));
+            let file = replay::params::ParamFile::load(p).context("--params")?;
+            let missing = || format!("--params {}: no [{profile}] parameters", p.display());
+            let params = match profile {
+                Profile::Tandem => {
+                    analysis::live_model::LiveParams::Tandem(Box::new(file.tandem.with_context(missing)?))
+                }
+                Profile::Force => analysis::live_model::LiveParams::Force(file.force.with_context(missing)?),
+            };
+            Some(analysis::tui::LiveSpec {
+                params,
+                replay: replay::engine::ReplaySettings::default(),
+            })
+        }
+        None => None,
+    };
     let duration = meas.t.last().copied().unwrap_or(0.0);
     if !(a.start.is_finite() && a.start >= 0.0 && a.start < duration) {
         bail!(
@@ -200,6 +222,9 @@ pub fn run(a: TuiArgs) -> anyhow::Result<bool> {
         }),
         ..settings
     });
+    if let Some(spec) = live {
+        app = app.with_live_model(spec);
+    }
     if let Some(v) = sensors {
         app.handle(Event::Sensors(v));
     }
