@@ -99,6 +99,12 @@ impl LiveDashboard {
         self.tx.data(Event::Health(health_view(l)));
     }
 
+    /// Shows the confidence meter's latest status (not waiting: the next one comes soon).
+    pub fn confidence(&self, status: &tui::ConfidenceStatus, target: &tui::ConfidenceTarget) {
+        self.tx
+            .data(Event::Confidence(Box::new((status.clone(), target.clone()))));
+    }
+
     /// The logger's tap: every written batch goes to the display (which shows samples only
     /// once it knows the channels).
     pub fn tap(&self) -> Box<SampleTap<'static>> {

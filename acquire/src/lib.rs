@@ -12,7 +12,9 @@
 //! - [`logger`]: reads a link on a named thread, stamps frames at the driver boundary, and
 //!   records them through `datasets` with their `run`, `rig` and `health` metadata.
 //! - [`session`]: one recording run, of a real rig or the emulated one, from typed settings to
-//!   a typed outcome; [`dashboard`] feeds the live terminal view of such a run.
+//!   a typed outcome; [`dashboard`] feeds the live terminal view of such a run, and
+//!   [`confidence`] its confidence meter (|H1|'s random error per band, the time still
+//!   needed, the auto-stop of `--until-confident`).
 //!
 //! Only this crate opens a serial port. It never depends on polars.
 //!
@@ -36,6 +38,7 @@
 //! ```
 
 pub mod clock;
+pub mod confidence;
 pub mod dashboard;
 pub mod emulator;
 pub mod error;

@@ -38,6 +38,9 @@ pub struct Settings {
     pub log: LogOptions,
     /// Record the built-in emulated rig instead of the port.
     pub emulation: Option<Emulation>,
+    /// Given the sender of the run's `/events` ([`Logger::event_sender`]) before it runs: for
+    /// what else happens in the run (the confidence meter's auto-stop).
+    pub events: Option<Box<dyn FnOnce(std::sync::mpsc::Sender<datasets::Event>)>>,
 }
 
 /// What a finished run did.
@@ -110,10 +113,17 @@ pub fn record(
     on_live: &mut dyn FnMut(&Live),
     tap: Option<Box<SampleTap<'static>>>,
 ) -> Result<Outcome> {
-    let Settings { mut log, emulation } = settings;
+    let Settings {
+        mut log,
+        emulation,
+        events,
+    } = settings;
     log.check()?;
     let Some(emulation) = emulation else {
         let mut logger = Logger::new(log, stop, None)?;
+        if let Some(f) = events {
+            f(logger.event_sender());
+        }
         if let Some(t) = tap {
             logger = logger.with_tap(t);
         }
@@ -143,6 +153,9 @@ pub fn record(
     let emu_duration = log.duration.take().map(|d| d.as_secs_f64());
     let source_done = AtomicBool::new(false);
     let mut logger = Logger::new(log, stop, Some(&source_done))?;
+    if let Some(f) = events {
+        f(logger.event_sender());
+    }
     if let Some(t) = tap {
         logger = logger.with_tap(t);
     }

@@ -11,7 +11,8 @@
 //! the measured-against-simulated comparison with its tolerance checks; [`report`] renders
 //! the validation report; [`compare`] sets runs side by side, band by band, with a test of
 //! whether they differ beyond their combined uncertainty; [`uff`] writes spectra and FRFs
-//! as Universal File dataset 58 for modal software.
+//! as Universal File dataset 58 for modal software; [`confidence`] is the live meter of |H1|'s
+//! random error per band and of the time a run still needs to reach its tolerance.
 //!
 //! The numeric core knows no terminal and no file: slices in, vectors out. Around it, with the
 //! `cli` feature, an I/O shell: [`recording`] reads a channel of a recording and checks its
@@ -34,6 +35,7 @@ pub mod averaging;
 #[cfg(feature = "cli")]
 pub mod commands;
 pub mod compare;
+pub mod confidence;
 mod error;
 pub mod frf;
 pub mod metrics;

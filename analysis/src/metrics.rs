@@ -149,6 +149,12 @@ pub struct Tolerances {
     pub min_fit_percent: Option<f64>,
     pub max_frf_error: Option<f64>,
     pub min_coherence: Option<f64>,
+    /// Largest normalized random error of the measured |H1| per band (Bendat & Piersol, a
+    /// fraction of |H1|, one standard deviation): see [`crate::confidence`]. The confidence
+    /// meter of `acquire` and `--until-confident` wait for it.
+    pub max_h1_random_error: Option<f64>,
+    /// The bands of `max_h1_random_error`, each "LO-HI" in Hz (default: `band_hz` alone).
+    pub random_error_bands_hz: Option<Vec<String>>,
 }
 
 #[derive(Debug, Clone, PartialEq, Default, serde::Deserialize)]
@@ -166,6 +172,13 @@ impl Tolerances {
         if let Some(b) = &f.tolerances.band_hz {
             parse_band(b)?;
         }
+        if f.tolerances.random_error_bands_hz.is_some() && f.tolerances.max_h1_random_error.is_none() {
+            return Err(AnalysisError::BadSetting {
+                name: "random_error_bands_hz",
+                reason: "given without max_h1_random_error".into(),
+            });
+        }
+        crate::confidence::Target::of(&f.tolerances)?;
         Ok(f.tolerances)
     }
     /// The band of the band checks (default 5-9 Hz).

@@ -109,6 +109,7 @@ pub fn compare_whole(w: WholeRecord, window: &[f64], measured: &Frf, tol: &Toler
     if let Some(l) = tol.max_frf_error {
         checks.push(Check::at_most("coherence-weighted FRF error", frf_error, l));
     }
+    checks.extend(random_error_checks(measured, tol)?);
     Ok(Comparison {
         fit_percent,
         rms_attenuation_measured,
@@ -126,6 +127,37 @@ pub fn compare_whole(w: WholeRecord, window: &[f64], measured: &Frf, tol: &Toler
         checks,
         simulated,
     })
+}
+
+/// The checks of `max_h1_random_error` on the measured FRF, per band: the band's mean
+/// coherence against `min_coherence`, and its random error of |H1| against the limit, with
+/// the report's own n_d (`edof / 2`): what the confidence meter of `acquire` waits for.
+pub fn random_error_checks(measured: &Frf, tol: &Tolerances) -> Result<Vec<Check>> {
+    let Some(target) = crate::confidence::Target::of(tol)? else {
+        return Ok(Vec::new());
+    };
+    let mut checks = Vec::new();
+    for &band in &target.bands {
+        let e = crate::confidence::band_error(
+            &measured.f_hz,
+            &measured.coherence,
+            measured.edof / 2.0,
+            band,
+            target.min_coherence,
+        )?;
+        let name = format!("{}-{} Hz", band.lo_hz, band.hi_hz);
+        checks.push(Check::at_least(
+            &format!("mean coherence {name}"),
+            e.mean_coherence,
+            target.min_coherence,
+        ));
+        checks.push(Check::at_most(
+            &format!("|H1| random error {name}"),
+            e.error,
+            target.max_error,
+        ));
+    }
+    Ok(checks)
 }
 
 impl Comparison {
@@ -301,5 +333,41 @@ mod tests {
         // no tolerances, no checks: nothing fails
         let none = run(1.2, &Tolerances::default());
         assert!(none.checks.is_empty() && none.pass());
+    }
+
+    #[test]
+    fn the_random_error_check_is_the_rms_of_the_reports_own_band() {
+        // Output noise so the coherence is below 1: y = filter(x) + noise.
+        let (x, y, _) = signals(1.0);
+        let y: Vec<f64> = y
+            .iter()
+            .enumerate()
+            .map(|(i, v)| {
+                v + 0.05
+                    * (((i as u64).wrapping_mul(0x2545_F491_4F6C_DD1D) >> 40) as f64 / 16_777_216.0 - 0.5)
+            })
+            .collect();
+        let welch = Welch::new(WelchSettings::new(100.0, 256)).unwrap();
+        let meas = Frf::from_cross(&welch.cross(&x, &y).unwrap(), welch.window());
+        let tol =
+            Tolerances::parse("[tolerances]\nband_hz = \"10-20\"\nmax_h1_random_error = 0.01\n").unwrap();
+        let c = compare(&x, &y, &y, &welch, &meas, &tol).unwrap();
+        let names: Vec<&str> = c.checks.iter().map(|k| k.name.as_str()).collect();
+        assert_eq!(names, ["mean coherence 10-20 Hz", "|H1| random error 10-20 Hz"]);
+        // Independently: ε per bin from the report's 68.27 % band (half-width ε |H1|), RMS.
+        let (lo, hi, _) =
+            crate::frf::frf_band(&meas.h1, &meas.coherence, meas.edof, 0.682_689_492_137).unwrap();
+        let eps: Vec<f64> = (0..meas.f_hz.len())
+            .filter(|&j| (10.0..=20.0).contains(&meas.f_hz[j]) && meas.coherence[j] >= 0.5)
+            .map(|j| (hi[j] - lo[j]) / (2.0 * meas.h1[j].norm()))
+            .collect();
+        let rms = (eps.iter().map(|e| e * e).sum::<f64>() / eps.len() as f64).sqrt();
+        assert!(
+            (c.checks[1].value / rms - 1.0).abs() < 1e-6,
+            "{} vs {rms}",
+            c.checks[1].value
+        );
+        assert_eq!(c.checks[1].pass, c.checks[1].value <= 0.01);
+        assert!(c.checks[0].pass && c.checks[0].value < 1.0);
     }
 }

@@ -637,3 +637,39 @@ fn a_compared_run_is_drawn_beside_in_the_transmission_view() {
         screen(&d, w, h);
     }
 }
+
+#[test]
+fn health_panel_shows_the_confidence_meter_per_band_at_every_size() {
+    use analysis::confidence::{Meter, Target};
+    let mut d = fed(3.0, 0.0);
+    d.handle(Event::Health(health(20.0, 0, 0)));
+    assert!(!screen(&d, 200, 60).contains("confidence"));
+    // A real meter's status over the dashboard's own samples.
+    let (_, x, y) = signals(12_000, 4);
+    let (_, noise, _) = signals(12_000, 5);
+    let y: Vec<f64> = y.iter().zip(&noise).map(|(a, b)| a + 0.3 * b).collect();
+    let target = Target {
+        max_error: 0.001,
+        min_coherence: 0.5,
+        bands: vec![analysis::metrics::Band::parse("5-9").unwrap()],
+    };
+    let mut m = Meter::new(WelchSettings::new(FS, 2048), target.clone()).unwrap();
+    m.feed(&x, &y).unwrap();
+    let status = m.status().unwrap().clone();
+    let b = &status.bands[0];
+    d.handle(Event::Confidence(Box::new((status.clone(), target))));
+    let s = screen(&d, 200, 60);
+    let eps = analysis::confidence::percent(b.error.error);
+    for want in [
+        format!("5-9 Hz  ε {eps} (limit 0.1%)"),
+        format!("±{} at 95 %", analysis::confidence::percent(b.half_width_95)),
+        format!("γ² {:.3}", b.error.mean_coherence),
+        format!("({:.1} s, {} averages so far)", status.data_s, status.segments),
+    ] {
+        assert!(s.contains(&want), "missing {want:?} in\n{s}");
+    }
+    assert!(!b.met && s.contains("s to go"), "{s}");
+    for (w, h) in [(1, 1), (20, 5), (80, 24)] {
+        screen(&d, w, h);
+    }
+}

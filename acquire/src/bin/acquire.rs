@@ -4,7 +4,10 @@
 //!
 //! Exit codes: 0 recorded with nothing lost; 1 error (nothing or only part recorded, the
 //! message says which); 2 usage; 3 recorded, but samples were lost or rejected on the way
-//! (gaps, CRC failures, resyncs, drops, disconnects: the summary and `health` say which).
+//! (gaps, CRC failures, resyncs, drops, disconnects: the summary and `health` say which);
+//! 4 recorded, but `--until-confident` ended (`--max-duration`, Ctrl-C, the source) before
+//! the tolerances were met: `analyze`'s "a tolerance failed", and as there 4 wins over 3 (the
+//! summary says both).
 
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
@@ -13,6 +16,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
 use acquire::AcquireError;
+use acquire::confidence::{self, Tracker, TrackerSettings};
 use acquire::dashboard::LiveDashboard;
 use acquire::emulator::{self, EmulatorConfig, Faults, Pty};
 use acquire::logger::{Live, LogOptions, Output};
@@ -99,8 +103,63 @@ struct RecordArgs {
     /// to follow a rig that changes during the run.
     #[arg(long, value_name = "MODE", default_value = "linear", value_parser = analysis::tui::live_average)]
     average: analysis::spectral::Average,
+    /// The confidence meter's target: the `[tolerances]` file of `analyze report`, its
+    /// `max_h1_random_error` (with `band_hz` or `random_error_bands_hz`, `min_coherence`).
+    #[arg(long, value_name = "FILE")]
+    tolerances: Option<PathBuf>,
+    /// End the run once every band meets its random-error tolerance and coherence limit
+    /// (without --tolerances: max_h1_random_error 0.05 over 5-9 Hz, min_coherence 0.5);
+    /// its time limit is --max-duration.
+    #[arg(long, conflicts_with = "duration")]
+    until_confident: bool,
+    /// With --until-confident: give up after this long (exit 4: not confident).
+    #[arg(long, requires = "until_confident", conflicts_with = "duration")]
+    max_duration: Option<String>,
+    /// The confidence meter's Welch segment [samples] (default: the dashboard's, 2 s rounded
+    /// up to a power of two); `analyze report --nperseg N` checks the same numbers.
+    #[arg(long, value_name = "N")]
+    nperseg: Option<usize>,
     #[command(flatten)]
     rig: RigArgs,
+}
+
+/// The target of `--until-confident` without `--tolerances`.
+const DEFAULT_CONFIDENCE: &str =
+    "[tolerances]\nband_hz = \"5-9\"\nmin_coherence = 0.5\nmax_h1_random_error = 0.05\n";
+
+/// The confidence meter's target: from `--tolerances`, or the default with `--until-confident`.
+fn confidence_target(args: &RecordArgs) -> Result<Option<analysis::confidence::Target>> {
+    let tol = match &args.tolerances {
+        Some(path) => {
+            let text =
+                std::fs::read_to_string(path).with_context(|| format!("--tolerances {}", path.display()))?;
+            analysis::metrics::Tolerances::parse(&text)
+                .with_context(|| format!("--tolerances {}", path.display()))?
+        }
+        None if args.until_confident => analysis::metrics::Tolerances::parse(DEFAULT_CONFIDENCE)?,
+        None => return Ok(None),
+    };
+    let target = analysis::confidence::Target::of(&tol)?;
+    if target.is_none()
+        && let Some(path) = &args.tolerances
+    {
+        let what = if args.until_confident {
+            "nothing for --until-confident to wait for"
+        } else {
+            "no confidence meter"
+        };
+        return Err(anyhow!(
+            "--tolerances {}: no max_h1_random_error: {what}",
+            path.display()
+        ));
+    }
+    if args.nperseg.is_some_and(|n| n < 16) {
+        return Err(anyhow!(
+            "--nperseg {}: must be at least 16",
+            args.nperseg.unwrap_or(0)
+        ));
+    }
+    Ok(target)
 }
 
 #[derive(Args)]
@@ -261,11 +320,16 @@ fn record(args: RecordArgs) -> Result<ExitCode> {
     opts.baud = args.baud;
     opts.format = args.format;
     opts.overwrite = args.force;
-    opts.duration = args
+    opts.duration = match (&args.duration, &args.max_duration) {
+        (Some(d), _) => Some(duration("--duration", d)?),
+        (None, Some(d)) => Some(duration("--max-duration", d)?),
+        (None, None) => None,
+    };
+    let target = confidence_target(&args)?;
+    let opts_max_s = opts
         .duration
-        .as_deref()
-        .map(|d| duration("--duration", d))
-        .transpose()?;
+        .filter(|_| args.max_duration.is_some())
+        .map(|d| d.as_secs_f64());
     opts.note = args.note.clone();
     if let Some(op) = &args.operator {
         opts.operator = op.clone();
@@ -307,6 +371,19 @@ fn record(args: RecordArgs) -> Result<ExitCode> {
         Some(e) => Some(e.config.profile),
         None => args.rig.profile,
     };
+    let tracker = target.map(|target| {
+        let p = profile.unwrap_or_default();
+        Tracker::new(
+            TrackerSettings {
+                target,
+                excitation: p.excitation_field().into(),
+                response: p.response_field().into(),
+                nperseg: args.nperseg,
+                stop_when_met: args.until_confident,
+            },
+            &STOP,
+        )
+    });
     let tty = std::io::stderr().is_terminal() && !args.quiet;
     let dashboard = tty
         && !args.json
@@ -319,6 +396,11 @@ fn record(args: RecordArgs) -> Result<ExitCode> {
         None
     };
     let tap = dash.as_ref().map(LiveDashboard::tap);
+    let tap = match &tracker {
+        Some(t) => Some(confidence::tap(t, tap)),
+        None => tap,
+    };
+    let mut shown_segments = 0;
     let bar = (tty && dash.is_none()).then(|| {
         let b = indicatif::ProgressBar::new_spinner();
         b.enable_steady_tick(Duration::from_millis(250));
@@ -326,20 +408,49 @@ fn record(args: RecordArgs) -> Result<ExitCode> {
     });
     let mut last_line = std::time::Instant::now();
     let quiet = args.quiet;
-    let mut on_live = |l: &Live| match &bar {
-        _ if dash.is_some() => {
-            if let Some(d) = dash.as_mut() {
-                d.live(l);
+    let mut on_live = |l: &Live| {
+        // The meter's compact form after the run's line, once it is set up.
+        let mut meter = String::new();
+        if let Some(t) = &tracker {
+            let mut t = confidence::lock(t);
+            let fs = if l.nominal_rate_hz > 0.0 {
+                l.nominal_rate_hz
+            } else {
+                l.health.fs_device_hz
+            };
+            t.configure(&l.channels, fs);
+            meter = format!("  {}", t.line());
+            if let (Some(d), Some(s)) = (dash.as_ref(), t.status())
+                && s.segments != shown_segments
+            {
+                shown_segments = s.segments;
+                d.confidence(s, t.target());
             }
         }
-        Some(b) => b.set_message(l.line()),
-        None if !quiet && last_line.elapsed() >= Duration::from_secs(5) => {
-            last_line = std::time::Instant::now();
-            eprintln!("{}", l.line());
+        match &bar {
+            _ if dash.is_some() => {
+                if let Some(d) = dash.as_mut() {
+                    d.live(l);
+                }
+            }
+            Some(b) => b.set_message(format!("{}{meter}", l.line())),
+            None if !quiet && last_line.elapsed() >= Duration::from_secs(5) => {
+                last_line = std::time::Instant::now();
+                eprintln!("{}{meter}", l.line());
+            }
+            None => {}
         }
-        None => {}
     };
-    let outcome = session::record(Settings { log: opts, emulation }, &STOP, &mut on_live, tap);
+    let events = tracker.as_ref().map(|t| {
+        let t = std::sync::Arc::clone(t);
+        Box::new(move |tx| confidence::lock(&t).set_events(tx)) as Box<dyn FnOnce(_)>
+    });
+    let settings = Settings {
+        log: opts,
+        emulation,
+        events,
+    };
+    let outcome = session::record(settings, &STOP, &mut on_live, tap);
     if let Some(d) = dash.take() {
         d.finish("run finished");
     }
@@ -347,12 +458,29 @@ fn record(args: RecordArgs) -> Result<ExitCode> {
     if let Some(b) = &bar {
         b.finish_and_clear();
     }
+    // --max-duration came first when the run lasted it (a second's slack for the drain);
+    // shorter, it was Ctrl-C, `q` or the source that ended it.
+    let lasted_s = outcome.log.health.duration_s.max(outcome.log.elapsed_s);
+    let max_s = opts_max_s.filter(|&d| lasted_s >= d - 1.0);
+    let confident = tracker
+        .as_ref()
+        .is_none_or(|t| confidence::lock(t).met_at().is_some());
     if args.json {
-        print(&format!("{}\n", outcome.to_json()))?;
+        let mut v = outcome.to_json();
+        if let Some(t) = &tracker {
+            v["confidence"] = confidence::lock(t).to_json();
+        }
+        print(&format!("{v}\n"))?;
     } else {
-        print(&outcome.log.summary())?;
+        let mut text = outcome.log.summary();
+        if let Some(t) = &tracker {
+            text += &confidence::lock(t).summary(args.until_confident, max_s);
+        }
+        print(&text)?;
     }
-    Ok(if outcome.lossy() {
+    Ok(if args.until_confident && !confident {
+        ExitCode::from(4)
+    } else if outcome.lossy() {
         ExitCode::from(3)
     } else {
         ExitCode::SUCCESS

@@ -105,11 +105,16 @@ pub enum Event {
     /// The rig's sensors (its rig record's), judged at the run's start (a recording) or now
     /// (a live run): an expired calibration is a warning in the title and the health panel.
     Sensors(crate::sensors::SensorsView),
+    /// The confidence meter after its latest average (`acquire --tolerances`), with its target:
+    /// the health panel shows each band's random error, 95 % band and the time still needed.
+    Confidence(Box<(ConfidenceStatus, ConfidenceTarget)>),
     /// A message for the status line.
     Status(String),
     /// The producer has finished (with why).
     End(String),
 }
+
+pub use crate::confidence::{MeterStatus as ConfidenceStatus, Target as ConfidenceTarget};
 
 /// What the loop does after an event.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -322,6 +327,8 @@ pub struct Dashboard {
     /// Batches the display had to skip because it fell behind (set by the loop).
     pub(crate) display_drops: u64,
     pub(crate) bad_samples: u64,
+    /// The confidence meter's latest status and its target (computed by the producer).
+    pub(crate) confidence: Option<Box<(ConfidenceStatus, ConfidenceTarget)>>,
 }
 
 impl Dashboard {
@@ -353,6 +360,7 @@ impl Dashboard {
             ended: None,
             display_drops: 0,
             bad_samples: 0,
+            confidence: None,
         }
     }
 
@@ -428,6 +436,7 @@ impl Dashboard {
                 let warnings = v.warnings();
                 self.sensors = Some((v, warnings));
             }
+            Event::Confidence(c) => self.confidence = Some(c),
             Event::Status(s) => self.status = s,
             Event::End(why) => {
                 self.ended = Some(why);

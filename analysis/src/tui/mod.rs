@@ -15,7 +15,10 @@ mod compare;
 mod term;
 mod view;
 
-pub use app::{ChannelInfo, Dashboard, Event, Flow, HealthView, Panel, Playback, Settings, Source};
+pub use app::{
+    ChannelInfo, ConfidenceStatus, ConfidenceTarget, Dashboard, Event, Flow, HealthView, Panel, Playback,
+    Settings, Source,
+};
 pub use compare::segment_samples;
 pub use term::{EventSender, channel, run};
 

@@ -594,8 +594,61 @@ impl Dashboard {
                 flag(self.gap_just_now() || self.crc_just_now()),
             ));
         }
+        lines.extend(self.confidence_rows(&row, warn));
         lines.extend(sensors);
         Paragraph::new(lines).render(inner, buf);
+    }
+
+    /// The confidence meter: per band ε against its limit, the 95 % band and the time to go.
+    fn confidence_rows<'a>(
+        &self,
+        row: &dyn Fn(&str, String, Style) -> Line<'a>,
+        warn: Style,
+    ) -> Vec<Line<'a>> {
+        use crate::confidence::percent;
+        let Some(c) = self.confidence.as_deref() else {
+            return Vec::new();
+        };
+        let (s, t) = (&c.0, &c.1);
+        let mut lines: Vec<Line<'a>> = s
+            .bands
+            .iter()
+            .map(|b| {
+                let e = &b.error;
+                let low = !e.coherent(t.min_coherence);
+                row(
+                    "confidence",
+                    format!(
+                        "{}-{} Hz  ε {} (limit {})  ±{} at 95 %  γ² {:.3}{}",
+                        e.band.lo_hz,
+                        e.band.hi_hz,
+                        percent(e.error),
+                        percent(t.max_error),
+                        percent(b.half_width_95),
+                        e.mean_coherence,
+                        match (b.met, b.needed_s) {
+                            (true, _) => "  met".to_owned(),
+                            (false, Some(n)) => format!("  ~{:.0} s to go", (n - s.data_s).max(0.0)),
+                            (false, None) => "  coherence below its limit".to_owned(),
+                        }
+                    ),
+                    if low { warn } else { Style::default() },
+                )
+            })
+            .collect();
+        lines.push(row(
+            "",
+            match (s.met, s.remaining_s()) {
+                (true, _) => format!("confident after {:.1} s ({} averages)", s.data_s, s.segments),
+                (false, Some(r)) => format!(
+                    "~{r:.0} s to go ({:.1} s, {} averages so far)",
+                    s.data_s, s.segments
+                ),
+                (false, None) => format!("no prediction ({:.1} s, {} averages)", s.data_s, s.segments),
+            },
+            Style::default(),
+        ));
+        lines
     }
 
     fn chooser(&self, cursor: usize, area: Rect, buf: &mut Buffer) {
