@@ -110,11 +110,16 @@ pub enum Event {
     /// The rig's sensors (its rig record's), judged at the run's start (a recording) or now
     /// (a live run): an expired calibration is a warning in the title and the health panel.
     Sensors(crate::sensors::SensorsView),
+    /// The confidence meter after its latest average (`acquire --tolerances`), with its target:
+    /// the health panel shows each band's random error, 95 % band and the time still needed.
+    Confidence(Box<(ConfidenceStatus, ConfidenceTarget)>),
     /// A message for the status line.
     Status(String),
     /// The producer has finished (with why).
     End(String),
 }
+
+pub use crate::confidence::{MeterStatus as ConfidenceStatus, Target as ConfidenceTarget};
 
 /// What the loop does after an event.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -331,6 +336,8 @@ pub struct Dashboard {
     pub(crate) bad_samples: u64,
     /// The live model overlay, if one was given ([`Dashboard::with_live_model`]).
     pub(crate) live: Option<super::live::Live>,
+    /// The confidence meter's latest status and its target (computed by the producer).
+    pub(crate) confidence: Option<Box<(ConfidenceStatus, ConfidenceTarget)>>,
 }
 
 impl Dashboard {
@@ -364,6 +371,7 @@ impl Dashboard {
             display_drops: 0,
             bad_samples: 0,
             live: None,
+            confidence: None,
         }
     }
 
@@ -439,6 +447,7 @@ impl Dashboard {
                 let warnings = v.warnings();
                 self.sensors = Some((v, warnings));
             }
+            Event::Confidence(c) => self.confidence = Some(c),
             Event::Status(s) => self.status = s,
             Event::End(why) => {
                 self.ended = Some(why);

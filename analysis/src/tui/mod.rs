@@ -16,7 +16,10 @@ mod live;
 mod term;
 mod view;
 
-pub use app::{ChannelInfo, Dashboard, Event, Flow, HealthView, Panel, Playback, Settings, Source};
+pub use app::{
+    ChannelInfo, ConfidenceStatus, ConfidenceTarget, Dashboard, Event, Flow, HealthView, Panel, Playback,
+    Settings, Source,
+};
 pub use compare::segment_samples;
 pub use live::LiveNumbers;
 #[cfg(feature = "live-model")]
