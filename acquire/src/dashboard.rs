@@ -1,7 +1,8 @@
 //! The live dashboard of a recording run: `analysis::tui` on a thread of its own
 //! (`acquire-dashboard`), fed without blocking from the logger's snapshots and tap. It only
 //! ever sees copies of what was written, so it cannot lose or delay a frame; when the user
-//! quits it, it sets the run's stop flag, as Ctrl-C does.
+//! quits it, it sets the run's stop flag, as Ctrl-C does. Its markers (`m`) and the warnings
+//! it shows (once as they begin, once as they clear) go to the run's `/events`.
 
 use std::sync::atomic::{AtomicBool, Ordering};
 
@@ -28,11 +29,19 @@ pub struct LiveDashboard {
 impl LiveDashboard {
     /// Takes over the terminal and shows `profile`'s excitation and response (a real rig
     /// without a profile: the tandem rig's fields). `stop` is set when the view ends.
-    pub fn start(profile: Option<Profile>, average: Average, stop: &'static AtomicBool) -> Result<Self> {
+    /// The operator's markers (`m`) and the warnings shown go to `events`, for the run's
+    /// `/events`.
+    pub fn start(
+        profile: Option<Profile>,
+        average: Average,
+        stop: &'static AtomicBool,
+        events: std::sync::mpsc::Sender<datasets::Event>,
+    ) -> Result<Self> {
         let mut settings = Settings {
             title: "acquire".into(),
             quit_on_end: true,
             average,
+            events: Some(events),
             ..Settings::default()
         };
         if profile == Some(Profile::Force) {
@@ -144,6 +153,7 @@ fn health_view(l: &Live) -> HealthView {
         file: l.file.as_ref().map(|p| p.display().to_string()),
         file_bytes: l.file_bytes,
         last_fault: l.last_fault.clone(),
+        limits: l.limits.clone(),
         ..HealthView::from(&l.health)
     }
 }

@@ -115,6 +115,27 @@ pub enum AcquireError {
     Protocol(#[from] ProtocolError),
     #[error("model")]
     Model(#[from] replay::ReplayError),
+    /// A `limits.toml` that is no TOML of the format (an unknown key, a wrong type).
+    #[error("{}: line {line}: {reason}", path.display())]
+    LimitsFile {
+        path: std::path::PathBuf,
+        line: usize,
+        reason: String,
+    },
+    /// A channel's levels that cannot be checked (none, unordered, a bad hysteresis).
+    #[error("{}: [limit.{channel}]: {reason}", path.display())]
+    BadLimit {
+        path: std::path::PathBuf,
+        channel: String,
+        reason: String,
+    },
+    /// A limit on a channel the rig does not have.
+    #[error("{}: [limit.{channel}]: the rig has no such channel (it has {channels})", path.display())]
+    LimitChannel {
+        path: std::path::PathBuf,
+        channel: String,
+        channels: String,
+    },
     /// A setting out of range: `name` is the setting's field (`fs_hz`, `band_hz`, ...).
     #[error("invalid setting {name}: {reason}")]
     Setting { name: &'static str, reason: String },

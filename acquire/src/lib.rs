@@ -13,6 +13,8 @@
 //!   records them through `datasets` with their `run`, `rig` and `health` metadata.
 //! - [`session`]: one recording run, of a real rig or the emulated one, from typed settings to
 //!   a typed outcome; [`dashboard`] feeds the live terminal view of such a run.
+//! - [`limits`]: `limits.toml`, its warn and alarm levels checked on every written sample
+//!   (the zones a pure state machine, [`limits::state`]); [`marks`]: operator markers on a signal.
 //!
 //! Only this crate opens a serial port. It never depends on polars.
 //!
@@ -39,7 +41,9 @@ pub mod clock;
 pub mod dashboard;
 pub mod emulator;
 pub mod error;
+pub mod limits;
 pub mod logger;
+pub mod marks;
 pub mod port;
 pub mod session;
 pub mod wire;

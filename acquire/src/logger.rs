@@ -87,6 +87,11 @@ pub struct LogOptions {
     /// sensitivity`, from the wire's raw counts (the descriptor's scale and offset undone);
     /// the file is attached to every part file and kept in its `rig` record.
     pub sensors: Option<datasets::SensorFile>,
+    /// `limits.toml`: its levels checked on every written sample (after `sensors`), each
+    /// crossing a `limit` event; attached to every part file.
+    pub limits: Option<crate::limits::LimitFile>,
+    /// End the run (as a stop does) at the first alarm of `limits`, with an `auto_stop` event.
+    pub stop_on_alarm: bool,
 }
 
 impl LogOptions {
@@ -106,6 +111,8 @@ impl LogOptions {
             start_timeout: Duration::from_secs(5),
             flush_interval: Duration::from_millis(900),
             sensors: None,
+            limits: None,
+            stop_on_alarm: false,
         }
     }
 }
@@ -136,6 +143,18 @@ impl LogOptions {
             && b < MIN_SPLIT_BYTES
         {
             return bad("split_bytes", format!("{b} bytes (at least 1 MB)"));
+        }
+        if self.stop_on_alarm
+            && !self.limits.as_ref().is_some_and(|l| {
+                l.limits
+                    .values()
+                    .any(|v| v.alarm_above.is_some() || v.alarm_below.is_some())
+            })
+        {
+            return bad(
+                "stop_on_alarm",
+                "no alarm level to stop on (limits.toml with alarm_above or alarm_below)".into(),
+            );
         }
         self.check_outputs()
     }
@@ -218,6 +237,8 @@ pub struct Live {
     pub last_values: Vec<f64>,
     /// The sensors of the rig record last written (`--sensors`; empty without).
     pub sensors: std::collections::BTreeMap<String, datasets::Sensor>,
+    /// The channels out of their normal zone (`--limits`): "ALARM precession_angle_rad".
+    pub limits: Vec<String>,
 }
 
 impl Live {
@@ -244,6 +265,9 @@ impl Live {
         {
             s.push_str(&format!("  last fault: {f}"));
         }
+        if !self.limits.is_empty() {
+            s.push_str(&format!("  {}", self.limits.join(", ")));
+        }
         s
     }
 }
@@ -264,6 +288,10 @@ pub struct LogReport {
     pub elapsed_s: f64,
     /// CPU time of this process over the run [s] (Linux; 0 elsewhere).
     pub cpu_s: f64,
+    /// The alarm that stopped the run (`stop_on_alarm`).
+    pub alarm_stop: Option<crate::limits::AlarmStop>,
+    /// Events written to `/events`, by kind.
+    pub events: BTreeMap<datasets::EventKind, u64>,
 }
 
 impl LogReport {
@@ -316,6 +344,13 @@ impl LogReport {
             },
             self.disconnects
         ));
+        if !self.events.is_empty() {
+            let list: Vec<String> = self.events.iter().map(|(k, n)| format!("{n} {k}")).collect();
+            s.push_str(&format!("  events: {}\n", list.join(", ")));
+        }
+        if let Some(a) = &self.alarm_stop {
+            s.push_str(&format!("  {}\n", a.line()));
+        }
         if self.elapsed_s > 0.0 && self.cpu_s > 0.0 {
             s.push_str(&format!(
                 "  cpu {:.2} s in {:.1} s ({:.2} % of a core)\n",
@@ -604,6 +639,14 @@ pub struct Logger<'a> {
     events_tx: Sender<datasets::Event>,
     events_rx: Receiver<datasets::Event>,
     pending_events: Vec<datasets::Event>,
+    /// Queues of events made outside the logger (the dashboard, a signal): see [`Logger::with_events`].
+    extra_events: Vec<Receiver<datasets::Event>>,
+    /// The limits over the current descriptor's channels.
+    monitor: Option<crate::limits::Monitor>,
+    alarm_stop: Option<crate::limits::AlarmStop>,
+    /// The device time of the last sample written [s].
+    last_device_s: Option<f64>,
+    events_written: BTreeMap<datasets::EventKind, u64>,
 }
 
 /// Sees every batch of samples once it is written: device times [s] (the host's where the
@@ -676,6 +719,11 @@ impl<'a> Logger<'a> {
             events_tx,
             events_rx,
             pending_events: Vec::new(),
+            extra_events: Vec::new(),
+            monitor: None,
+            alarm_stop: None,
+            last_device_s: None,
+            events_written: BTreeMap::new(),
         })
     }
 
@@ -690,15 +738,75 @@ impl<'a> Logger<'a> {
         self.clock.now_ns()
     }
 
-    /// Writes the events sent so far into the open file (if there is one yet).
+    /// Also writes the events that come on `rx` (made before the logger, as the binary's
+    /// signal listener and dashboard are). Their `time_ns` is the host's wall clock.
+    pub fn with_events(mut self, rx: Receiver<datasets::Event>) -> Self {
+        self.extra_events.push(rx);
+        self
+    }
+
+    /// Writes the events sent so far into the open file (if there is one yet). An event without
+    /// a device time gets that of the last sample written (the moment it concerns, on the
+    /// recording's time axis), where there is one.
     fn write_events(&mut self) -> Result<()> {
+        let from = self.pending_events.len();
         self.pending_events.extend(self.events_rx.try_iter());
+        for rx in &self.extra_events {
+            self.pending_events.extend(rx.try_iter());
+        }
+        for e in &mut self.pending_events[from..] {
+            if e.device_time_s.is_none() {
+                e.device_time_s = self.last_device_s;
+            }
+        }
         if let Some(f) = self.file.as_mut() {
             for e in self.pending_events.drain(..) {
                 f.writer.write_event(&e)?;
+                *self.events_written.entry(e.kind).or_default() += 1;
             }
         }
         Ok(())
+    }
+
+    /// The limits' crossings of a written batch as events; the first alarm stops the run when
+    /// asked to.
+    fn check_limits(&mut self, host_ns: u64, device_s: &[f64], host_s: f64, values: &[f64], n_ch: usize) {
+        let Some(m) = self.monitor.as_mut() else { return };
+        let mut crossings = Vec::new();
+        let t: Vec<f64> = device_s
+            .iter()
+            .map(|&t| if t.is_nan() { host_s } else { t })
+            .collect();
+        m.feed(&t, values, n_ch, &mut |ch, c, t| {
+            crossings.push((ch.to_owned(), *c, t))
+        });
+        for (ch, c, t) in crossings {
+            let abs = m.is_abs(&ch);
+            self.pending_events
+                .push(crate::limits::crossing_event(&ch, &c, t, host_ns, abs));
+            if self.opts.stop_on_alarm && self.alarm_stop.is_none() && c.to == crate::limits::Zone::Alarm {
+                let stop = crate::limits::AlarmStop {
+                    channel: ch.clone(),
+                    value: c.value,
+                    level: c.level,
+                    above: c.above,
+                    device_time_s: t,
+                };
+                let mut e = datasets::Event::new(
+                    host_ns,
+                    datasets::EventKind::AutoStop,
+                    datasets::Level::Error,
+                    stop.line(),
+                );
+                e.channel = Some(ch);
+                e.value = Some(c.value);
+                e.device_time_s = Some(t);
+                self.pending_events.push(e);
+                self.alarm_stop = Some(stop);
+                // As Ctrl-C: the port is drained and the file finished.
+                self.stop.store(true, Ordering::SeqCst);
+            }
+        }
     }
 
     /// A link fault as an event.
@@ -780,6 +888,14 @@ impl<'a> Logger<'a> {
             ..RigInfo::default()
         };
         let mut rig = rig;
+        if let Some(limits) = &self.opts.limits {
+            writer.attach(
+                datasets::LIMITS_ATTACHMENT,
+                "application/toml",
+                limits.text.as_bytes(),
+                self.clock.epoch_ns,
+            )?;
+        }
         if let Some(sensors) = &self.opts.sensors {
             sensors.fill(&mut rig);
             writer.attach(
@@ -877,6 +993,7 @@ impl<'a> Logger<'a> {
             nominal_rate_hz: self.descriptor.as_ref().map_or(0.0, |d| d.sample_rate_hz),
             last_values: self.last_values.clone(),
             sensors: self.sensors.clone(),
+            limits: self.monitor.as_ref().map(|m| m.active()).unwrap_or_default(),
         }
     }
 
@@ -967,6 +1084,8 @@ impl<'a> Logger<'a> {
         self.last_values.clear();
         self.last_values
             .extend_from_slice(&values_in[values_in.len() - n_ch..]);
+        self.last_device_s = b.device_s.last().map(|&t| if t.is_nan() { host_s } else { t });
+        self.check_limits(b.host_ns, &b.device_s, host_s, values_in, n_ch);
         if let Some(tap) = self.tap.as_mut() {
             if b.device_s.iter().any(|t| t.is_nan()) {
                 let t: Vec<f64> = b
@@ -1078,6 +1197,8 @@ impl<'a> Logger<'a> {
             drift_ppm: self.map.drift_ppm(),
             elapsed_s: self.clock.at.elapsed().as_secs_f64(),
             cpu_s: cpu_seconds() - cpu0,
+            alarm_stop: self.alarm_stop.take(),
+            events: std::mem::take(&mut self.events_written),
         })
     }
 
@@ -1123,6 +1244,10 @@ impl<'a> Logger<'a> {
                         }
                     }
                     self.calibration = self.calibration_of(&d)?;
+                    if let Some(limits) = &self.opts.limits {
+                        let names: Vec<&str> = d.channels.iter().map(|c| c.name.as_str()).collect();
+                        self.monitor = Some(crate::limits::Monitor::new(limits, &names)?);
+                    }
                     self.descriptor = Some(d);
                 }
                 Ok(Msg::Disconnected { host_ns, reason }) => {

@@ -38,6 +38,9 @@ pub struct Settings {
     pub log: LogOptions,
     /// Record the built-in emulated rig instead of the port.
     pub emulation: Option<Emulation>,
+    /// Events made outside the run (the dashboard's markers and warnings, a signal's markers)
+    /// for its `/events` ([`Logger::with_events`]).
+    pub events: Option<std::sync::mpsc::Receiver<datasets::Event>>,
 }
 
 /// What a finished run did.
@@ -67,7 +70,17 @@ impl Outcome {
             "drift_ppm": r.drift_ppm,
             "elapsed_s": r.elapsed_s,
             "cpu_s": r.cpu_s,
+            "events": r.events.iter().map(|(k, n)| (k.as_str().to_owned(), serde_json::Value::from(*n))).collect::<serde_json::Map<_, _>>(),
         });
+        if let Some(a) = &r.alarm_stop {
+            v["stopped_on_alarm"] = serde_json::json!({
+                "channel": a.channel,
+                "value": a.value,
+                "level": a.level,
+                "above": a.above,
+                "device_time_s": a.device_time_s,
+            });
+        }
         if let Some(e) = &self.emulator {
             v["emulator"] = serde_json::to_value(e.injected).unwrap_or_default();
             v["emulator_bytes_sent"] = e.bytes_sent.into();
@@ -110,10 +123,17 @@ pub fn record(
     on_live: &mut dyn FnMut(&Live),
     tap: Option<Box<SampleTap<'static>>>,
 ) -> Result<Outcome> {
-    let Settings { mut log, emulation } = settings;
+    let Settings {
+        mut log,
+        emulation,
+        events,
+    } = settings;
     log.check()?;
     let Some(emulation) = emulation else {
         let mut logger = Logger::new(log, stop, None)?;
+        if let Some(rx) = events {
+            logger = logger.with_events(rx);
+        }
         if let Some(t) = tap {
             logger = logger.with_tap(t);
         }
@@ -143,6 +163,9 @@ pub fn record(
     let emu_duration = log.duration.take().map(|d| d.as_secs_f64());
     let source_done = AtomicBool::new(false);
     let mut logger = Logger::new(log, stop, Some(&source_done))?;
+    if let Some(rx) = events {
+        logger = logger.with_events(rx);
+    }
     if let Some(t) = tap {
         logger = logger.with_tap(t);
     }

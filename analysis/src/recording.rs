@@ -10,6 +10,20 @@ use datasets::table::{TableFormat, write_columns};
 use datasets::{Columns, Completeness, Health, Recording, TimeRange};
 
 use crate::error::{AnalysisError, Result};
+
+/// Each event's device time [s]: its own, else that of the first frame logged (host time) at
+/// or after it, else `None` (after the last frame, or no frames).
+pub fn event_times(events: &[datasets::Event], c: &Columns) -> Vec<Option<f64>> {
+    events
+        .iter()
+        .map(|e| {
+            e.device_time_s.filter(|t| t.is_finite()).or_else(|| {
+                let i = c.log_time_ns.partition_point(|&t| t < e.time_ns);
+                c.device_time_s.get(i).copied()
+            })
+        })
+        .collect()
+}
 use crate::metrics::Tolerances;
 use crate::sampling;
 use crate::stream::{self, StreamMode};

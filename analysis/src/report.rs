@@ -15,6 +15,8 @@ mod batch;
 #[cfg(feature = "cli")]
 mod build;
 #[cfg(feature = "cli")]
+mod events;
+#[cfg(feature = "cli")]
 mod manifest;
 #[cfg(feature = "cli")]
 pub use batch::{Batch, BatchJob, BatchRow, batch};
@@ -50,6 +52,48 @@ pub struct Plot {
     pub log_x: bool,
     pub log_y: bool,
     pub curves: Vec<Curve>,
+    /// Vertical lines across the plot at events of the run (time plots only).
+    pub marks: Vec<Mark>,
+}
+
+/// What a vertical event line on a time plot is: each kind its own colour.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
+pub enum MarkKind {
+    /// An operator's marker: drawn with its note.
+    Marker,
+    /// A limit crossing (and the auto-stop).
+    Limit,
+    /// A link fault.
+    Fault,
+    /// A warning the dashboard showed, and anything else.
+    Warning,
+}
+
+impl MarkKind {
+    fn color(self) -> RGBColor {
+        match self {
+            MarkKind::Marker => RGBColor(156, 39, 176),
+            MarkKind::Limit => RGBColor(230, 81, 0),
+            MarkKind::Fault => RGBColor(117, 117, 117),
+            MarkKind::Warning => RGBColor(255, 179, 0),
+        }
+    }
+    fn name(self) -> &'static str {
+        match self {
+            MarkKind::Marker => "marker",
+            MarkKind::Limit => "limit crossing",
+            MarkKind::Fault => "link fault",
+            MarkKind::Warning => "warning",
+        }
+    }
+}
+
+/// An event line: where on the x axis, its kind, and (markers) its label.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Mark {
+    pub x: f64,
+    pub kind: MarkKind,
+    pub label: String,
 }
 
 /// A section of key/value rows.
@@ -78,6 +122,8 @@ pub struct ReportInput {
     /// Qualifies the overall verdict, in brackets after it: `PASS (on a TRUNCATED recording)`.
     pub verdict_note: Option<String>,
     pub plots: Vec<Plot>,
+    /// Sections after the plots (long lists: the run's events).
+    pub after_plots: Vec<Section>,
 }
 
 /// The rendered report.
@@ -218,6 +264,50 @@ where
                     }
                 }
             }
+            // Event lines over the curves, one legend entry per kind shown.
+            let mut kinds: Vec<MarkKind> = Vec::new();
+            let mut labelled = 0usize;
+            for m in p
+                .marks
+                .iter()
+                .filter(|m| m.x.is_finite() && m.x >= x0 && m.x <= x1)
+            {
+                let color = m.kind.color();
+                let width = if m.kind == MarkKind::Marker { 2 } else { 1 };
+                chart
+                    .draw_series(std::iter::once(PathElement::new(
+                        vec![(m.x, y0), (m.x, y1)],
+                        color.stroke_width(width),
+                    )))
+                    .map_err(|e| e.to_string())?;
+                if !m.label.is_empty() {
+                    let label: String = m.label.chars().take(40).collect();
+                    // Three rows of notes, in turn, so that close markers stay readable.
+                    let y = y1 - (labelled % 3) as f64 * 0.06 * (y1 - y0);
+                    labelled += 1;
+                    chart
+                        .draw_series(std::iter::once(Text::new(
+                            label,
+                            (m.x, y),
+                            ("sans-serif", 12).into_font().color(&color),
+                        )))
+                        .map_err(|e| e.to_string())?;
+                }
+                if !kinds.contains(&m.kind) {
+                    kinds.push(m.kind);
+                }
+            }
+            kinds.sort();
+            for k in kinds {
+                let color = k.color();
+                chart
+                    .draw_series(std::iter::empty::<PathElement<(f64, f64)>>())
+                    .map_err(|e| e.to_string())?
+                    .label(k.name())
+                    .legend(move |(x, y)| {
+                        PathElement::new(vec![(x + 9, y - 6), (x + 9, y + 6)], color.stroke_width(2))
+                    });
+            }
             chart
                 .configure_series_labels()
                 .background_style(WHITE.mix(0.85))
@@ -328,22 +418,26 @@ table{{border-collapse:collapse;margin:0.5em 0 1.5em}}td,th{{border:1px solid #c
         html += "</table>\n";
         md += "\n";
     }
-    for s in &input.sections {
-        html += &format!("<h2>{}</h2>\n<table>\n", esc(&s.title));
-        md += &format!("## {}\n\n| | |\n|---|---|\n", s.title);
-        for (k, v) in &s.rows {
-            html += &format!("<tr><th>{}</th><td>{}</td></tr>\n", esc(k), esc(v));
-            md += &format!("| {} | {} |\n", md_cell(k), md_cell(v));
+    let sections = |list: &[Section], html: &mut String, md: &mut String| {
+        for s in list {
+            *html += &format!("<h2>{}</h2>\n<table>\n", esc(&s.title));
+            *md += &format!("## {}\n\n| | |\n|---|---|\n", s.title);
+            for (k, v) in &s.rows {
+                *html += &format!("<tr><th>{}</th><td>{}</td></tr>\n", esc(k), esc(v));
+                *md += &format!("| {} | {} |\n", md_cell(k), md_cell(v));
+            }
+            *html += "</table>\n";
+            *md += "\n";
         }
-        html += "</table>\n";
-        md += "\n";
-    }
+    };
+    sections(&input.sections, &mut html, &mut md);
     html += "<h2>Plots</h2>\n";
     md += "## Plots\n\n";
     for (p, (file, text)) in input.plots.iter().zip(&svgs) {
         html += &format!("<figure id=\"{}\">{}</figure>\n", esc(&p.name), text);
         md += &format!("![{}]({})\n\n", p.title, file);
     }
+    sections(&input.after_plots, &mut html, &mut md);
     html += "</body></html>\n";
     Ok(Rendered {
         html,
@@ -382,6 +476,11 @@ mod tests {
                     y: y.clone(),
                     band: band.clone(),
                 }],
+                marks: vec![Mark {
+                    x: 5.0,
+                    kind: MarkKind::Marker,
+                    label: "note <b>".into(),
+                }],
             });
         }
         // A curve with NaNs and non-positive values on log axes is drawn without them.
@@ -406,12 +505,20 @@ mod tests {
             }],
             verdict_note: None,
             plots,
+            after_plots: vec![Section {
+                title: "Events".into(),
+                rows: vec![("2.000 s".into(), "marker".into())],
+            }],
         })
         .unwrap();
+        assert!(r.html.find("<h2>Events</h2>").unwrap() > r.html.rfind("<svg").unwrap());
         assert_eq!(r.html.matches("<svg").count(), 4);
         assert!(r.html.contains("run &lt;1&gt;") && r.html.contains("Verdict: <span class=\"pass\">PASS"));
         assert!(r.markdown.contains("a \\| b") && r.markdown.contains("![plot 0 <&>](p0.svg)"));
         assert_eq!(r.svgs.len(), 4);
+        // The marker's line and its note, escaped, on the linear-x plots (not beyond them).
+        assert!(r.svgs[2].1.contains("note &lt;b&gt;"), "{}", r.svgs[2].1);
+        assert!(r.html.contains("\nmarker\n"), "the legend names the kind");
         // A verdict on part of a run says so, under a warning at the top.
         let partial = render(&ReportInput {
             title: "cut".into(),
@@ -450,6 +557,7 @@ mod tests {
             log_x: true,
             log_y: true,
             curves: vec![],
+            marks: vec![],
         };
         assert!(svg(&empty).unwrap().contains("<svg"));
     }

@@ -417,6 +417,7 @@ fn screenshot_shows_plots(html: &Path, dir: &Path) {
         red,
         dark,
         total,
+        ..
     } = common::screenshot(html, dir, 5200);
     // Both runs' curves (the reference blue, the other red) in four plots: one 2-px line
     // across a 900-px plot is ~1800 pixels of its colour; a page without plots has none.

@@ -89,6 +89,7 @@ fn report_files_tables_and_browser_rendering() {
         red,
         dark,
         total,
+        ..
     } = common::screenshot(&out.join("report.html"), dir.path(), 4200);
     assert!(
         blue > total / 200,
@@ -101,6 +102,100 @@ fn report_files_tables_and_browser_rendering() {
     assert!(
         dark > total / 500,
         "text and axes drawn: {dark} dark pixels of {total}"
+    );
+}
+
+#[test]
+fn a_runs_events_are_drawn_on_the_traces_and_listed_in_a_table() {
+    use datasets::{Event, EventKind, Level, Recording, TimeRange};
+    let dir = tempfile::tempdir().unwrap();
+    let plain = dir.path().join("plain.mcap");
+    common::noisy_run(&plain);
+    let cols = Recording::open(&plain)
+        .unwrap()
+        .read_columns("/rig/samples", TimeRange::ALL)
+        .unwrap();
+    let (t0, ns0) = (cols.device_time_s[0], cols.log_time_ns[0]);
+    let at = |s: f64| ns0 + (s * 1e9) as u64;
+    let mut events = Vec::new();
+    // Two markers in the traces' first 10 s (one without a device time: placed by its host
+    // time), a fault, and 250 limit crossings later on: more than the table lists.
+    let mut m = Event::new(at(2.5), EventKind::Marker, Level::Info, "marker 1: valve opened");
+    m.device_time_s = Some(t0 + 2.5);
+    events.push(m);
+    events.push(Event::new(
+        at(6.0),
+        EventKind::Marker,
+        Level::Info,
+        "marker 2: door shut",
+    ));
+    let mut f = Event::new(at(4.0), EventKind::Fault, Level::Warning, "CRC mismatch");
+    f.device_time_s = Some(t0 + 4.0);
+    events.push(f);
+    for k in 0..250 {
+        let s = 12.0 + 0.1 * k as f64;
+        let mut e = Event::new(
+            at(s),
+            EventKind::Limit,
+            Level::Warning,
+            format!("frame_angle_rad WARN {k}"),
+        );
+        e.channel = Some("frame_angle_rad".into());
+        e.value = Some(0.01);
+        e.device_time_s = Some(t0 + s);
+        events.push(e);
+    }
+    let run = dir.path().join("events.mcap");
+    common::with_events(&plain, &run, &events);
+
+    let report = |file: &Path, out: &Path| {
+        let o = Command::new(env!("CARGO_BIN_EXE_analyze"))
+            .args(["report", p(file), "--out", p(out)])
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        std::fs::read_to_string(out.join("report.html")).unwrap()
+    };
+    let out = dir.path().join("report");
+    let html = report(&run, &out);
+
+    for needle in [
+        "<h2>Events (2 marker, 1 fault, 250 limit; time from the first frame)</h2>",
+        "<tr><th>2.500 s</th><td>marker (info): marker 1: valve opened</td></tr>",
+        "<tr><th>6.000 s</th><td>marker (info): marker 2: door shut</td></tr>",
+        "limit (warning): frame_angle_rad WARN 196</td>",
+        "53 more events not listed",
+    ] {
+        assert!(html.contains(needle), "{needle}");
+    }
+    assert!(!html.contains("WARN 197<"), "the table stops at 200");
+    // On the traces: the markers' notes as SVG text, the kinds in the legend.
+    let traces = std::fs::read_to_string(out.join("traces.svg")).unwrap();
+    // (plotters writes a text element's content on a line of its own)
+    for needle in [
+        "marker 1: valve opened",
+        "marker 2: door shut",
+        "\nmarker\n",
+        "\nlink fault\n",
+    ] {
+        assert!(traces.contains(needle), "{needle} in traces.svg");
+    }
+    assert!(
+        !traces.contains("\nlimit crossing\n"),
+        "the crossings are after the traces' 10 s"
+    );
+
+    // In the browser: the marker lines are there in their colour, and not without events.
+    let shot = |html: &Path| common::screenshot(html, dir.path(), 4200);
+    let with = shot(&out.join("report.html"));
+    let plain_out = dir.path().join("plain-report");
+    report(&plain, &plain_out);
+    let without = shot(&plain_out.join("report.html"));
+    assert!(
+        with.purple > 200 && without.purple < with.purple / 10,
+        "marker pixels: {} with events, {} without",
+        with.purple,
+        without.purple
     );
 }
 

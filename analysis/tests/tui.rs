@@ -109,6 +109,7 @@ fn health(elapsed: f64, crc: u64, gaps: u64) -> HealthView {
         file: Some("runs/run-0001.mcap".into()),
         file_bytes: 1_500_000,
         last_fault: (crc > 0).then(|| (elapsed - 1.0, "CRC mismatch".to_string())),
+        limits: Vec::new(),
     }
 }
 

@@ -12,6 +12,10 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::{DatasetError, Result};
 
+/// The name of the attachment that holds the `limits.toml` a run was checked against (its
+/// crossings are the run's `limit` events).
+pub const LIMITS_ATTACHMENT: &str = "limits.toml";
+
 /// The topic of a recording's events.
 pub const EVENTS_TOPIC: &str = "/events";
 /// The schema name: Foxglove's log message, whose panel shows it.

@@ -54,7 +54,7 @@ pub use error::{
     DatasetError, Result, check_output, create_output, error_line, exit_on_error, exit_on_error_with,
     find_cause, open_input, write_stdout,
 };
-pub use events::{EVENTS_TOPIC, Event, EventKind, Level};
+pub use events::{EVENTS_TOPIC, Event, EventKind, LIMITS_ATTACHMENT, Level};
 pub use health::HealthTracker;
 pub use layout::{ChannelLayout, Field, FrameView, MESSAGE_ENCODING, SCHEMA_ENCODING};
 pub use meta::{

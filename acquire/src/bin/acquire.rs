@@ -4,7 +4,10 @@
 //!
 //! Exit codes: 0 recorded with nothing lost; 1 error (nothing or only part recorded, the
 //! message says which); 2 usage; 3 recorded, but samples were lost or rejected on the way
-//! (gaps, CRC failures, resyncs, drops, disconnects: the summary and `health` say which).
+//! (gaps, CRC failures, resyncs, drops, disconnects: the summary and `health` say which);
+//! 5 recorded, and stopped on an alarm of `--limits` (`--stop-on-alarm`; the summary names the
+//! channel and value). 5 comes before 3: a run stopped on an alarm says so first, its losses
+//! are in the summary as ever.
 
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
@@ -86,6 +89,17 @@ struct RecordArgs {
     /// every file and kept in its `rig` record.
     #[arg(long, value_name = "sensors.toml")]
     sensors: Option<PathBuf>,
+    /// Warn and alarm levels per channel, checked on every sample; each crossing is a
+    /// `limit` event in /events; attached to every file.
+    #[arg(long, value_name = "limits.toml")]
+    limits: Option<PathBuf>,
+    /// End the run (as q / Ctrl-C do) at the first alarm of --limits; exit code 5.
+    #[arg(long, requires = "limits")]
+    stop_on_alarm: bool,
+    /// Add an operator marker to /events each time this signal comes: SIGUSR1 or SIGUSR2
+    /// (`kill -USR1 PID`).
+    #[arg(long, value_name = "SIGNAL", value_parser = acquire::marks::MarkSignal::parse)]
+    mark_on: Option<acquire::marks::MarkSignal>,
     /// Print the run's report as JSON on stdout.
     #[arg(long)]
     json: bool,
@@ -286,9 +300,20 @@ fn record(args: RecordArgs) -> Result<ExitCode> {
         .as_deref()
         .map(datasets::SensorFile::read)
         .transpose()?;
+    opts.limits = args
+        .limits
+        .as_deref()
+        .map(acquire::limits::LimitFile::read)
+        .transpose()?;
+    opts.stop_on_alarm = args.stop_on_alarm;
     // Bad settings and existing outputs are refused before anything runs or is created.
     opts.check()?;
     install_signals()?;
+    // Events from outside the logger: the signal's markers, the dashboard's markers and warnings.
+    let (events_tx, events_rx) = std::sync::mpsc::channel();
+    if let Some(signal) = args.mark_on {
+        acquire::marks::listen(signal, events_tx.clone())?;
+    }
 
     // Bad emulator flags are refused before the terminal is taken over.
     let emulation = if args.emulate {
@@ -314,7 +339,12 @@ fn record(args: RecordArgs) -> Result<ExitCode> {
         && std::io::stdout().is_terminal()
         && std::env::var("TERM").is_ok_and(|t| !t.is_empty() && t != "dumb");
     let mut dash = if dashboard {
-        Some(LiveDashboard::start(profile, args.average, &STOP)?)
+        Some(LiveDashboard::start(
+            profile,
+            args.average,
+            &STOP,
+            events_tx.clone(),
+        )?)
     } else {
         None
     };
@@ -339,9 +369,19 @@ fn record(args: RecordArgs) -> Result<ExitCode> {
         }
         None => {}
     };
-    let outcome = session::record(Settings { log: opts, emulation }, &STOP, &mut on_live, tap);
+    drop(events_tx);
+    let settings = Settings {
+        log: opts,
+        emulation,
+        events: Some(events_rx),
+    };
+    let outcome = session::record(settings, &STOP, &mut on_live, tap);
     if let Some(d) = dash.take() {
-        d.finish("run finished");
+        let why = match &outcome {
+            Ok(o) if o.log.alarm_stop.is_some() => "stopped on alarm",
+            _ => "run finished",
+        };
+        d.finish(why);
     }
     let outcome = outcome?;
     if let Some(b) = &bar {
@@ -352,7 +392,9 @@ fn record(args: RecordArgs) -> Result<ExitCode> {
     } else {
         print(&outcome.log.summary())?;
     }
-    Ok(if outcome.lossy() {
+    Ok(if outcome.log.alarm_stop.is_some() {
+        ExitCode::from(5)
+    } else if outcome.lossy() {
         ExitCode::from(3)
     } else {
         ExitCode::SUCCESS
@@ -436,6 +478,7 @@ fn flag_of(setting: &str) -> &str {
         "duration" => "--duration",
         "split_every" => "--split-every",
         "split_bytes" => "--split-size",
+        "stop_on_alarm" => "--stop-on-alarm",
         other => other,
     }
 }

@@ -359,6 +359,7 @@ pub fn build(d: &CompareData) -> Result<CompareOutput> {
         verdicts,
         verdict_note: None,
         plots: plots(d),
+        after_plots: Vec::new(),
     };
     Ok(CompareOutput {
         input,

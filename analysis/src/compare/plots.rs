@@ -22,6 +22,7 @@ pub(super) fn plots(d: &CompareData) -> Vec<Plot> {
     let pick = |v: &[f64]| bins.iter().map(|&j| v[j]).collect::<Vec<f64>>();
     let x = pick(&d.runs[0].frf.f_hz);
     let plot = |name: &str, title: &str, y_label: &str, log_y: bool, curves: Vec<Curve>| Plot {
+        marks: Vec::new(),
         name: name.into(),
         title: title.into(),
         x_label: "f [Hz]".into(),

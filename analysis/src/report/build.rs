@@ -70,6 +70,10 @@ pub struct ReportData {
     /// rms(output) / rms(input) measured, means removed (`None`: the input is constant, an
     /// error when the report is built).
     pub rms_attenuation: Option<f64>,
+    /// The run's `/events`, in time order, and each one's device time [s] (its own, else that
+    /// of the first frame logged at or after it; `None` past the frames).
+    pub events: Vec<datasets::Event>,
+    pub event_times: Vec<Option<f64>>,
 }
 
 /// A table the report writes as `STEM.parquet` and `STEM.csv`.
@@ -225,7 +229,10 @@ pub fn gather_in(
     let psd_input_band = psd_band(&cross.pxx, meas.edof, opts.level)?;
     let psd_output_band = psd_band(&cross.pyy, meas.edof, opts.level)?;
     let (h_lo, h_hi, _) = frf_band(&meas.h1, &meas.coherence, meas.edof, opts.level)?;
-    let info = RecordingInfo::of(&Recording::open(open(&job.file))?)?;
+    let rec = Recording::open(open(&job.file))?;
+    let info = RecordingInfo::of(&rec)?;
+    let events = rec.events()?;
+    let event_times = recording::event_times(&events, &m.columns);
 
     // The simulation, its provenance, and the parameters of the analytic FRF.
     let mut sim = None;
@@ -290,6 +297,8 @@ pub fn gather_in(
         params_source,
         recording_sha256: datasets::file_sha256(&open(&job.file))?,
         rms_attenuation,
+        events,
+        event_times,
     })
 }
 
@@ -517,6 +526,15 @@ pub fn build(d: &ReportData) -> Result<Report> {
             verdicts,
             verdict_note,
             plots,
+            after_plots: if d.events.is_empty() {
+                Vec::new()
+            } else {
+                vec![super::events::section(
+                    &d.events,
+                    &d.event_times,
+                    m.columns.device_time_s.first().copied(),
+                )]
+            },
         },
         tables: tables(d),
         pass,
@@ -602,7 +620,9 @@ fn plots(d: &ReportData, x: &[f64], y: &[f64]) -> Result<Vec<Plot>> {
         coh.insert(1, curve("simulated", &fx, sel(&simf.coherence), None));
     }
     let (px, py) = (&d.psd_input_band, &d.psd_output_band);
+    let marks = super::events::marks(&d.events, &d.event_times, t0, t.last().copied().unwrap_or(0.0));
     let plot = |name: &str, title: String, x_label: &str, y_label: String, log: (bool, bool), curves| Plot {
+        marks: if log.0 { Vec::new() } else { marks.clone() },
         name: name.into(),
         title,
         x_label: x_label.into(),

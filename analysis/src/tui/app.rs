@@ -56,6 +56,8 @@ pub struct HealthView {
     pub file_bytes: u64,
     /// The last fault, with its time [s since start].
     pub last_fault: Option<(f64, String)>,
+    /// The channels out of their normal zone (`acquire --limits`): "ALARM precession_angle_rad".
+    pub limits: Vec<String>,
 }
 
 impl From<&datasets::Health> for HealthView {
@@ -107,6 +109,8 @@ pub enum Event {
     Sensors(crate::sensors::SensorsView),
     /// A message for the status line.
     Status(String),
+    /// A recording's `/events` (playback): each is shown as the playback passes it.
+    Recorded(Vec<datasets::Event>),
     /// The producer has finished (with why).
     End(String),
 }
@@ -171,6 +175,9 @@ pub struct Settings {
     pub pause_flag: Option<Arc<AtomicBool>>,
     /// A recording played back (not a live run): its pace and its length [s], for the title.
     pub playback: Option<Playback>,
+    /// Where the operator's markers (`m`) and the warnings shown (when they begin and clear)
+    /// go, as `/events` of the run (a live run; `None`: `m` says there is no run to mark).
+    pub events: Option<std::sync::mpsc::Sender<datasets::Event>>,
 }
 
 /// What the title says of a recording played back: `PLAYBACK ×8` and where in the file.
@@ -200,6 +207,7 @@ impl Default for Settings {
             quit_on_end: true,
             pause_flag: None,
             playback: None,
+            events: None,
         }
     }
 }
@@ -322,6 +330,14 @@ pub struct Dashboard {
     /// Batches the display had to skip because it fell behind (set by the loop).
     pub(crate) display_drops: u64,
     pub(crate) bad_samples: u64,
+    /// The note being typed after `m` (Enter records it, Esc cancels).
+    pub(crate) note: Option<String>,
+    /// The warnings recorded as begun and not yet cleared, by key.
+    pub(crate) warnings_on: std::collections::BTreeMap<String, String>,
+    /// A recording's events (playback), in time order, with their time on the traces' axis.
+    pub(crate) recorded: Vec<(f64, datasets::Event)>,
+    /// Markers recorded from this dashboard.
+    pub(crate) markers: u64,
 }
 
 impl Dashboard {
@@ -353,6 +369,10 @@ impl Dashboard {
             ended: None,
             display_drops: 0,
             bad_samples: 0,
+            note: None,
+            warnings_on: Default::default(),
+            recorded: Vec::new(),
+            markers: 0,
         }
     }
 
@@ -414,6 +434,14 @@ impl Dashboard {
 
     /// Reacts to one event.
     pub fn handle(&mut self, ev: Event) -> Flow {
+        let flow = self.handle_one(ev);
+        if self.settings.events.is_some() {
+            self.record_warnings();
+        }
+        flow
+    }
+
+    fn handle_one(&mut self, ev: Event) -> Flow {
         match ev {
             Event::Key(k) => return self.key(k),
             Event::Resize | Event::Tick => {}
@@ -429,6 +457,7 @@ impl Dashboard {
                 self.sensors = Some((v, warnings));
             }
             Event::Status(s) => self.status = s,
+            Event::Recorded(events) => self.set_recorded(events),
             Event::End(why) => {
                 self.ended = Some(why);
                 if self.settings.quit_on_end {
@@ -656,6 +685,10 @@ impl Dashboard {
         if let Some(cursor) = self.chooser {
             return self.chooser_key(k, cursor);
         }
+        if self.note.is_some() {
+            self.note_key(k);
+            return Flow::Continue;
+        }
         match k.code {
             KeyCode::Char('q') => return Flow::Quit,
             KeyCode::Char('?') | KeyCode::F(1) => self.help = !self.help,
@@ -683,6 +716,13 @@ impl Dashboard {
             }
             KeyCode::End if self.paused => self.view_end = self.measured.last_t(),
             KeyCode::Char('c') if !self.measured.channels.is_empty() => self.chooser = Some(0),
+            KeyCode::Char('m') => {
+                if self.settings.events.is_some() {
+                    self.note = Some(String::new());
+                } else {
+                    self.status = "markers are for live runs (acquire)".into();
+                }
+            }
             _ => {}
         }
         Flow::Continue

@@ -12,11 +12,13 @@
 
 mod app;
 mod compare;
+mod events;
 mod term;
 mod view;
 
 pub use app::{ChannelInfo, Dashboard, Event, Flow, HealthView, Panel, Playback, Settings, Source};
 pub use compare::segment_samples;
+pub use events::{NOTE_MAX, Warning};
 pub use term::{EventSender, channel, run};
 
 /// A live view's average (`--average` of the dashboards): linear or exponential, the two that

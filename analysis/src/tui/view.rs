@@ -164,32 +164,33 @@ impl Dashboard {
             spans.push(Span::raw(" vs "));
             spans.push(Span::styled("simulated", Style::default().fg(SIMULATED)));
         }
-        // Each warning names what it concerns: the link (every channel), the transmission's
-        // pair of channels, or the one channel.
-        let mut warnings = Vec::new();
-        if self.gap_just_now() {
-            warnings.push("LINK GAP".to_string());
-        }
-        if self.crc_just_now() {
-            warnings.push("LINK CRC".to_string());
-        }
-        if self.coherence_low() {
-            let (lo, hi) = self.settings.band_hz;
-            warnings.push(format!(
-                "LOW COHERENCE {}→{} in {lo}-{hi} Hz",
-                self.settings.excitation, self.settings.response
+        let warnings: Vec<String> = self.warnings().into_iter().map(|w| w.text).collect();
+        if let Some(h) = &self.health
+            && !h.limits.is_empty()
+        {
+            let alarm = h.limits.iter().any(|l| l.starts_with("ALARM"));
+            spans.push(Span::raw("  "));
+            spans.push(Span::styled(
+                format!(" {} ", h.limits.join(" · ")),
+                if alarm {
+                    Style::default().fg(Color::White).bg(WARN).bold()
+                } else {
+                    Style::default().fg(Color::Black).bg(Color::Yellow).bold()
+                },
             ));
         }
-        if let Some(v) = self.near_lock() {
-            warnings.push(format!(
-                "{} {:.0} deg NEAR LOCK",
-                self.settings.precession,
-                v.to_degrees()
+        // The latest event passed in the last 3 s, a marker before anything else.
+        let recent = self.recent_events(3.0);
+        let shown = recent
+            .iter()
+            .find(|(_, e)| e.kind == datasets::EventKind::Marker)
+            .or(recent.first());
+        if let Some((t, e)) = shown {
+            spans.push(Span::raw("  "));
+            spans.push(Span::styled(
+                format!(" {t:.2} s {}: {} ", e.kind, e.text),
+                Style::default().fg(Color::Black).bg(Color::Magenta),
             ));
-        }
-        let expired = self.expired_sensors();
-        if !expired.is_empty() {
-            warnings.push(format!("CALIBRATION EXPIRED: {}", expired.join(", ")));
         }
         if !warnings.is_empty() {
             spans.push(Span::raw("  "));
@@ -202,7 +203,22 @@ impl Dashboard {
     }
 
     fn status_line(&self, area: Rect, buf: &mut Buffer) {
-        let keys = "q quit  ? help  space pause  +/- zoom  ←/→ pan  tab panel  e expand  c channels";
+        if let Some(note) = &self.note {
+            let line = Line::from(vec![
+                Span::styled(
+                    " marker note: ",
+                    Style::default().fg(Color::Black).bg(Color::Magenta),
+                ),
+                Span::raw(format!(" {note}▏")),
+                Span::styled(
+                    "  enter records, esc cancels",
+                    Style::default().fg(Color::DarkGray),
+                ),
+            ]);
+            line.render(area, buf);
+            return;
+        }
+        let keys = "q quit  ? help  space pause  +/- zoom  ←/→ pan  tab panel  e expand  c channels  m mark";
         let mut spans = vec![Span::styled(keys, Style::default().fg(Color::DarkGray))];
         let mut msg = self.status.clone();
         if self.display_drops > 0 {
@@ -587,6 +603,9 @@ impl Dashboard {
                 ok,
             ),
         ];
+        if !h.limits.is_empty() {
+            lines.push(row("limits", h.limits.join("   "), warn));
+        }
         if let Some((t, what)) = &h.last_fault {
             lines.push(row(
                 "last fault",
@@ -644,6 +663,10 @@ fn help(area: Rect, buf: &mut Buffer) {
         ("tab, shift-tab", "next / previous panel"),
         ("e, enter", "expand the panel / back"),
         ("c", "choose the channels shown as traces"),
+        (
+            "m",
+            "add a marker to the run's /events, with an optional note (live runs)",
+        ),
         ("esc", "close help, leave the expanded panel"),
     ];
     let lines: Vec<Line<'_>> = keys

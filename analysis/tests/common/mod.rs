@@ -60,12 +60,45 @@ pub fn fake_sim(run: &Path, sim: &Path, gain: f64) {
     w.finish().unwrap();
 }
 
+/// A copy of `run`'s frames with `events` on its `/events`.
+pub fn with_events(run: &Path, out: &Path, events: &[datasets::Event]) {
+    let rec = Recording::open(run).unwrap();
+    let cols = rec.read_columns("/rig/samples", TimeRange::ALL).unwrap();
+    let fields: Vec<Field> = cols.fields.iter().map(|f| Field::new(&f.0, &f.1, "")).collect();
+    let layout = ChannelLayout::new("/rig/samples", "gyrorig/msg/RigSamples", fields).unwrap();
+    let mut w = WriterOptions::new().create(out).unwrap();
+    let ch = w.add_channel(&layout).unwrap();
+    let mut row = vec![0.0; cols.fields.len()];
+    for i in 0..cols.len() {
+        for (v, f) in row.iter_mut().zip(&cols.fields) {
+            *v = f.2[i];
+        }
+        w.write_frame(
+            ch,
+            &Frame {
+                seq: cols.seq[i],
+                device_time_s: cols.device_time_s[i],
+                log_time_ns: cols.log_time_ns[i],
+                publish_time_ns: cols.publish_time_ns[i],
+                values: &row,
+            },
+        )
+        .unwrap();
+    }
+    for e in events {
+        w.write_event(e).unwrap();
+    }
+    w.finish().unwrap();
+}
+
 /// What a headless chromium screenshot of a page shows: pixels of the first plot colour
 /// (blue), of the second (red), dark ones (text and axes), and all of them.
 pub struct Screenshot {
     pub blue: usize,
     pub red: usize,
     pub dark: usize,
+    /// Pixels of the report's marker lines (156, 39, 176).
+    pub purple: usize,
     pub total: usize,
 }
 
@@ -112,6 +145,7 @@ pub fn screenshot(html: &Path, dir: &Path, height: u32) -> Screenshot {
         blue: 0,
         red: 0,
         dark: 0,
+        purple: 0,
         total: px.len() / channels,
     };
     for c in px.chunks(channels) {
@@ -121,6 +155,9 @@ pub fn screenshot(html: &Path, dir: &Path, height: u32) -> Screenshot {
         }
         if (r - 214).abs() < 40 && (g - 39).abs() < 40 && (b - 40).abs() < 40 {
             s.red += 1;
+        }
+        if (r - 156).abs() < 30 && (g - 39).abs() < 30 && (b - 176).abs() < 30 {
+            s.purple += 1;
         }
         if r + g + b < 200 {
             s.dark += 1;

@@ -87,6 +87,9 @@ struct Loaded {
     note: Option<String>,
     /// The rig's sensors, judged at the run's start.
     sensors: Option<SensorsView>,
+    /// The recording's `/events`, their device time on the playback's axis (from the first
+    /// frame); those past the frames are left out.
+    events: Vec<datasets::Event>,
 }
 
 /// A channel as rows, its health record, the integrity note of a recording that is not
@@ -101,7 +104,20 @@ fn load(path: &Path, topic: &str) -> anyhow::Result<Loaded> {
     })?;
     super::warn(&pb.integrity);
     let note = pb.integrity.map(|i| i.note);
+    let all = datasets::Recording::open(path)?.events()?;
+    let t0 = pb.columns.device_time_s.first().copied().unwrap_or(0.0);
+    let events = analysis::recording::event_times(&all, &pb.columns)
+        .into_iter()
+        .zip(all)
+        .filter_map(|(t, e)| {
+            t.map(|t| datasets::Event {
+                device_time_s: Some(t - t0),
+                ..e
+            })
+        })
+        .collect();
     Ok(Loaded {
+        events,
         rows: Rows::from_columns(&pb.columns),
         health: pb.health,
         note,
@@ -125,6 +141,7 @@ pub fn run(a: TuiArgs) -> anyhow::Result<bool> {
         health,
         note: meas_note,
         sensors,
+        events,
     } = load(&a.file, &a.io.topic)?;
     // A force stabilizer's recording: its own names, unless the user gave others.
     let (tandem, force) = (Profile::Tandem, Profile::Force);
@@ -202,6 +219,9 @@ pub fn run(a: TuiArgs) -> anyhow::Result<bool> {
     });
     if let Some(v) = sensors {
         app.handle(Event::Sensors(v));
+    }
+    if !events.is_empty() {
+        app.handle(Event::Recorded(events));
     }
     if let Some((label, frf)) = &compared {
         let abs: Vec<f64> = frf.h1.iter().map(|h| h.norm()).collect();
