@@ -15,6 +15,8 @@
 //!   a typed outcome; [`dashboard`] feeds the live terminal view of such a run, and
 //!   [`confidence`] its confidence meter (|H1|'s random error per band, the time still
 //!   needed, the auto-stop of `--until-confident`).
+//! - [`limits`]: `limits.toml`, its warn and alarm levels checked on every written sample
+//!   (the zones a pure state machine, [`limits::state`]); [`marks`]: operator markers on a signal.
 //!
 //! Only this crate opens a serial port. It never depends on polars.
 //!
@@ -42,7 +44,9 @@ pub mod confidence;
 pub mod dashboard;
 pub mod emulator;
 pub mod error;
+pub mod limits;
 pub mod logger;
+pub mod marks;
 pub mod overload;
 pub mod port;
 pub mod session;

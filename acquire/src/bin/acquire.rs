@@ -8,6 +8,9 @@
 //! 4 recorded, but `--until-confident` ended (`--max-duration`, Ctrl-C, the source) before
 //! the tolerances were met: `analyze`'s "a tolerance failed", and as there 4 wins over 3 (the
 //! summary says both).
+//! 5 recorded, and stopped on an alarm of `--limits` (`--stop-on-alarm`; the summary names the
+//! channel and value). 5 comes before 4 and 3: a run stopped on an alarm says so first, its losses
+//! are in the summary as ever.
 
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
@@ -94,6 +97,17 @@ struct RecordArgs {
     /// or beyond 98 % of a channel's full scale: its sensor's, else its converter's rails).
     #[arg(long, default_value = "0.5s")]
     stuck_after: String,
+    /// Warn and alarm levels per channel, checked on every sample; each crossing is a
+    /// `limit` event in /events; attached to every file.
+    #[arg(long, value_name = "limits.toml")]
+    limits: Option<PathBuf>,
+    /// End the run (as q / Ctrl-C do) at the first alarm of --limits; exit code 5.
+    #[arg(long, requires = "limits")]
+    stop_on_alarm: bool,
+    /// Add an operator marker to /events each time this signal comes: SIGUSR1 or SIGUSR2
+    /// (`kill -USR1 PID`).
+    #[arg(long, value_name = "SIGNAL", value_parser = acquire::marks::MarkSignal::parse)]
+    mark_on: Option<acquire::marks::MarkSignal>,
     /// Print the run's report as JSON on stdout.
     #[arg(long)]
     json: bool,
@@ -393,9 +407,20 @@ fn record(args: RecordArgs) -> Result<ExitCode> {
         .as_deref()
         .map(datasets::SensorFile::read)
         .transpose()?;
+    opts.limits = args
+        .limits
+        .as_deref()
+        .map(acquire::limits::LimitFile::read)
+        .transpose()?;
+    opts.stop_on_alarm = args.stop_on_alarm;
     // Bad settings and existing outputs are refused before anything runs or is created.
     opts.check()?;
     install_signals()?;
+    // Events from outside the logger: the signal's markers, the dashboard's markers and warnings.
+    let (events_tx, events_rx) = std::sync::mpsc::channel();
+    if let Some(signal) = args.mark_on {
+        acquire::marks::listen(signal, events_tx.clone())?;
+    }
 
     // Bad emulator flags are refused before the terminal is taken over.
     let emulation = if args.emulate {
@@ -439,7 +464,13 @@ fn record(args: RecordArgs) -> Result<ExitCode> {
         .map(|p| live_spec(p, profile.unwrap_or_default()))
         .transpose()?;
     let mut dash = if dashboard {
-        Some(LiveDashboard::start(profile, args.average, live, &STOP)?)
+        Some(LiveDashboard::start(
+            profile,
+            args.average,
+            live,
+            &STOP,
+            events_tx.clone(),
+        )?)
     } else {
         None
     };
@@ -489,18 +520,22 @@ fn record(args: RecordArgs) -> Result<ExitCode> {
             None => {}
         }
     };
-    let events = tracker.as_ref().map(|t| {
-        let t = std::sync::Arc::clone(t);
-        Box::new(move |tx| confidence::lock(&t).set_events(tx)) as Box<dyn FnOnce(_)>
-    });
+    if let Some(t) = &tracker {
+        confidence::lock(t).set_events(events_tx.clone());
+    }
+    drop(events_tx);
     let settings = Settings {
         log: opts,
         emulation,
-        events,
+        events: Some(events_rx),
     };
     let outcome = session::record(settings, &STOP, &mut on_live, tap);
     if let Some(d) = dash.take() {
-        d.finish("run finished");
+        let why = match &outcome {
+            Ok(o) if o.log.alarm_stop.is_some() => "stopped on alarm",
+            _ => "run finished",
+        };
+        d.finish(why);
     }
     let outcome = outcome?;
     if let Some(b) = &bar {
@@ -526,7 +561,9 @@ fn record(args: RecordArgs) -> Result<ExitCode> {
         }
         print(&text)?;
     }
-    Ok(if args.until_confident && !confident {
+    Ok(if outcome.log.alarm_stop.is_some() {
+        ExitCode::from(5)
+    } else if args.until_confident && !confident {
         ExitCode::from(4)
     } else if outcome.lossy() {
         ExitCode::from(3)
@@ -614,6 +651,7 @@ fn flag_of(setting: &str) -> &str {
         "duration" => "--duration",
         "split_every" => "--split-every",
         "split_bytes" => "--split-size",
+        "stop_on_alarm" => "--stop-on-alarm",
         other => other,
     }
 }

@@ -59,6 +59,8 @@ pub struct HealthView {
     /// Samples at or beyond 98 % of full scale, and stuck runs, per channel that had any.
     pub overloads: std::collections::BTreeMap<String, u64>,
     pub stuck_runs: std::collections::BTreeMap<String, u64>,
+    /// The channels out of their normal zone (`acquire --limits`): "ALARM precession_angle_rad".
+    pub limits: Vec<String>,
 }
 
 impl From<&datasets::Health> for HealthView {
@@ -115,6 +117,8 @@ pub enum Event {
     Confidence(Box<(ConfidenceStatus, ConfidenceTarget)>),
     /// A message for the status line.
     Status(String),
+    /// A recording's `/events` (playback): each is shown as the playback passes it.
+    Recorded(Vec<datasets::Event>),
     /// The producer has finished (with why).
     End(String),
 }
@@ -181,6 +185,9 @@ pub struct Settings {
     pub pause_flag: Option<Arc<AtomicBool>>,
     /// A recording played back (not a live run): its pace and its length [s], for the title.
     pub playback: Option<Playback>,
+    /// Where the operator's markers (`m`) and the warnings shown (when they begin and clear)
+    /// go, as `/events` of the run (a live run; `None`: `m` says there is no run to mark).
+    pub events: Option<std::sync::mpsc::Sender<datasets::Event>>,
 }
 
 /// What the title says of a recording played back: `PLAYBACK ×8` and where in the file.
@@ -210,6 +217,7 @@ impl Default for Settings {
             quit_on_end: true,
             pause_flag: None,
             playback: None,
+            events: None,
         }
     }
 }
@@ -338,6 +346,14 @@ pub struct Dashboard {
     pub(crate) live: Option<super::live::Live>,
     /// The confidence meter's latest status and its target (computed by the producer).
     pub(crate) confidence: Option<Box<(ConfidenceStatus, ConfidenceTarget)>>,
+    /// The note being typed after `m` (Enter records it, Esc cancels).
+    pub(crate) note: Option<String>,
+    /// The warnings recorded as begun and not yet cleared, by key.
+    pub(crate) warnings_on: std::collections::BTreeMap<String, String>,
+    /// A recording's events (playback), in time order, with their time on the traces' axis.
+    pub(crate) recorded: Vec<(f64, datasets::Event)>,
+    /// Markers recorded from this dashboard.
+    pub(crate) markers: u64,
 }
 
 impl Dashboard {
@@ -372,6 +388,10 @@ impl Dashboard {
             bad_samples: 0,
             live: None,
             confidence: None,
+            note: None,
+            warnings_on: Default::default(),
+            recorded: Vec::new(),
+            markers: 0,
         }
     }
 
@@ -433,6 +453,14 @@ impl Dashboard {
 
     /// Reacts to one event.
     pub fn handle(&mut self, ev: Event) -> Flow {
+        let flow = self.handle_one(ev);
+        if self.settings.events.is_some() {
+            self.record_warnings();
+        }
+        flow
+    }
+
+    fn handle_one(&mut self, ev: Event) -> Flow {
         match ev {
             Event::Key(k) => return self.key(k),
             Event::Resize | Event::Tick => {}
@@ -449,6 +477,7 @@ impl Dashboard {
             }
             Event::Confidence(c) => self.confidence = Some(c),
             Event::Status(s) => self.status = s,
+            Event::Recorded(events) => self.set_recorded(events),
             Event::End(why) => {
                 self.ended = Some(why);
                 if self.settings.quit_on_end {
@@ -702,6 +731,10 @@ impl Dashboard {
         if let Some(cursor) = self.chooser {
             return self.chooser_key(k, cursor);
         }
+        if self.note.is_some() {
+            self.note_key(k);
+            return Flow::Continue;
+        }
         match k.code {
             KeyCode::Char('q') => return Flow::Quit,
             KeyCode::Char('?') | KeyCode::F(1) => self.help = !self.help,
@@ -729,6 +762,13 @@ impl Dashboard {
             }
             KeyCode::End if self.paused => self.view_end = self.measured.last_t(),
             KeyCode::Char('c') if !self.measured.channels.is_empty() => self.chooser = Some(0),
+            KeyCode::Char('m') => {
+                if self.settings.events.is_some() {
+                    self.note = Some(String::new());
+                } else {
+                    self.status = "markers are for live runs (acquire)".into();
+                }
+            }
             _ => {}
         }
         Flow::Continue

@@ -12,6 +12,7 @@
 
 mod app;
 mod compare;
+mod events;
 mod live;
 mod term;
 mod view;
@@ -21,6 +22,7 @@ pub use app::{
     Settings, Source,
 };
 pub use compare::segment_samples;
+pub use events::{NOTE_MAX, Warning};
 pub use live::LiveNumbers;
 #[cfg(feature = "live-model")]
 pub use live::LiveSpec;
