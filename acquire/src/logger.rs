@@ -17,7 +17,7 @@ use std::collections::BTreeMap;
 use std::io::{Read, Write};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::mpsc::{Receiver, RecvTimeoutError, Sender, SyncSender, TrySendError, sync_channel};
+use std::sync::mpsc::{Receiver, RecvTimeoutError, SyncSender, TrySendError, sync_channel};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
@@ -664,10 +664,8 @@ pub struct Logger<'a> {
     /// The counters when the last file was finished (zero at the start): a file's `health`
     /// counts from there, so that every byte and fault of a run is in exactly one file's.
     file_base: (WireCounters, HostDrops, u64),
-    /// Events for `/events` from anywhere (the dashboard, a signal, the limits), written into
-    /// the open file on the writer's thread; those before the first file wait for it.
-    events_tx: Sender<datasets::Event>,
-    events_rx: Receiver<datasets::Event>,
+    /// Events for `/events` (the logger's own, and those of [`Logger::with_events`]), written
+    /// into the open file on the writer's thread; those before the first file wait for it.
     pending_events: Vec<datasets::Event>,
     /// Overloads and stuck runs of the descriptor's channels, and the run's counts by name.
     overload: Option<OverloadDetector>,
@@ -716,7 +714,6 @@ impl<'a> Logger<'a> {
             Output::File(f) => f.with_extension(""),
         };
         let clock = HostClock::new();
-        let (events_tx, events_rx) = std::sync::mpsc::channel();
         let run = RunInfo {
             run_id: stem
                 .file_name()
@@ -752,8 +749,6 @@ impl<'a> Logger<'a> {
             sensors: Default::default(),
             tap: None,
             file_base: Default::default(),
-            events_tx,
-            events_rx,
             pending_events: Vec::new(),
             overload: None,
             overloads: Counts::new(),
@@ -840,19 +835,9 @@ impl<'a> Logger<'a> {
         }
     }
 
-    /// Where to send an event for the recording's `/events` channel, from any thread; it is
-    /// written into the file open when the logger next looks (within 50 ms), or the first.
-    pub fn event_sender(&self) -> Sender<datasets::Event> {
-        self.events_tx.clone()
-    }
-
-    /// The host clock now [ns since the Unix epoch], as frames' `log_time` is stamped.
-    pub fn host_now_ns(&self) -> u64 {
-        self.clock.now_ns()
-    }
-
     /// Also writes the events that come on `rx` (made before the logger, as the binary's
-    /// signal listener and dashboard are). Their `time_ns` is the host's wall clock.
+    /// signal listener and dashboard are), from any thread, within the logger's 50 ms loop;
+    /// each is stamped on the logger's host clock when it is taken, as frames are.
     pub fn with_events(mut self, rx: Receiver<datasets::Event>) -> Self {
         self.extra_events.push(rx);
         self
@@ -863,11 +848,15 @@ impl<'a> Logger<'a> {
     /// recording's time axis), where there is one.
     fn write_events(&mut self) -> Result<()> {
         let from = self.pending_events.len();
-        self.pending_events.extend(self.events_rx.try_iter());
         for rx in &self.extra_events {
             self.pending_events.extend(rx.try_iter());
         }
+        // Events made elsewhere are stamped on the clock the frames are stamped on (their
+        // senders read the wall clock, which NTP may have stepped since the run began); they
+        // are at most the logger's 50 ms loop late.
+        let now = self.clock.now_ns();
         for e in &mut self.pending_events[from..] {
+            e.time_ns = now;
             if e.device_time_s.is_none() {
                 e.device_time_s = self.last_device_s;
             }
@@ -897,7 +886,13 @@ impl<'a> Logger<'a> {
             let abs = m.is_abs(&ch);
             self.pending_events
                 .push(crate::limits::crossing_event(&ch, &c, t, host_ns, abs));
-            if self.opts.stop_on_alarm && self.alarm_stop.is_none() && c.to == crate::limits::Zone::Alarm {
+            // A run already stopping (Ctrl-C, q, confident) is not stopped by an alarm in
+            // its drain: the crossing is an event, the reason it ended stays the first.
+            if self.opts.stop_on_alarm
+                && self.alarm_stop.is_none()
+                && c.to == crate::limits::Zone::Alarm
+                && !self.stop.load(Ordering::Relaxed)
+            {
                 let stop = crate::limits::AlarmStop {
                     channel: ch.clone(),
                     value: c.value,
@@ -931,7 +926,7 @@ impl<'a> Logger<'a> {
         device_time_s: Option<f64>,
     ) {
         let mut e = datasets::Event::new(host_ns, datasets::EventKind::Fault, level, text);
-        e.device_time_s = device_time_s.filter(|t| t.is_finite());
+        e.device_time_s = device_time_s.filter(|t| t.is_finite()).or(self.last_device_s);
         self.pending_events.push(e);
     }
 
@@ -1404,11 +1399,14 @@ impl<'a> Logger<'a> {
                         .as_ref()
                         .is_none_or(|cur| cur.channels != d.channels)
                     {
+                        // Other channels: detectors and limits afresh. The same descriptor again
+                        // (after a reconnect, or asked for) keeps their state: a channel in a
+                        // zone stays in it, with no event.
                         self.overload = Some(self.overload_of(&d));
-                    }
-                    if let Some(limits) = &self.opts.limits {
-                        let names: Vec<&str> = d.channels.iter().map(|c| c.name.as_str()).collect();
-                        self.monitor = Some(crate::limits::Monitor::new(limits, &names)?);
+                        if let Some(limits) = &self.opts.limits {
+                            let names: Vec<&str> = d.channels.iter().map(|c| c.name.as_str()).collect();
+                            self.monitor = Some(crate::limits::Monitor::new(limits, &names)?);
+                        }
                     }
                     self.descriptor = Some(d);
                 }

@@ -852,7 +852,15 @@ fn every_injected_fault_is_counted_by_its_definition_around_reconnects_too() {
             warnings > 0 && warnings <= h.crc_failures + h.framing_errors,
             "{warnings} fault warnings for {h:?}"
         );
-        assert!(events.windows(2).all(|w| w[0].time_ns <= w[1].time_ns));
+        // Each pull is placed on the recording's time axis: at the last sample before it.
+        let t = rec
+            .read_columns("/rig/samples", TimeRange::ALL)
+            .unwrap()
+            .device_time_s;
+        for ev in events.iter().filter(|ev| ev.text.starts_with("port lost")) {
+            let d = ev.device_time_s.expect("a pull has a device time");
+            assert!(t.contains(&d) && d < t[t.len() - 1], "{ev:?}");
+        }
         if e.bytes_unheard > 0 {
             eprintln!(
                 "seed {seed}: the host did not take {} bytes; relations not held",

@@ -279,3 +279,36 @@ fn a_report_refuses_any_existing_output_and_says_it_is_on_a_cut_recording() {
     let md = std::fs::read_to_string(out.join("report.md")).unwrap();
     assert!(md.contains("## Verdict: PASS (on a TRUNCATED recording)"), "{md}");
 }
+
+/// Without a simulation the measurement's own tolerance (`max_h1_random_error`) still judges:
+/// its checks are in the verdict table, and a limit the run cannot meet fails the report.
+#[test]
+fn a_report_without_a_simulation_still_checks_the_random_error_of_h1() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = dir.path().join("run.mcap");
+    common::noisy_run(&run);
+    for (limit, code, verdict) in [("0.5", 0, "PASS"), ("1e-6", 4, "FAIL")] {
+        let tol = dir.path().join(format!("tol-{verdict}.toml"));
+        std::fs::write(
+            &tol,
+            format!("[tolerances]\nband_hz = \"5-9\"\nmin_coherence = 0.5\nmax_h1_random_error = {limit}\n"),
+        )
+        .unwrap();
+        let out = dir.path().join(format!("report-{verdict}"));
+        let o = Command::new(env!("CARGO_BIN_EXE_analyze"))
+            .args(["report", p(&run), "--tolerances", p(&tol), "--out", p(&out)])
+            .output()
+            .unwrap();
+        assert_eq!(
+            o.status.code(),
+            Some(code),
+            "{}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+        let manifest: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(out.join("report.json")).unwrap()).unwrap();
+        assert_eq!(manifest["headline"]["verdict"], verdict);
+        let html = std::fs::read_to_string(out.join("report.html")).unwrap();
+        assert!(html.contains("|H1| random error 5-9 Hz") && html.contains("mean coherence 5-9 Hz"));
+    }
+}

@@ -151,6 +151,11 @@ const DEFAULT_CONFIDENCE: &str =
 
 /// The confidence meter's target: from `--tolerances`, or the default with `--until-confident`.
 fn confidence_target(args: &RecordArgs) -> Result<Option<analysis::confidence::Target>> {
+    if args.nperseg.is_some() && args.tolerances.is_none() && !args.until_confident {
+        return Err(anyhow!(
+            "--nperseg sets the confidence meter's segment: it needs --tolerances or --until-confident"
+        ));
+    }
     let tol = match &args.tolerances {
         Some(path) => {
             let text =
@@ -463,6 +468,9 @@ fn record(args: RecordArgs) -> Result<ExitCode> {
         .as_deref()
         .map(|p| live_spec(p, profile.unwrap_or_default()))
         .transpose()?;
+    if live.is_some() && !dashboard {
+        eprintln!("acquire: --params: the live model runs in the dashboard, and this run has none");
+    }
     let mut dash = if dashboard {
         Some(LiveDashboard::start(
             profile,

@@ -74,6 +74,11 @@ pub struct ReportData {
     /// of the first frame logged at or after it; `None` past the frames).
     pub events: Vec<datasets::Event>,
     pub event_times: Vec<Option<f64>>,
+    /// Why the events could not be read (the report goes on without them).
+    pub events_note: Option<String>,
+    /// Without a simulation: the tolerances' checks of the measurement alone (the random
+    /// error of |H1| per band and its coherence, `max_h1_random_error`).
+    pub measured_checks: Vec<crate::metrics::Check>,
 }
 
 /// A table the report writes as `STEM.parquet` and `STEM.csv`.
@@ -231,7 +236,14 @@ pub fn gather_in(
     let (h_lo, h_hi, _) = frf_band(&meas.h1, &meas.coherence, meas.edof, opts.level)?;
     let rec = Recording::open(open(&job.file))?;
     let info = RecordingInfo::of(&rec)?;
-    let events = rec.events()?;
+    // Events that cannot be read do not cost the report: it says so and goes on.
+    let (events, events_note) = match rec.events() {
+        Ok(e) => (e, None),
+        Err(e) => (
+            Vec::new(),
+            Some(format!("the run's events could not be read: {e}")),
+        ),
+    };
     let event_times = recording::event_times(&events, &m.columns);
 
     // The simulation, its provenance, and the parameters of the analytic FRF.
@@ -277,6 +289,11 @@ pub fn gather_in(
         params_source = path.display().to_string();
     }
     let analytic = analytic_frf(&p, &meas.f_hz, &params_source)?;
+    let measured_checks = if sim.is_none() {
+        crate::validation::random_error_checks(&meas, &tol)?
+    } else {
+        Vec::new()
+    };
     Ok(ReportData {
         job: job.clone(),
         level: opts.level,
@@ -299,6 +316,8 @@ pub fn gather_in(
         rms_attenuation,
         events,
         event_times,
+        events_note,
+        measured_checks,
     })
 }
 
@@ -502,7 +521,13 @@ pub fn build(d: &ReportData) -> Result<Report> {
             });
         }
     }
-    let pass = d.sim.as_ref().is_none_or(|s| s.comparison.pass());
+    verdicts.extend(d.measured_checks.iter().map(|ch| Verdict {
+        name: ch.name.clone(),
+        value: format!("{:.5}", ch.value),
+        limit: format!("{} {}", ch.relation, ch.limit),
+        pass: ch.pass,
+    }));
+    let pass = d.sim.as_ref().is_none_or(|s| s.comparison.pass()) && d.measured_checks.iter().all(|c| c.pass);
     sections.insert(2, fit);
     sections.push(Section {
         title: "This report".into(),
@@ -534,7 +559,12 @@ pub fn build(d: &ReportData) -> Result<Report> {
     Ok(Report {
         input: ReportInput {
             title,
-            warnings: integrity.iter().map(|i| i.note.clone()).chain(expired).collect(),
+            warnings: integrity
+                .iter()
+                .map(|i| i.note.clone())
+                .chain(expired)
+                .chain(d.events_note.clone())
+                .collect(),
             sections,
             verdicts,
             verdict_note,

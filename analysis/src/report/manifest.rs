@@ -244,11 +244,12 @@ impl Headline {
     fn of(d: &ReportData, r: &Report) -> Self {
         let (mean, max) = metrics::band_transmissibility(&d.frf.f_hz, &d.frf.h1, d.band)
             .map_or((None, None), |(mean, max, _)| (finite(mean), finite(max)));
-        let verdict = match (r.simulated, r.input.verdicts.is_empty(), r.pass) {
-            (false, _, _) => "no simulation",
+        // Without a simulation the measurement's own checks (|H1|'s random error) still judge.
+        let verdict = match (r.input.verdicts.is_empty(), r.simulated, r.pass) {
+            (true, false, _) => "no simulation",
             (true, true, _) => "no tolerances",
-            (true, false, true) => "PASS",
-            (true, false, false) => "FAIL",
+            (false, _, true) => "PASS",
+            (false, _, false) => "FAIL",
         };
         let run = d.info.run.as_ref();
         Self {

@@ -522,11 +522,11 @@ fn run(cli: Cli) -> anyhow::Result<Outcome> {
                 job.dir.join("report.md").display(),
                 made.svgs,
                 job.dir.display(),
-                match (r.simulated, r.input.verdicts.is_empty(), r.pass) {
-                    (false, _, _) => String::new(),
+                match (r.input.verdicts.is_empty(), r.simulated, r.pass) {
+                    (true, false, _) => String::new(),
                     (true, true, _) => "; no tolerances given, nothing to pass or fail".to_owned(),
-                    (true, false, true) => format!("; verdict PASS{verdict_note}"),
-                    (true, false, false) => format!("; verdict FAIL{verdict_note}"),
+                    (false, _, true) => format!("; verdict PASS{verdict_note}"),
+                    (false, _, false) => format!("; verdict FAIL{verdict_note}"),
                 }
             ))?;
             Ok(Outcome::of(r.pass, lost))

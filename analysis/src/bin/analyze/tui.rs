@@ -108,7 +108,17 @@ fn load(path: &Path, topic: &str) -> anyhow::Result<Loaded> {
     })?;
     super::warn(&pb.integrity);
     let note = pb.integrity.map(|i| i.note);
-    let all = datasets::Recording::open(path)?.events()?;
+    // Events that cannot be read do not cost the playback: a warning, and none shown.
+    let all = match datasets::Recording::open(path)?.events() {
+        Ok(e) => e,
+        Err(e) => {
+            eprintln!(
+                "analyze tui: warning: {}: the run's events could not be read: {e}",
+                path.display()
+            );
+            Vec::new()
+        }
+    };
     let t0 = pb.columns.device_time_s.first().copied().unwrap_or(0.0);
     let events = analysis::recording::event_times(&all, &pb.columns)
         .into_iter()
