@@ -826,8 +826,9 @@ fn every_injected_fault_is_counted_by_its_definition_around_reconnects_too() {
             "{e:?}"
         );
         assert_eq!(e.disconnects, 2, "{e:?}");
-        // Each cable pull is an error event on /events, each return an info one, and the CRC
-        // failures and resyncs are warnings there, at most one per read.
+        // Each cable pull is an error event on /events, each return an info one, and a read's
+        // faults (dropped frames, CRC ones among them; framing errors; the counter's jumps) are
+        // one warning there: at most as many as the faults counted.
         let events = rec.events().unwrap();
         let count = |level: datasets::Level, text: &str| {
             events
@@ -849,7 +850,7 @@ fn every_injected_fault_is_counted_by_its_definition_around_reconnects_too() {
         );
         let warnings = count(datasets::Level::Warning, "");
         assert!(
-            warnings > 0 && warnings <= h.crc_failures + h.framing_errors,
+            warnings > 0 && warnings <= h.drops + h.framing_errors + h.gaps + h.seq_reversals,
             "{warnings} fault warnings for {h:?}"
         );
         // Each pull is placed on the recording's time axis: at the last sample before it.
