@@ -293,8 +293,9 @@ pub struct Rig {
     plant: Stream,
     noise: ChaCha8Rng,
     k: u64,
-    /// Per channel: samples at or beyond 98 % of an `overload_at` full scale.
-    overloads: Vec<u64>,
+    /// Per `overload_at` channel: its index in the descriptor, and the samples generated at
+    /// or beyond 98 % of its full scale.
+    overloads: Vec<(usize, u64)>,
 }
 
 impl Rig {
@@ -361,8 +362,9 @@ impl Rig {
                 offset: 0.0,
             });
         }
+        let mut overloads = Vec::with_capacity(cfg.overload_at.len());
         for (name, full_scale) in &cfg.overload_at {
-            let Some(c) = channels.iter_mut().find(|c| &c.name == name) else {
+            let Some((j, c)) = channels.iter_mut().enumerate().find(|(_, c)| &c.name == name) else {
                 let names: Vec<_> = channels.iter().map(|c| c.name.as_str()).collect();
                 return Err(AcquireError::Setting {
                     name: "overload_at",
@@ -372,6 +374,7 @@ impl Rig {
             c.encoding = Encoding::I16;
             c.scale = full_scale / f64::from(i16::MAX);
             c.offset = 0.0;
+            overloads.push((j, 0));
         }
         let descriptor = Descriptor {
             profile: cfg.profile.name().into(),
@@ -380,7 +383,6 @@ impl Rig {
             channels,
         };
         descriptor.validate()?;
-        let n_channels = descriptor.channels.len();
         Ok(Self {
             cfg: cfg.clone(),
             descriptor,
@@ -388,7 +390,7 @@ impl Rig {
             plant,
             noise: ChaCha8Rng::seed_from_u64(cfg.seed ^ 0x5e45_0e15),
             k: 0,
-            overloads: vec![0; n_channels],
+            overloads,
         })
     }
 
@@ -403,13 +405,9 @@ impl Rig {
 
     /// Per channel given a lower full scale: the samples generated at or beyond 98 % of it.
     pub fn overloads(&self) -> std::collections::BTreeMap<String, u64> {
-        self.cfg
-            .overload_at
+        self.overloads
             .iter()
-            .filter_map(|(name, _)| {
-                let j = self.descriptor.channels.iter().position(|c| &c.name == name)?;
-                Some((name.clone(), self.overloads[j]))
-            })
+            .map(|&(j, n)| (self.descriptor.channels[j].name.clone(), n))
             .collect()
     }
 
@@ -460,11 +458,9 @@ impl Rig {
             let n: f64 = StandardNormal.sample(&mut self.noise);
             raw.push(c.quantize(v + sd * n));
         }
-        for (name, _) in &self.cfg.overload_at {
-            if let Some(j) = self.descriptor.channels.iter().position(|c| &c.name == name)
-                && raw[j].abs() >= crate::overload::OVERLOAD_SHARE * f64::from(i16::MAX)
-            {
-                self.overloads[j] += 1;
+        for (j, n) in &mut self.overloads {
+            if raw[*j].abs() >= crate::overload::OVERLOAD_SHARE * f64::from(i16::MAX) {
+                *n += 1;
             }
         }
         self.k += 1;
