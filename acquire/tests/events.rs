@@ -3,27 +3,14 @@
 //! `--limits` against those computed here from the recorded samples, `--stop-on-alarm`, the
 //! markers of `--mark-on SIGUSR1`, read back by `datasets` and by the python `mcap` reader.
 
+mod common;
+use common::{acquire, p, run, stderr};
+
 use std::path::Path;
-use std::process::{Command, Output, Stdio};
+use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 use datasets::{EventKind, Level, Recording, TimeRange};
-
-fn acquire() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_acquire"))
-}
-
-fn run(cmd: &mut Command) -> Output {
-    cmd.stdin(Stdio::null()).output().unwrap()
-}
-
-fn stderr(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stderr).into_owned()
-}
-
-fn p(path: &Path) -> &str {
-    path.to_str().unwrap()
-}
 
 /// The python `mcap` reader's view of the file (tools/pycheck/mcap_dump.py).
 fn python_dump(path: &Path) -> serde_json::Value {

@@ -3,6 +3,9 @@
 //! through the kernel's pty, the logger's reader thread and the MCAP writer, and the file is
 //! read back by `datasets` (and by the python `mcap` reader where it is installed).
 
+mod common;
+use common::{acquire, p, run, stderr};
+
 use std::io::Write;
 
 use serialport::SerialPort;
@@ -14,18 +17,6 @@ use acquire::emulator::EmulatorRecord;
 use acquire::wire::binary::Decoder;
 use acquire::wire::{Event, WireDecoder};
 use datasets::{Health, Recording, TimeRange};
-
-fn acquire() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_acquire"))
-}
-
-fn run(cmd: &mut Command) -> Output {
-    cmd.stdin(Stdio::null()).output().unwrap()
-}
-
-fn stderr(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stderr).into_owned()
-}
 
 /// A child process killed when the test ends, passed or not.
 struct Guard(std::process::Child);
@@ -53,10 +44,6 @@ fn emulator(link: &Path, args: &[&str]) -> Guard {
         std::thread::sleep(Duration::from_millis(20));
     }
     guard
-}
-
-fn p(path: &Path) -> &str {
-    path.to_str().unwrap()
 }
 
 fn emulator_record(rec: &Recording) -> EmulatorRecord {
