@@ -813,6 +813,13 @@ impl<'a> Logger<'a> {
                     ),
                 ));
             }
+            if step.overload_ended {
+                // Where the run ends: integrity-gated averaging takes its frames out.
+                found.push((
+                    datasets::Level::Info,
+                    format!("OVERLOAD {} ended: {v} {} is within range", c.name, c.unit),
+                ));
+            }
             if step.stuck_began {
                 *self.stuck_runs.entry(c.name.clone()).or_default() += 1;
                 found.push((

@@ -41,6 +41,8 @@ pub struct Step {
     pub overload: bool,
     /// It is the first of an overload run.
     pub overload_began: bool,
+    /// It is the first sample within range after an overload run.
+    pub overload_ended: bool,
     /// A held value became a stuck run with it.
     pub stuck_began: bool,
 }
@@ -90,6 +92,7 @@ impl OverloadDetector {
         let mut step = Step {
             overload: over,
             overload_began: over && !c.in_overload,
+            overload_ended: !over && c.in_overload,
             stuck_began: false,
         };
         if over {

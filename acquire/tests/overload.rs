@@ -88,12 +88,24 @@ fn overloads_and_stuck_runs_are_counted_exactly_and_recorded_as_events() {
     };
     assert_eq!(of(Level::Error, "OVERLOAD"), overload_runs);
     assert_eq!(of(Level::Warning, "STUCK"), stuck);
-    // Each overload event's device time is a sample where a run begins.
+    // Each run that ends before the record does has its end event.
+    let ends_inside = overload_runs - usize::from(base.last().is_some_and(over));
+    assert_eq!(of(Level::Info, "OVERLOAD"), ends_inside);
+    // Each begin event's device time is a sample where a run begins, each end event's the
+    // first sample after one; read back, the runs are the recorded column's, frame for frame.
     let t = &cols.device_time_s;
     for e in events.iter().filter(|e| e.text.starts_with("OVERLOAD")) {
         let k = t.iter().position(|&x| Some(x) == e.device_time_s).unwrap();
-        assert!(over(&base[k]) && (k == 0 || !over(&base[k - 1])), "{e:?}");
+        if e.level == Level::Error {
+            assert!(over(&base[k]) && (k == 0 || !over(&base[k - 1])), "{e:?}");
+        } else {
+            assert!(!over(&base[k]) && k > 0 && over(&base[k - 1]), "{e:?}");
+        }
     }
+    let map = datasets::FaultMap::of(&cols.seq, t, &events);
+    let from_column: Vec<usize> = (0..base.len()).filter(|&k| over(&base[k])).collect();
+    let from_map: Vec<usize> = map.overloads.iter().flat_map(|r| r.frames.clone()).collect();
+    assert_eq!(from_map, from_column);
     let summary = String::from_utf8_lossy(&o.stdout);
     assert!(
         summary.contains(&format!(

@@ -58,7 +58,10 @@ pub enum EventKind {
     Warning,
     /// A link fault: a CRC failure, a resync, a disconnect.
     Fault,
-    /// A sample at or beyond its channel's full scale, or a stuck run.
+    /// A sample at or beyond its channel's full scale, or a stuck run. By level: error where an
+    /// overload run begins (its first sample's device time), info where it ends (the first
+    /// sample within range again), warning where a stuck run begins. [`crate::faults`] reads
+    /// the runs back from these.
     Overload,
     /// A limit of `limits.toml` crossed (or cleared).
     Limit,

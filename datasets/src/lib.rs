@@ -35,6 +35,7 @@ pub mod catalog;
 mod chunk;
 mod error;
 pub mod events;
+pub mod faults;
 mod health;
 pub mod import;
 mod layout;
@@ -55,6 +56,7 @@ pub use error::{
     find_cause, open_input, write_stdout,
 };
 pub use events::{EVENTS_TOPIC, Event, EventKind, LIMITS_ATTACHMENT, Level};
+pub use faults::{Break, BreakKind, FaultMap, FaultScanner, OverloadRun};
 pub use health::HealthTracker;
 pub use layout::{ChannelLayout, Field, FrameView, MESSAGE_ENCODING, SCHEMA_ENCODING};
 pub use meta::{
