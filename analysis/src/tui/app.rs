@@ -301,10 +301,28 @@ pub(crate) struct SpectraView {
     pub h1: Vec<(f64, f64)>,
     /// (log10 f, coherence).
     pub coherence: Vec<(f64, f64)>,
+    /// |H1| where the coherence reaches its limit, in runs of neighbouring bins (each drawn
+    /// as a line: a line across an incoherent stretch would draw what was not measured).
+    pub h1_coherent: Vec<Vec<(f64, f64)>>,
+    /// Set when there were too many runs to draw as lines: `h1_coherent` is one run of points.
+    pub coherent_as_points: bool,
+    /// |H1| where it does not (drawn grey, as points).
+    pub h1_incoherent: Vec<(f64, f64)>,
+    /// (log10 f, phase of H1 [deg], wrapped to (-180, 180]) of the coherent bins only: a
+    /// phase unwrapped through noise runs off to thousands of degrees.
+    pub phase_deg: Vec<(f64, f64)>,
     pub band_coherence: f64,
     pub band_h1: f64,
+    /// log10 of the first and last frequency.
     pub f_range: (f64, f64),
+    /// log10 of the excited band's view: the band widened an octave each side, within
+    /// `f_range` (the default frequency axis; `f` shows all).
+    pub band_range: (f64, f64),
 }
+
+/// Runs of neighbouring bins longer than this many are drawn as lines; past it (a noise-
+/// like coherence flickering at the limit) the coherent bins are points too.
+const MAX_COHERENT_RUNS: usize = 64;
 
 /// The dashboard: what is shown and how the keys change it.
 pub struct Dashboard {
@@ -336,6 +354,8 @@ pub struct Dashboard {
     pub(crate) focus: Panel,
     pub(crate) expanded: bool,
     pub(crate) help: bool,
+    /// The FRF's frequency axis over every bin (`f`) rather than the excited band.
+    pub(crate) all_frequencies: bool,
     pub(crate) chooser: Option<usize>,
     pub(crate) status: String,
     pub(crate) ended: Option<String>,
@@ -380,6 +400,7 @@ impl Dashboard {
             view_end: None,
             focus: Panel::Traces,
             expanded: false,
+            all_frequencies: false,
             help: false,
             chooser: None,
             status: String::new(),
@@ -604,6 +625,7 @@ impl Dashboard {
             ..SpectraView::default()
         };
         let (mut n, mut sc, mut sh) = (0usize, 0.0, 0.0);
+        let mut last_coherent: Option<usize> = None;
         for (j, &f) in c.f_hz.iter().enumerate() {
             if f <= 0.0 {
                 continue;
@@ -624,6 +646,20 @@ impl Dashboard {
                 v.h1.push((lf, h1.log10()));
             }
             v.coherence.push((lf, coh[j]));
+            if h1 > 0.0 {
+                if coh[j] >= self.settings.min_coherence {
+                    let phase = c.pxy[j].arg().to_degrees();
+                    v.phase_deg
+                        .push((lf, if phase <= -180.0 { 180.0 } else { phase }));
+                    match v.h1_coherent.last_mut() {
+                        Some(run) if last_coherent.is_some_and(|l| l + 1 == j) => run.push((lf, h1.log10())),
+                        _ => v.h1_coherent.push(vec![(lf, h1.log10())]),
+                    }
+                    last_coherent = Some(j);
+                } else {
+                    v.h1_incoherent.push((lf, h1.log10()));
+                }
+            }
             if f >= lo && f <= hi {
                 n += 1;
                 sc += coh[j];
@@ -637,10 +673,15 @@ impl Dashboard {
             v.band_coherence = f64::NAN;
             v.band_h1 = f64::NAN;
         }
+        if v.h1_coherent.len() > MAX_COHERENT_RUNS {
+            v.h1_coherent = vec![v.h1_coherent.concat()];
+            v.coherent_as_points = true;
+        }
         v.f_range = (
             c.f_hz.get(1).copied().unwrap_or(1.0).log10(),
             c.f_hz.last().copied().unwrap_or(10.0).max(1e-9).log10(),
         );
+        v.band_range = band_view(v.f_range, (lo, hi));
         Some(v)
     }
 
@@ -751,6 +792,7 @@ impl Dashboard {
             KeyCode::Tab => self.focus = next_panel(self.focus, 1),
             KeyCode::BackTab => self.focus = next_panel(self.focus, 3),
             KeyCode::Char('e') | KeyCode::Enter => self.expanded = !self.expanded,
+            KeyCode::Char('f') => self.all_frequencies = !self.all_frequencies,
             KeyCode::Left | KeyCode::Char('h') => self.pan(-0.25),
             KeyCode::Right | KeyCode::Char('l') => self.pan(0.25),
             KeyCode::PageUp => self.pan(-1.0),
@@ -828,6 +870,18 @@ impl Dashboard {
         let lo = (first + self.window_s).min(last);
         self.view_end = Some(end.clamp(lo, last));
     }
+}
+
+/// The frequency axis of the excited band `band_hz`: an octave wider each side, within
+/// `all` (log10 of the first and last bin); `all` itself when the band is outside it.
+pub(crate) fn band_view(all: (f64, f64), band_hz: (f64, f64)) -> (f64, f64) {
+    let (lo, hi) = band_hz;
+    if !(lo > 0.0 && hi > lo && all.0.is_finite() && all.1.is_finite()) {
+        return all;
+    }
+    let a = (lo / 2.0).log10().max(all.0);
+    let b = (hi * 2.0).log10().min(all.1);
+    if b > a { (a, b) } else { all }
 }
 
 fn next_panel(p: Panel, step: usize) -> Panel {

@@ -13,6 +13,8 @@
 mod app;
 mod compare;
 mod events;
+#[cfg(test)]
+mod frf_view_tests;
 mod live;
 mod term;
 mod view;

@@ -455,29 +455,67 @@ impl Dashboard {
                 .render(inner, buf);
             return;
         };
-        let [top, bottom] =
-            Layout::vertical([Constraint::Percentage(62), Constraint::Percentage(38)]).areas(inner);
+        let [top, middle, bottom] = Layout::vertical([
+            Constraint::Percentage(50),
+            Constraint::Percentage(22),
+            Constraint::Percentage(28),
+        ])
+        .areas(inner);
+        // The excited band by default (`f`: every bin), and only what falls in it.
+        let x = if self.all_frequencies {
+            s.f_range
+        } else {
+            s.band_range
+        };
         // The model's |H1| from its own estimate (measured excitation, simulated response).
-        let h1_sim: &[(f64, f64)] = self.sim_spectra.as_ref().map_or(&[], |v| &v.h1);
-        let h1_cmp: &[(f64, f64)] = self.compared.as_ref().map_or(&[], |c| &c.view.h1);
-        let (lo, hi) = y_range(s.h1.iter().chain(h1_sim).chain(h1_cmp));
-        let mut sets = vec![
+        let h1_sim = within(self.sim_spectra.as_ref().map_or(&[], |v| &v.h1), x);
+        let h1_cmp = within(self.compared.as_ref().map_or(&[], |c| &c.view.h1), x);
+        let coherent: Vec<&[(f64, f64)]> = s.h1_coherent.iter().map(|r| within(r, x)).collect();
+        let grey = within(&s.h1_incoherent, x);
+        let (lo, hi) = y_range(
+            coherent
+                .iter()
+                .flat_map(|r| r.iter())
+                .chain(grey)
+                .chain(h1_sim)
+                .chain(h1_cmp),
+        );
+        let line = |name: &'static str, data, color| {
             Dataset::default()
-                .name("measured")
+                .name(name)
                 .marker(Marker::Braille)
                 .graph_type(GraphType::Line)
-                .style(Style::default().fg(MEASURED))
-                .data(&s.h1),
+                .style(Style::default().fg(color))
+                .data(data)
+        };
+        // Bins below the coherence limit in grey points, the coherent ones in runs of lines:
+        // what is drawn bright is what was measured.
+        let mut sets = vec![
+            Dataset::default()
+                .name(format!("γ² < {}", self.settings.min_coherence))
+                .marker(Marker::Braille)
+                .graph_type(GraphType::Scatter)
+                .style(Style::default().fg(Color::DarkGray))
+                .data(grey),
         ];
+        let kind = if s.coherent_as_points {
+            GraphType::Scatter
+        } else {
+            GraphType::Line
+        };
+        for (k, run) in coherent.iter().enumerate().filter(|(_, r)| !r.is_empty()) {
+            let mut d = Dataset::default()
+                .marker(Marker::Braille)
+                .graph_type(kind)
+                .style(Style::default().fg(MEASURED))
+                .data(run);
+            if k == 0 {
+                d = d.name("measured");
+            }
+            sets.push(d);
+        }
         if !h1_sim.is_empty() {
-            sets.push(
-                Dataset::default()
-                    .name("simulated")
-                    .marker(Marker::Braille)
-                    .graph_type(GraphType::Line)
-                    .style(Style::default().fg(SIMULATED))
-                    .data(h1_sim),
-            );
+            sets.push(line("simulated", h1_sim, SIMULATED));
         }
         if let Some(c) = &self.compared {
             sets.push(
@@ -490,17 +528,26 @@ impl Dashboard {
             );
         }
         Chart::new(sets)
-            .x_axis(Axis::default().bounds([s.f_range.0, s.f_range.1]))
+            .x_axis(Axis::default().bounds([x.0, x.1]))
             .y_axis(log_axis((lo, hi), ""))
             .render(top, buf);
-        let mut coh = vec![
+        // Wrapped phase of the coherent bins: points, since a wrap is a jump, not a line.
+        Chart::new(vec![
             Dataset::default()
-                .name("γ²")
+                .name("∠H1")
                 .marker(Marker::Braille)
-                .graph_type(GraphType::Line)
-                .style(Style::default().fg(Color::Green))
-                .data(&s.coherence),
-        ];
+                .graph_type(GraphType::Scatter)
+                .style(Style::default().fg(MEASURED))
+                .data(within(&s.phase_deg, x)),
+        ])
+        .x_axis(Axis::default().bounds([x.0, x.1]))
+        .y_axis(
+            Axis::default()
+                .bounds([-180.0, 180.0])
+                .labels(["-180°", "0", "180°"]),
+        )
+        .render(middle, buf);
+        let mut coh = vec![line("γ²", within(&s.coherence, x), Color::Green)];
         if let Some(c) = &self.compared {
             coh.push(
                 Dataset::default()
@@ -508,11 +555,11 @@ impl Dashboard {
                     .marker(Marker::Braille)
                     .graph_type(GraphType::Line)
                     .style(Style::default().fg(COMPARED))
-                    .data(&c.view.coherence),
+                    .data(within(&c.view.coherence, x)),
             );
         }
         Chart::new(coh)
-            .x_axis(log_axis(s.f_range, "Hz"))
+            .x_axis(log_axis(x, "Hz"))
             .y_axis(Axis::default().bounds([0.0, 1.0]).labels(["0", "γ² 1"]))
             .render(bottom, buf);
     }
@@ -741,6 +788,7 @@ fn help(area: Rect, buf: &mut Buffer) {
         ("Home / End", "start / end of the kept history (paused)"),
         ("tab, shift-tab", "next / previous panel"),
         ("e, enter", "expand the panel / back"),
+        ("f", "FRF frequency axis: the excited band / every bin"),
         ("c", "choose the channels shown as traces"),
         (
             "m",
@@ -818,6 +866,13 @@ fn y_range<'a>(pts: impl Iterator<Item = &'a (f64, f64)>) -> (f64, f64) {
         return (-1.0, 1.0);
     }
     (lo.floor(), hi.ceil().max(lo.floor() + 1.0))
+}
+
+/// The points of `pts` (sorted by x) with x inside `range`.
+fn within(pts: &[(f64, f64)], range: (f64, f64)) -> &[(f64, f64)] {
+    let a = pts.partition_point(|p| p.0 < range.0);
+    let b = pts.partition_point(|p| p.0 <= range.1);
+    &pts[a..b.max(a)]
 }
 
 fn log_axis(range: (f64, f64), unit: &str) -> Axis<'static> {
