@@ -803,42 +803,12 @@ impl<'a> Logger<'a> {
             if step.overload {
                 *self.overloads.entry(c.name.clone()).or_default() += 1;
             }
-            let mut found = Vec::new();
-            if step.overload_began {
-                found.push((
-                    datasets::Level::Error,
-                    format!(
-                        "OVERLOAD {} = {v} {} (at or beyond 98 % of full scale)",
-                        c.name, c.unit
-                    ),
-                ));
-            }
-            if step.overload_ended {
-                // Where the run ends: integrity-gated averaging takes its frames out.
-                found.push((
-                    datasets::Level::Info,
-                    format!("OVERLOAD {} ended: {v} {} is within range", c.name, c.unit),
-                ));
-            }
             if step.stuck_began {
                 *self.stuck_runs.entry(c.name.clone()).or_default() += 1;
-                found.push((
-                    datasets::Level::Warning,
-                    format!(
-                        "STUCK {} held at {v} {} for {} s",
-                        c.name,
-                        c.unit,
-                        self.opts.stuck_after.as_secs_f64()
-                    ),
-                ));
             }
-            for (level, text) in found {
-                let mut e = datasets::Event::new(host_ns, datasets::EventKind::Overload, level, text);
-                e.channel = Some(c.name.clone());
-                e.value = Some(v);
-                e.device_time_s = Some(device_time_s);
-                self.pending_events.push(e);
-            }
+            let stuck_s = self.opts.stuck_after.as_secs_f64();
+            self.pending_events
+                .extend(step.events(&c.name, &c.unit, v, stuck_s, host_ns, device_time_s));
         }
     }
 

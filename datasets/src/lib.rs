@@ -41,6 +41,7 @@ pub mod import;
 mod layout;
 mod mcap_write;
 mod meta;
+pub mod overload;
 mod reader;
 mod recover;
 pub mod sensors;

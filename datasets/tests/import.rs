@@ -568,3 +568,69 @@ fn non_ascii_after_a_time_in_the_preamble() {
     let b = read_back(&out);
     assert_eq!(b.run.source_properties["preamble/Started"], "2025-06-01T14:30+€");
 }
+
+/// A lab's file with a sensor's full scale in sensors.toml: overloads counted per channel
+/// exactly as the column shows them, and each run's begin and end in `/events`, so the
+/// gated analysis can take them out; a channel without a full scale is not checked.
+#[test]
+fn an_import_counts_overloads_against_the_sensors_full_scale() {
+    let dir = tempfile::tempdir().unwrap();
+    // 1 kHz; the encoder (1000 counts per rad, full scale 0.5 rad: overload at 490 counts)
+    // swings a sine of 600 counts, noise-free but never the same value twice in a row.
+    let n = 2000;
+    let mut text = String::from("time [s],enc [counts],p1 [V]\n");
+    let enc: Vec<f64> = (0..n)
+        .map(|i| {
+            (600.0 * (2.0 * std::f64::consts::PI * 3.0 * i as f64 / 1000.0).sin()).round()
+                + 0.25 * (i % 2) as f64
+        })
+        .collect();
+    for (i, e) in enc.iter().enumerate() {
+        text.push_str(&format!("{},{e},{}\n", i as f64 / 1000.0, 1.0 + i as f64 * 1e-4));
+    }
+    let src = write(dir.path(), "clip.csv", text.as_bytes());
+    let toml = "[sensor.frame_angle_rad]\nsensitivity = 1000.0\nsource_unit = \"counts\"\n\
+                unit = \"rad\"\nfull_scale = 0.5\n";
+    let sensors = write(dir.path(), "sensors.toml", toml.as_bytes());
+    let out = dir.path().join("run.mcap");
+    let mut s = settings(&src, &out);
+    s.map = vec![
+        ("frame_angle_rad".into(), "enc".into()),
+        ("p1_pa".into(), "p1".into()),
+    ];
+    s.sensors = Some(sensors);
+    let summary = import(&s).unwrap();
+    let b = read_back(&out);
+    let col = b.cols.field("frame_angle_rad").unwrap();
+    let over: Vec<bool> = col.iter().map(|v| v.abs() >= 0.98 * 0.5).collect();
+    let count = over.iter().filter(|&&o| o).count() as u64;
+    let begins = (0..n).filter(|&i| over[i] && (i == 0 || !over[i - 1])).count();
+    let ends = (1..n).filter(|&i| !over[i] && over[i - 1]).count();
+    assert!(
+        count > 100 && begins >= 10,
+        "a clipped sine: {count} samples, {begins} runs"
+    );
+    assert_eq!(
+        b.health.overloads.get("frame_angle_rad"),
+        Some(&count),
+        "{:?}",
+        b.health
+    );
+    assert_eq!(b.health.overloads.len(), 1);
+    assert_eq!(b.health.overload_checked, ["frame_angle_rad"]);
+    assert_eq!(summary.health, b.health);
+    let events = b.rec.events().unwrap();
+    let of = |level| {
+        events
+            .iter()
+            .filter(|e| e.kind == datasets::EventKind::Overload && e.level == level)
+            .count()
+    };
+    assert_eq!(of(datasets::Level::Error), begins);
+    assert_eq!(of(datasets::Level::Info), ends);
+    // Read back as the gate reads them: the runs are the column's, frame for frame.
+    let map = datasets::FaultMap::of(&b.cols.seq, &b.cols.device_time_s, &events);
+    let from_map: Vec<usize> = map.overloads.iter().flat_map(|r| r.frames.clone()).collect();
+    let from_column: Vec<usize> = (0..n).filter(|&i| over[i]).collect();
+    assert_eq!(from_map, from_column);
+}

@@ -404,6 +404,26 @@ fn render_import(s: &datasets::import::ImportSummary) -> String {
         "time base: fs {:.6} Hz, jitter rms {:.3e} s max {:.3e} s, gaps {} ({} samples missing)\n",
         h.fs_device_hz, h.jitter_rms_s, h.jitter_max_s, h.gaps, h.frames_missing
     );
+    let list = |m: &std::collections::BTreeMap<String, u64>| {
+        m.iter()
+            .map(|(k, n)| format!("{k} {n}"))
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
+    if !h.overloads.is_empty() {
+        text += &format!(
+            "OVERLOADS (samples at or beyond 98 % of full scale): {}
+",
+            list(&h.overloads)
+        );
+    }
+    if !h.stuck_runs.is_empty() {
+        text += &format!(
+            "stuck runs (one value held 0.5 s or more): {}
+",
+            list(&h.stuck_runs)
+        );
+    }
     text
 }
 

@@ -20,8 +20,13 @@ use crate::error::{DatasetError, Result, check_output};
 use crate::health::HealthTracker;
 use crate::layout::ChannelLayout;
 use crate::meta::{Health, RigInfo, RunInfo, utc_rfc3339};
+use crate::overload::{FullScale, OverloadDetector};
 use crate::sensors::{SENSORS_ATTACHMENT, SensorFile, apply};
 use crate::writer::{Frame, WriterOptions};
+use std::collections::BTreeMap;
+
+/// One value held this long is a stuck run, as `acquire`'s default `--stuck-after`.
+const STUCK_AFTER_S: f64 = 0.5;
 
 /// Rows read and written per batch.
 pub const BATCH_ROWS: usize = 8192;
@@ -312,6 +317,20 @@ fn write(
     let channel = writer.add_channel(layout)?;
 
     let width = selected.len();
+    // Overloads where a sensor states its full scale, and stuck runs on every channel, as a
+    // live run counts them: per channel in `health`, where they begin and end in `/events`.
+    let full_scales: Vec<FullScale> = plan
+        .fields
+        .iter()
+        .map(|p| match p.sensor.as_ref().and_then(|s| s.full_scale) {
+            Some(fs) => FullScale::Si(fs),
+            None => FullScale::None,
+        })
+        .collect();
+    let stuck_after = (STUCK_AFTER_S * dt.map_or(1000.0, |dt| 1.0 / dt)).round() as u64;
+    let mut overload = OverloadDetector::new(full_scales.clone(), stuck_after);
+    let (mut overloads, mut stuck_runs) = (BTreeMap::new(), BTreeMap::new());
+    let mut events = Vec::new();
     let mut health = HealthTracker::new();
     let mut k: u64 = 0;
     let mut prev_seq: Option<u64> = None;
@@ -331,11 +350,24 @@ fn write(
                 _ => k,
             };
             prev_seq = Some(seq);
-            for (j, p) in plan.fields.iter().enumerate() {
-                let v = values[r * width + j];
-                frame[j] = p.sensor.as_ref().map_or(v, |s| apply(s, v));
-            }
             let log_ns = start_ns.saturating_add((t * 1e9).round() as u64);
+            for (j, p) in plan.fields.iter().enumerate() {
+                let raw = values[r * width + j];
+                let v = p.sensor.as_ref().map_or(raw, |s| apply(s, raw));
+                frame[j] = v;
+                let step = overload.observe(j, v, raw);
+                let name = &p.field.name;
+                if step.overload {
+                    *overloads.entry(name.clone()).or_insert(0u64) += 1;
+                }
+                if step.stuck_began {
+                    *stuck_runs.entry(name.clone()).or_insert(0u64) += 1;
+                }
+                events.extend(step.events(name, &p.field.unit, v, STUCK_AFTER_S, log_ns, t));
+            }
+            for e in events.drain(..) {
+                writer.write_event(&e)?;
+            }
             health.observe(seq, t, log_ns);
             writer.write_frame(
                 channel,
@@ -353,7 +385,16 @@ fn write(
         values.clear();
         rows = source.read_rows(&selected, BATCH_ROWS, &mut times, &mut values)?;
     }
-    let health = health.health();
+    let mut health = health.health();
+    health.overloads = overloads;
+    health.stuck_runs = stuck_runs;
+    health.overload_checked = plan
+        .fields
+        .iter()
+        .zip(&full_scales)
+        .filter(|(_, fs)| **fs != FullScale::None)
+        .map(|(p, _)| p.field.name.clone())
+        .collect();
     writer.write_metadata(&health)?;
     let summary = writer.finish()?;
     Ok(ImportSummary {
