@@ -41,6 +41,52 @@ pub struct Faults {
     pub disconnect_for_s: f64,
 }
 
+/// The base excitation's shape (`--excitation`). Its amplitude is `base_std_rad` for each:
+/// the standard deviation of the random one, the height of a step or a tap.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub enum Shape {
+    /// Band-limited Gaussian noise (`band_hz`).
+    #[default]
+    Random,
+    /// A square wave from rest: up to the amplitude at `every_s`, back to 0 at `2 every_s`,
+    /// up again at `3 every_s`, ... (`--step-every`): rising steps, then falling ones.
+    Step { every_s: f64 },
+    /// Taps: a half-sine pulse of the amplitude and `width_s` at `every_s`, `2 every_s`, ...
+    /// (`--tap-every`, `--tap-width`), the base at rest between them.
+    Tap { every_s: f64, width_s: f64 },
+}
+
+impl Shape {
+    /// The base angle at device time `t` [s] with amplitude `a` (not for `Random`).
+    pub fn at(self, t: f64, a: f64) -> f64 {
+        match self {
+            Self::Random => 0.0,
+            Self::Step { every_s } => {
+                let k = (t / every_s).floor();
+                if k >= 1.0 && k % 2.0 == 1.0 { a } else { 0.0 }
+            }
+            Self::Tap { every_s, width_s } => {
+                let k = (t / every_s).floor();
+                let dt = t - k * every_s;
+                if k >= 1.0 && dt < width_s {
+                    a * (std::f64::consts::PI * dt / width_s).sin()
+                } else {
+                    0.0
+                }
+            }
+        }
+    }
+
+    /// `random`, `step every 2 s`, `tap every 2 s (0.01 s half-sine)`
+    pub fn describe(self) -> String {
+        match self {
+            Self::Random => "random".into(),
+            Self::Step { every_s } => format!("step every {every_s} s"),
+            Self::Tap { every_s, width_s } => format!("tap every {every_s} s ({width_s} s half-sine)"),
+        }
+    }
+}
+
 /// Everything that defines an emulated rig.
 #[derive(Debug, Clone, PartialEq)]
 pub struct EmulatorConfig {
@@ -65,6 +111,8 @@ pub struct EmulatorConfig {
     /// Channels given a lower full scale (field, SI value): a 16-bit converter whose rails are
     /// at that value, so that the excitation drives it into overloads (`--overload-at`).
     pub overload_at: Vec<(String, f64)>,
+    /// The base excitation's shape; its amplitude is `base_std_rad`.
+    pub shape: Shape,
 }
 
 impl Default for EmulatorConfig {
@@ -83,6 +131,7 @@ impl Default for EmulatorConfig {
             force: ForceParams::default(),
             faults: Faults::default(),
             overload_at: Vec::new(),
+            shape: Shape::Random,
         }
     }
 }
@@ -114,6 +163,21 @@ impl EmulatorConfig {
             if !(v.is_finite() && v >= 0.0) {
                 return bad(name, format!("{v} (a finite value >= 0)"));
             }
+        }
+        match self.shape {
+            Shape::Random => {}
+            Shape::Step { every_s } | Shape::Tap { every_s, .. }
+                if !(every_s.is_finite() && every_s * self.fs_hz >= 2.0) =>
+            {
+                return bad("every_s", format!("{every_s} s (at least two samples)"));
+            }
+            Shape::Tap { every_s, width_s } if !(width_s * self.fs_hz >= 2.0 && width_s < every_s) => {
+                return bad(
+                    "width_s",
+                    format!("{width_s} s (at least two samples, shorter than the {every_s} s between taps)"),
+                );
+            }
+            _ => {}
         }
         if !(self.clock_ppm.is_finite() && self.clock_ppm.abs() < 10_000.0) {
             return bad("clock_ppm", format!("{} (|ppm| < 10000)", self.clock_ppm));
@@ -260,6 +324,7 @@ impl Excitation {
         }
     }
 
+    /// The next sample of the noise.
     pub fn sample(&mut self) -> f64 {
         let mut v: f64 = StandardNormal.sample(&mut self.rng);
         for s in &mut self.sections {
@@ -310,7 +375,11 @@ impl Rig {
     fn build(cfg: &EmulatorConfig) -> Result<Self> {
         let mut excitation = Excitation::new(cfg.band_hz, cfg.fs_hz, cfg.base_std_rad, cfg.seed);
         // The plant starts one sample before the first one sent, at rest.
-        let (t0, phi0) = (-1.0 / cfg.fs_hz, excitation.sample());
+        let t0 = -1.0 / cfg.fs_hz;
+        let phi0 = match cfg.shape {
+            Shape::Random => excitation.sample(),
+            shape => shape.at(t0, cfg.base_std_rad),
+        };
         let settings = ReplaySettings::default();
         let plant = match cfg.profile {
             Profile::Tandem => Stream::Tandem(Box::new(TandemStream::new(&cfg.tandem, &settings, t0, phi0)?)),
@@ -421,7 +490,10 @@ impl Rig {
     pub fn next_sample(&mut self) -> Result<DeviceSample> {
         let k = self.k;
         let t = k as f64 / self.cfg.fs_hz;
-        let phi = self.excitation.sample();
+        let phi = match self.cfg.shape {
+            Shape::Random => self.excitation.sample(),
+            shape => shape.at(t, self.cfg.base_std_rad),
+        };
         let mut truth = Vec::with_capacity(self.descriptor.channels.len());
         truth.push(phi);
         match &mut self.plant {

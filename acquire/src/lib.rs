@@ -17,6 +17,8 @@
 //!   needed, the auto-stop of `--until-confident`).
 //! - [`limits`]: `limits.toml`, its warn and alarm levels checked on every written sample
 //!   (the zones a pure state machine, [`limits::state`]); [`marks`]: operator markers on a signal.
+//! - [`trigger`]: triggered capture (`--trigger`), the pure state machine that decides which
+//!   samples a capture holds; the logger records only those.
 //!
 //! Only this crate opens a serial port. It never depends on polars.
 //!
@@ -50,6 +52,7 @@ pub mod marks;
 pub mod overload;
 pub mod port;
 pub mod session;
+pub mod trigger;
 pub mod wire;
 
 pub use error::{AcquireError, Fault, Result};

@@ -95,6 +95,8 @@ pub struct LogOptions {
     pub limits: Option<crate::limits::LimitFile>,
     /// End the run (as a stop does) at the first alarm of `limits`, with an `auto_stop` event.
     pub stop_on_alarm: bool,
+    /// Record only triggered captures ([`crate::trigger`]); the run ends after the last.
+    pub trigger: Option<crate::trigger::TriggerSettings>,
 }
 
 impl LogOptions {
@@ -117,6 +119,7 @@ impl LogOptions {
             stuck_after: Duration::from_millis(500),
             limits: None,
             stop_on_alarm: false,
+            trigger: None,
         }
     }
 }
@@ -150,6 +153,15 @@ impl LogOptions {
             && b < MIN_SPLIT_BYTES
         {
             return bad("split_bytes", format!("{b} bytes (at least 1 MB)"));
+        }
+        if let Some(t) = &self.trigger {
+            t.check()?;
+            if self.split_every.is_some() || self.split_bytes.is_some() {
+                return bad(
+                    "trigger",
+                    "a triggered run keeps its captures in one file (no splits)".into(),
+                );
+            }
         }
         if self.stop_on_alarm
             && !self.limits.as_ref().is_some_and(|l| {
@@ -246,6 +258,8 @@ pub struct Live {
     pub sensors: std::collections::BTreeMap<String, datasets::Sensor>,
     /// The channels out of their normal zone (`--limits`): "ALARM precession_angle_rad".
     pub limits: Vec<String>,
+    /// A triggered run's captures: (taken, asked for).
+    pub captures: Option<(u32, u32)>,
 }
 
 impl Live {
@@ -275,6 +289,9 @@ impl Live {
         if !self.limits.is_empty() {
             s.push_str(&format!("  {}", self.limits.join(", ")));
         }
+        if let Some((n, of)) = self.captures {
+            s.push_str(&format!("  captures {n}/{of}"));
+        }
         s
     }
 }
@@ -299,6 +316,8 @@ pub struct LogReport {
     pub alarm_stop: Option<crate::limits::AlarmStop>,
     /// Events written to `/events`, by kind.
     pub events: BTreeMap<datasets::EventKind, u64>,
+    /// A triggered run's captures: (taken, asked for).
+    pub captures: Option<(u32, u32)>,
 }
 
 impl LogReport {
@@ -370,6 +389,12 @@ impl LogReport {
                 } else {
                     list(&h.stuck_runs)
                 },
+            ));
+        }
+        if let Some((n, of)) = self.captures {
+            s.push_str(&format!(
+                "  captures {n} of {of}; {} frames not captured (between captures: no loss)\n",
+                h.not_captured
             ));
         }
         if !self.events.is_empty() {
@@ -679,6 +704,8 @@ pub struct Logger<'a> {
     /// The device time of the last sample written [s].
     last_device_s: Option<f64>,
     events_written: BTreeMap<datasets::EventKind, u64>,
+    /// The trigger of a triggered run, once the descriptor named its channel.
+    trigger: Option<crate::trigger::Armed>,
 }
 
 type Counts = BTreeMap<String, u64>;
@@ -758,6 +785,7 @@ impl<'a> Logger<'a> {
             alarm_stop: None,
             last_device_s: None,
             events_written: BTreeMap::new(),
+            trigger: None,
         })
     }
 
@@ -1091,10 +1119,20 @@ impl<'a> Logger<'a> {
         let Some(mut f) = self.file.take() else {
             return Ok(());
         };
+        if let Some(t) = self.trigger.as_mut() {
+            let all = &mut self.health_all;
+            t.finish(&mut |h| {
+                f.health.not_captured(h.seq, h.device_time_s, h.log_time_ns);
+                all.not_captured(h.seq, h.device_time_s, h.log_time_ns);
+            });
+        }
         let health = self.health_of(&f.health, (f.first_counters, f.first_drops, f.first_disconnects));
         let health = self.with_overloads(health, Some(&f.first_overloads));
         self.file_base = (self.counters, self.host_drops, self.disconnects);
         let result = hook(&mut f.writer, last);
+        if let Some(t) = &self.trigger {
+            f.writer.write_metadata(&t.record())?;
+        }
         f.writer.write_metadata(&health)?;
         f.writer.finish()?;
         result
@@ -1136,6 +1174,7 @@ impl<'a> Logger<'a> {
             last_values: self.last_values.clone(),
             sensors: self.sensors.clone(),
             limits: self.monitor.as_ref().map(|m| m.active()).unwrap_or_default(),
+            captures: self.trigger.as_ref().map(crate::trigger::Armed::captures),
         }
     }
 
@@ -1203,6 +1242,41 @@ impl<'a> Logger<'a> {
             // A rig without a clock (text lines without a time column): the host's.
             let device_time_s = if dev.is_nan() { host_s } else { dev };
             self.map.observe(device_time_s, host_s);
+            let values = &values_in[i * n_ch..(i + 1) * n_ch];
+            if let Some(t) = self.trigger.as_mut() {
+                let held = crate::trigger::Held {
+                    seq,
+                    device_time_s,
+                    log_time_ns: b.host_ns,
+                    values: values.to_vec(),
+                };
+                let (map, epoch_ns) = (&self.map, self.clock.epoch_ns);
+                let all = &mut self.health_all;
+                let fired = t.feed(held, &mut |h: crate::trigger::Held, captured| {
+                    if !captured {
+                        f.health.not_captured(h.seq, h.device_time_s, h.log_time_ns);
+                        all.not_captured(h.seq, h.device_time_s, h.log_time_ns);
+                        return Ok(());
+                    }
+                    f.health.observe(h.seq, h.device_time_s, h.log_time_ns);
+                    all.observe(h.seq, h.device_time_s, h.log_time_ns);
+                    let publish_s = map.map(h.device_time_s).max(0.0);
+                    f.writer.write_frame(
+                        f.channel,
+                        &Frame {
+                            seq: h.seq,
+                            device_time_s: h.device_time_s,
+                            log_time_ns: h.log_time_ns,
+                            publish_time_ns: (epoch_ns + (publish_s * 1e9) as u64).min(h.log_time_ns),
+                            values: &h.values,
+                        },
+                    )
+                })?;
+                if let Some(e) = fired {
+                    self.pending_events.push(e);
+                }
+                continue;
+            }
             let publish_s = self.map.map(device_time_s).max(0.0);
             // The device time on the host clock says when the sample was taken, so it cannot be
             // later than when its bytes were received; where the clock map runs ahead of that
@@ -1211,7 +1285,6 @@ impl<'a> Logger<'a> {
             let publish_time_ns = (self.clock.epoch_ns + (publish_s * 1e9) as u64).min(b.host_ns);
             f.health.observe(seq, device_time_s, b.host_ns);
             self.health_all.observe(seq, device_time_s, b.host_ns);
-            let values = &values_in[i * n_ch..(i + 1) * n_ch];
             f.writer.write_frame(
                 f.channel,
                 &Frame {
@@ -1240,6 +1313,10 @@ impl<'a> Logger<'a> {
             .extend_from_slice(&values_in[values_in.len() - n_ch..]);
         self.last_device_s = b.device_s.last().map(|&t| if t.is_nan() { host_s } else { t });
         self.check_limits(b.host_ns, &b.device_s, host_s, values_in, n_ch);
+        if self.trigger.as_ref().is_some_and(crate::trigger::Armed::done) {
+            // As a confident run: the last capture is whole, the run ends (and drains).
+            self.stop.store(true, Ordering::SeqCst);
+        }
         if let Some(tap) = self.tap.as_mut() {
             if b.device_s.iter().any(|t| t.is_nan()) {
                 let t: Vec<f64> = b
@@ -1356,6 +1433,7 @@ impl<'a> Logger<'a> {
             cpu_s: cpu_seconds() - cpu0,
             alarm_stop: self.alarm_stop.take(),
             events: std::mem::take(&mut self.events_written),
+            captures: self.trigger.as_ref().map(crate::trigger::Armed::captures),
         })
     }
 
@@ -1413,6 +1491,22 @@ impl<'a> Logger<'a> {
                         if let Some(limits) = &self.opts.limits {
                             let names: Vec<&str> = d.channels.iter().map(|c| c.name.as_str()).collect();
                             self.monitor = Some(crate::limits::Monitor::new(limits, &names)?);
+                        }
+                    }
+                    if let Some(t) = &self.opts.trigger {
+                        if d.sample_rate_hz.is_nan() || d.sample_rate_hz <= 0.0 {
+                            return Err(AcquireError::Setting {
+                                name: "trigger",
+                                reason: "the rig states no sample rate, and captures are counted in samples"
+                                    .into(),
+                            });
+                        }
+                        let at = t
+                            .condition
+                            .channel_index(d.channels.iter().map(|c| c.name.as_str()))?;
+                        match self.trigger.as_mut() {
+                            Some(armed) => armed.channel = at,
+                            None => self.trigger = Some(crate::trigger::Armed::new(t, at, d.sample_rate_hz)),
                         }
                     }
                     self.descriptor = Some(d);

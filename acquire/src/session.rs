@@ -72,6 +72,9 @@ impl Outcome {
             "cpu_s": r.cpu_s,
             "events": r.events.iter().map(|(k, n)| (k.as_str().to_owned(), serde_json::Value::from(*n))).collect::<serde_json::Map<_, _>>(),
         });
+        if let Some((taken, asked)) = r.captures {
+            v["captures"] = serde_json::json!({ "taken": taken, "asked": asked });
+        }
         if let Some(a) = &r.alarm_stop {
             v["stopped_on_alarm"] = serde_json::json!({
                 "channel": a.channel,
@@ -112,6 +115,7 @@ pub fn emulator_record(cfg: &EmulatorConfig, with_truth_file: bool, r: &Emulator
         bytes_sent: r.bytes_sent,
         descriptors_sent: r.descriptors_sent,
         overloads: r.overloads.clone(),
+        excitation: cfg.shape.describe(),
     }
 }
 

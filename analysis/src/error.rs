@@ -117,6 +117,8 @@ pub enum AnalysisError {
     },
     /// The linearized model evaluates to a non-finite value: parameters its arithmetic cannot
     /// carry (an `h_n_m_s` of 1e308, say).
+    #[error("{}: {reason}", path.display())]
+    Captures { path: PathBuf, reason: String },
     #[error(
         "{params}: the linearized model's |T| at {f_hz:.4} Hz is {value} (not a finite number): {}",
         match culprits.as_slice() {

@@ -51,6 +51,7 @@ pub mod spectral;
 #[cfg(feature = "cli")]
 pub mod stream;
 #[cfg(feature = "tui")]
+pub mod triggered;
 pub mod tui;
 pub mod uff;
 pub mod validation;

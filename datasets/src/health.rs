@@ -55,6 +55,7 @@ pub struct HealthTracker {
     gaps: u64,
     frames_missing: u64,
     seq_reversals: u64,
+    not_captured: u64,
 }
 
 impl HealthTracker {
@@ -86,6 +87,16 @@ impl HealthTracker {
         self.last = Some((seq, device_time_s, log_time_ns));
     }
 
+    /// A frame that came in good order and was left out on purpose (between the captures of
+    /// a triggered run): it moves the counter on, so the next recorded frame is no gap, and
+    /// counts as `not_captured`, not as a frame or a loss.
+    pub fn not_captured(&mut self, seq: u64, device_time_s: f64, log_time_ns: u64) {
+        let frames = self.frames;
+        self.observe(seq, device_time_s, log_time_ns);
+        self.frames = frames;
+        self.not_captured += 1;
+    }
+
     /// Frames seen so far.
     pub fn frames(&self) -> u64 {
         self.frames
@@ -113,6 +124,7 @@ impl HealthTracker {
             gaps: self.gaps,
             frames_missing: self.frames_missing,
             seq_reversals: self.seq_reversals,
+            not_captured: self.not_captured,
             ..Health::default()
         }
     }
@@ -137,6 +149,29 @@ mod tests {
         assert_eq!((r.first_seq, r.last_seq), (0, 299));
         assert!((r.fs_device_hz - fs).abs() < 1e-9, "{}", r.fs_device_hz);
         assert!(r.jitter_rms_s < 1e-15 && r.host_jitter_rms_s < 1e-15);
+    }
+
+    #[test]
+    fn frames_not_captured_are_no_gap() {
+        let mut h = HealthTracker::new();
+        for s in 0..300u64 {
+            // Captured: 0-99 and 200-299; a link loss at 250-251; 100-199 left out.
+            if (250..252).contains(&s) {
+                continue;
+            }
+            if (100..200).contains(&s) {
+                h.not_captured(s, s as f64 * 1e-3, s * 1_000_000);
+            } else {
+                h.observe(s, s as f64 * 1e-3, s * 1_000_000);
+            }
+        }
+        let r = h.health();
+        assert_eq!((r.frames, r.not_captured), (198, 100));
+        assert_eq!((r.gaps, r.frames_missing), (1, 2));
+        assert_eq!(
+            r.frames + r.frames_missing + r.not_captured,
+            r.last_seq - r.first_seq + 1
+        );
     }
 
     #[test]

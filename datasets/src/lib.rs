@@ -61,7 +61,7 @@ pub use health::HealthTracker;
 pub use layout::{ChannelLayout, Field, FrameView, MESSAGE_ENCODING, SCHEMA_ENCODING};
 pub use meta::{
     Calibration, EmulatorRecord, Health, Injected, MetadataRecord, Provenance, RigInfo, RunInfo, Sensor,
-    SynthInfo, civil_day, from_map, to_map, utc_rfc3339,
+    SynthInfo, TriggerRecord, civil_day, from_map, to_map, utc_rfc3339,
 };
 pub use reader::{
     AttachmentData, ChannelInfo, ColumnBatches, Columns, Completeness, FrameIter, RecordedFrame, Recording,

@@ -245,6 +245,11 @@ pub struct Health {
     /// The channels checked for overloads (those with a full scale), by name.
     #[serde(default)]
     pub overload_checked: Vec<String>,
+    /// Frames that came in good order but were left out on purpose: a triggered run
+    /// (`acquire --trigger`) records only its captures. Not a loss: `frames_missing` counts
+    /// only what the link lost, so `frames + frames_missing + not_captured` spans the counter.
+    #[serde(default)]
+    pub not_captured: u64,
 }
 
 impl MetadataRecord for Health {
@@ -323,10 +328,43 @@ pub struct EmulatorRecord {
     /// beyond 98 % of it.
     #[serde(default)]
     pub overloads: BTreeMap<String, u64>,
+    /// The base excitation's shape: `random` (band-limited noise of `base_std_rad`), or
+    /// `step every 2 s`, `tap every 2 s (0.01 s half-sine)` of that amplitude.
+    #[serde(default)]
+    pub excitation: String,
 }
 
 impl MetadataRecord for EmulatorRecord {
     const NAME: &'static str = "emulator";
+}
+
+/// The `trigger` record of a triggered run (`acquire --trigger`): the condition and the
+/// capture lengths. A capture is `pre_samples` frames before the trigger sample (the first
+/// sample beyond the level), the trigger sample, and `post_samples - 1` frames after it:
+/// `pre_samples + post_samples` frames, the device time [t - pre, t + post) of the trigger
+/// sample's t. Each capture is also a `trigger` event with the trigger sample's device time.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, serde::Deserialize)]
+pub struct TriggerRecord {
+    /// The condition as given: `frame_angle_rad > 0.005`.
+    pub condition: String,
+    pub channel: String,
+    /// `rising` (`>`) or `falling` (`<`).
+    pub slope: String,
+    pub level: f64,
+    /// How far on the other side of the level the signal must have been to arm.
+    pub hysteresis: f64,
+    pub pretrigger_s: f64,
+    pub posttrigger_s: f64,
+    pub pre_samples: u64,
+    pub post_samples: u64,
+    /// Captures asked for (`--rearm`).
+    pub rearm: u32,
+    /// Captures taken into this file.
+    pub captures: u32,
+}
+
+impl MetadataRecord for TriggerRecord {
+    const NAME: &'static str = "trigger";
 }
 
 /// What the emulator's fault injector did, to hold the decoder's counters to.

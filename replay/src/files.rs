@@ -72,6 +72,8 @@ pub enum FilesError {
     },
     #[error("{}: the device times do not advance", input.display())]
     TimesDoNotAdvance { input: PathBuf },
+    #[error("{}: {reason}", input.display())]
+    Capture { input: PathBuf, reason: String },
     #[error("unknown scenario {name:?} (known: {}, all)", scenario::NAMES.join(", "))]
     UnknownScenario { name: String },
     #[error("{}: {reason}", path.display())]
@@ -210,6 +212,8 @@ pub struct ReplayOptions {
     pub settings: ReplaySettings,
     /// Replay across gaps of the device counter instead of refusing them.
     pub allow_gaps: bool,
+    /// Replay only this capture of a triggered recording (1-based, [`capture::capture_seqs`]).
+    pub capture: Option<u32>,
     /// Replace existing outputs.
     pub overwrite: bool,
 }
@@ -458,6 +462,9 @@ impl SimOutput {
         settings_map.insert("input_topic".into(), input.topic.clone());
         settings_map.insert("input_field".into(), input.field.clone());
         settings_map.insert("allow_gaps".into(), o.allow_gaps.to_string());
+        if let Some(k) = o.capture {
+            settings_map.insert("capture".into(), k.to_string());
+        }
         let integrity = input.rec.integrity_note();
         if let Some(note) = &integrity {
             settings_map.insert("input_integrity".into(), note.clone());
@@ -481,10 +488,10 @@ impl SimOutput {
 
 /// The number of frames of `topic` and the span of their device times (last minus first),
 /// read through once: what the RK4 step's budget for the whole record needs before any work.
-fn record_span(rec: &Recording, topic: &str) -> Result<(u64, f64)> {
+fn record_span(rec: &Recording, topic: &str, only: Option<(u64, u64)>) -> Result<(u64, f64)> {
     let (mut frames, mut first, mut last) = (0u64, None, 0.0);
     for batch in rec.column_batches(topic, TimeRange::ALL)? {
-        let cols = batch?;
+        let cols = capture::select(batch?, only);
         if let (Some(&a), Some(&b)) = (cols.device_time_s.first(), cols.device_time_s.last()) {
             first.get_or_insert(a);
             last = b;
@@ -496,6 +503,9 @@ fn record_span(rec: &Recording, topic: &str) -> Result<(u64, f64)> {
     Ok((frames, first.map_or(0.0, |f| last - f)))
 }
 
+#[path = "files_capture.rs"]
+pub mod capture;
+
 /// Column batches as [`read_ahead`] hands them on.
 type Batches<'a> = dyn Iterator<Item = datasets::Result<datasets::Columns>> + 'a;
 
@@ -506,9 +516,12 @@ type Batches<'a> = dyn Iterator<Item = datasets::Result<datasets::Columns>> + 'a
 fn read_ahead(
     rec: &Recording,
     topic: &str,
+    only: Option<(u64, u64)>,
     consume: &mut dyn FnMut(&mut Batches<'_>) -> Result<()>,
 ) -> Result<()> {
-    let batches = rec.column_batches(topic, TimeRange::ALL)?;
+    let batches = rec
+        .column_batches(topic, TimeRange::ALL)?
+        .map(move |b| b.map(|c| capture::select(c, only)));
     std::thread::scope(|s| {
         let (tx, rx) = std::sync::mpsc::sync_channel(1);
         s.spawn(move || {
@@ -546,6 +559,10 @@ pub fn replay_recording(
     let (file, input) = open_input(job, o)?;
     let (rec, topic) = (&input.rec, input.topic.as_str());
     let channel = rec.channel(topic)?;
+    let only = o
+        .capture
+        .map(|k| capture::capture_seqs(rec, &job.input, topic, k))
+        .transpose()?;
     let no_field = |field: &str, purpose| FilesError::NoField {
         input: job.input.clone(),
         topic: topic.to_owned(),
@@ -568,7 +585,7 @@ pub fn replay_recording(
         _ => None,
     };
     if let crate::integrate::Integrator::Rk4 { .. } = o.settings.integrator {
-        let (frames, span_s) = record_span(rec, topic)?;
+        let (frames, span_s) = record_span(rec, topic, only)?;
         crate::engine::check_fixed_step_over(o.settings.integrator, frames, span_s)?;
     }
     let mut stream = sim::SimStream::new(o.model, &file, &o.settings, disturbance.is_some())?;
@@ -580,7 +597,7 @@ pub fn replay_recording(
     let mut gaps = sim::Contiguity::default();
     let (mut t0, mut span_s, mut wall) = (None, 0.0, std::time::Duration::ZERO);
     let (mut t, mut rows, mut unwritten) = (Vec::new(), Vec::new(), Vec::<Stamp>::new());
-    read_ahead(rec, topic, &mut |batches| {
+    read_ahead(rec, topic, only, &mut |batches| {
         for batch in batches {
             let cols = batch?;
             if cols.is_empty() {
@@ -1008,6 +1025,7 @@ mod tests {
             field: None,
             settings: ReplaySettings::default(),
             allow_gaps: false,
+            capture: None,
             overwrite: false,
         }
     }

@@ -108,6 +108,24 @@ struct RecordArgs {
     /// (`kill -USR1 PID`).
     #[arg(long, value_name = "SIGNAL", value_parser = acquire::marks::MarkSignal::parse)]
     mark_on: Option<acquire::marks::MarkSignal>,
+    /// Record only triggered captures: 'CHANNEL > LEVEL' fires on the first sample above LEVEL
+    /// (rising), 'CHANNEL < LEVEL' on the first below it (falling); each capture is a `trigger`
+    /// event. The run ends after the last capture (--rearm).
+    #[arg(long, value_name = "'CHANNEL > LEVEL'")]
+    trigger: Option<String>,
+    /// How far on the other side of LEVEL the signal must have been before the trigger arms
+    /// (default: 10 % of |LEVEL|).
+    #[arg(long, requires = "trigger", allow_negative_numbers = true)]
+    hysteresis: Option<f64>,
+    /// Samples kept before the trigger sample: round(PRETRIGGER * fs).
+    #[arg(long, requires = "trigger", default_value = "0.5s")]
+    pretrigger: String,
+    /// Samples from the trigger sample on: round(POSTTRIGGER * fs), the trigger sample first.
+    #[arg(long, requires = "trigger", default_value = "5s")]
+    posttrigger: String,
+    /// Captures in the file: the trigger arms again after each until N are taken.
+    #[arg(long, requires = "trigger", default_value_t = 1)]
+    rearm: u32,
     /// Print the run's report as JSON on stdout.
     #[arg(long)]
     json: bool,
@@ -222,9 +240,23 @@ struct RigArgs {
     /// Pass band of the base excitation [Hz], e.g. 5-9 for the Liberec bench.
     #[arg(long, default_value = "1-15")]
     band: String,
-    /// Standard deviation of the base angle [rad].
+    /// Standard deviation of the base angle [rad]; with --excitation step or tap, the height
+    /// of each step or tap.
     #[arg(long, default_value_t = 0.01)]
     base_std: f64,
+    /// The base excitation: random (band-limited noise, --band), step (a square wave from
+    /// rest, --step-every) or tap (half-sine taps from rest, --tap-every, --tap-width).
+    #[arg(long, value_enum, default_value_t = ExcitationArg::Random)]
+    excitation: ExcitationArg,
+    /// With --excitation step: the time between steps (up at 1x, down at 2x, ...).
+    #[arg(long, default_value = "2s")]
+    step_every: String,
+    /// With --excitation tap: the time between taps (the first at 1x).
+    #[arg(long, default_value = "2s")]
+    tap_every: String,
+    /// With --excitation tap: the width of each half-sine tap.
+    #[arg(long, default_value = "10ms")]
+    tap_width: String,
     /// Angle sensor noise [rad, standard deviation].
     #[arg(long, default_value_t = 2e-5)]
     angle_noise: f64,
@@ -259,6 +291,13 @@ struct RigArgs {
     /// Write every byte put on the wire to this file.
     #[arg(long)]
     dump: Option<PathBuf>,
+}
+
+#[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum ExcitationArg {
+    Random,
+    Step,
+    Tap,
 }
 
 /// `text` as a duration, the error naming `flag`.
@@ -304,6 +343,16 @@ fn emulator_config(a: &RigArgs) -> Result<(EmulatorConfig, Option<Vec<u8>>)> {
                 Ok((field.trim().to_owned(), v))
             })
             .collect::<Result<_>>()?,
+        shape: match a.excitation {
+            ExcitationArg::Random => emulator::Shape::Random,
+            ExcitationArg::Step => emulator::Shape::Step {
+                every_s: duration("--step-every", &a.step_every)?.as_secs_f64(),
+            },
+            ExcitationArg::Tap => emulator::Shape::Tap {
+                every_s: duration("--tap-every", &a.tap_every)?.as_secs_f64(),
+                width_s: duration("--tap-width", &a.tap_width)?.as_secs_f64(),
+            },
+        },
         ..EmulatorConfig::default()
     };
     let mut truth_file = None;
@@ -418,6 +467,19 @@ fn record(args: RecordArgs) -> Result<ExitCode> {
         .map(acquire::limits::LimitFile::read)
         .transpose()?;
     opts.stop_on_alarm = args.stop_on_alarm;
+    opts.trigger = args
+        .trigger
+        .as_deref()
+        .map(|t| -> Result<_> {
+            Ok(acquire::trigger::TriggerSettings {
+                condition: acquire::trigger::Condition::parse(t)?,
+                hysteresis: args.hysteresis,
+                pretrigger: duration("--pretrigger", &args.pretrigger)?,
+                posttrigger: duration("--posttrigger", &args.posttrigger)?,
+                rearm: args.rearm,
+            })
+        })
+        .transpose()?;
     // Bad settings and existing outputs are refused before anything runs or is created.
     opts.check()?;
     install_signals()?;
@@ -660,6 +722,12 @@ fn flag_of(setting: &str) -> &str {
         "split_every" => "--split-every",
         "split_bytes" => "--split-size",
         "stop_on_alarm" => "--stop-on-alarm",
+        "trigger" => "--trigger",
+        "hysteresis" => "--hysteresis",
+        "posttrigger" => "--posttrigger",
+        "rearm" => "--rearm",
+        "every_s" => "--step-every/--tap-every",
+        "width_s" => "--tap-width",
         other => other,
     }
 }

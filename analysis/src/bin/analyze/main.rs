@@ -60,6 +60,12 @@ enum StreamArg {
     Never,
 }
 
+#[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum Segments {
+    Welch,
+    Triggered,
+}
+
 #[derive(Args, Clone)]
 struct SpectralArgs {
     /// Segment length [samples] (default: 4096, or the largest power of two giving 8 segments).
@@ -244,6 +250,14 @@ enum Command {
         /// Tandem parameter file for the analytic FRF (default: MODEL.md's set).
         #[arg(long)]
         params: Option<PathBuf>,
+        /// welch (overlapping segments of the record) or triggered: one segment per capture of
+        /// a triggered recording (acquire --trigger), exponentially windowed, averaged.
+        #[arg(long, value_enum, default_value_t = Segments::Welch)]
+        segments: Segments,
+        /// With --segments triggered: the exponential window's time constant on input and
+        /// output (90ms, 0.5s; default a quarter of the capture). It adds damping 1/TAU.
+        #[arg(long, value_name = "TAU")]
+        exp_window: Option<String>,
         #[command(flatten)]
         export: Export,
         #[command(flatten)]
@@ -396,11 +410,38 @@ fn run(cli: Cli) -> anyhow::Result<Outcome> {
             io: Transmission { topic, input, output },
             band,
             params,
+            segments,
+            exp_window,
             export,
             spectral,
         } => {
             let band = analysis::metrics::parse_band(&band)?;
             export.check(&spectral)?;
+            if segments == Segments::Triggered {
+                if export.uff.is_some() {
+                    anyhow::bail!(
+                        "--uff: not with --segments triggered (its grid is the capture's, not a Welch one)"
+                    );
+                }
+                let tau = exp_window
+                    .as_deref()
+                    .map(|t| vocab::value::parse_duration(t).map_err(|e| anyhow::anyhow!("--exp-window {e}")))
+                    .transpose()?
+                    .map(|d| d.as_secs_f64());
+                let out = analysis::triggered::cli::frf(
+                    &file,
+                    &topic,
+                    (&input, &output),
+                    band,
+                    params.as_deref(),
+                    tau,
+                )?;
+                spectral.print_with(&out, &export)?;
+                return Ok(Outcome::of(true, false));
+            }
+            if exp_window.is_some() {
+                anyhow::bail!("--exp-window: only with --segments triggered");
+            }
             let s = spectral.load(&file, &topic)?;
             let lost = warn(&s.integrity);
             let out = commands::frf(&s, &input, &output, band, params.as_deref(), &spectral.options())?;

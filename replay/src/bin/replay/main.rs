@@ -98,6 +98,10 @@ struct RunArgs {
     /// Replay across gaps of the device counter (interpolating over them).
     #[arg(long)]
     allow_gaps: bool,
+    /// Replay only capture K (1-based) of a triggered recording (acquire --trigger): its
+    /// pre-trigger start to its post-trigger end.
+    #[arg(long, value_name = "K")]
+    capture: Option<u32>,
     /// Overwrite existing outputs.
     #[arg(long)]
     force: bool,
@@ -271,6 +275,7 @@ fn replay_files(a: &RunArgs) -> anyhow::Result<()> {
         field: a.field.clone(),
         settings: settings(a),
         allow_gaps: a.allow_gaps,
+        capture: a.capture,
         overwrite: a.force,
     };
     options.settings.integrator.validate()?;

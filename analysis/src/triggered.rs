@@ -1,0 +1,182 @@
+//! Transmission functions over the captures of a triggered recording (`acquire --trigger`,
+//! `analyze frf --segments triggered`): one segment per capture, from its pre-trigger start to
+//! its post-trigger end, averaged across captures.
+//!
+//! The window is the exponential one of ring-down (impact) testing, `w(t) = exp(-(t - t0)/tau)`
+//! from the capture's start `t0`, on the response **and on the input alike**. With the same
+//! window on both, each transform is the Laplace transform of the (baseline-removed) signal at
+//! `s = j omega + 1/tau`, so for a system at rest at `t0` whose response has decayed within the
+//! capture the ratio is exactly the transfer function there: `H1(omega) = H(j omega + sigma)`,
+//! `sigma = 1/tau`. A force window on the input only would mix `H` at two different `s`. The
+//! window so adds the damping `sigma` [1/s] to every mode: a mode fitted to `H1` decays at
+//! `sigma_fit`, and its own decay rate is `sigma_fit - sigma` (`zeta omega_n` less `1/tau`).
+//!
+//! Each capture's baseline (the mean of its pre-trigger samples, else its first sample) is
+//! taken off input and output first: the system's rest before the trigger is the zero the
+//! transform needs, as after a step down from a held level.
+
+use std::f64::consts::PI;
+
+use crate::error::{AnalysisError, Result};
+use crate::spectral::C64;
+
+/// H1, H2 and coherence across captures, on the capture's DFT grid.
+#[derive(Debug, Clone)]
+pub struct TriggeredFrf {
+    pub f_hz: Vec<f64>,
+    pub h1: Vec<C64>,
+    pub h2: Vec<C64>,
+    pub coherence: Vec<f64>,
+    /// Captures averaged.
+    pub captures: usize,
+    /// The window's time constant [s] and the damping it adds, sigma = 1/tau [1/s].
+    pub tau_s: f64,
+    pub sigma_per_s: f64,
+}
+
+/// The exponentially windowed transforms `sum_n w_n (v_n - v0) exp(-j 2 pi k n / N)` of one
+/// capture, `v0` its baseline (the mean of its first `pre` samples, else its first).
+fn transform(
+    v: &[f64],
+    pre: usize,
+    fs_hz: f64,
+    tau_s: f64,
+    fft: &dyn realfft::RealToComplex<f64>,
+) -> Result<Vec<C64>> {
+    let base = if pre > 0 {
+        v[..pre].iter().sum::<f64>() / pre as f64
+    } else {
+        v.first().copied().unwrap_or(0.0)
+    };
+    let mut buf: Vec<f64> = v
+        .iter()
+        .enumerate()
+        .map(|(n, &x)| (x - base) * (-(n as f64) / (fs_hz * tau_s)).exp())
+        .collect();
+    let mut out = fft.make_output_vec();
+    fft.process(&mut buf, &mut out)
+        .map_err(|e| AnalysisError::BadSetting {
+            name: "segments",
+            reason: format!("transform of a capture: {e}"),
+        })?;
+    Ok(out)
+}
+
+/// `input -> output` over `captures` (each an (input, output) pair of one capture, all of one
+/// length, `pre` of them before the trigger sample) at `fs_hz`, windowed with `tau_s`.
+pub fn triggered_frf(
+    captures: &[(&[f64], &[f64])],
+    pre: usize,
+    fs_hz: f64,
+    tau_s: f64,
+) -> Result<TriggeredFrf> {
+    let bad = |reason: String| AnalysisError::BadSetting {
+        name: "exp-window",
+        reason,
+    };
+    if !(tau_s.is_finite() && tau_s > 0.0) {
+        return Err(bad(format!("{tau_s} s (a time constant > 0)")));
+    }
+    let Some(&(x0, _)) = captures.first() else {
+        return Err(AnalysisError::BadSetting {
+            name: "segments",
+            reason: "no whole capture to average".into(),
+        });
+    };
+    let n = x0.len();
+    if n < 2 || captures.iter().any(|(x, y)| x.len() != n || y.len() != n) {
+        return Err(AnalysisError::BadSetting {
+            name: "segments",
+            reason: format!("captures of {n} samples, or of lengths that differ"),
+        });
+    }
+    let fft = realfft::RealFftPlanner::<f64>::new().plan_fft_forward(n);
+    let bins = n / 2 + 1;
+    let (mut sxx, mut syy, mut sxy) = (vec![0.0; bins], vec![0.0; bins], vec![C64::new(0.0, 0.0); bins]);
+    for (x, y) in captures {
+        let (fx, fy) = (
+            transform(x, pre, fs_hz, tau_s, fft.as_ref())?,
+            transform(y, pre, fs_hz, tau_s, fft.as_ref())?,
+        );
+        for k in 0..bins {
+            sxx[k] += fx[k].norm_sqr();
+            syy[k] += fy[k].norm_sqr();
+            sxy[k] += fx[k].conj() * fy[k];
+        }
+    }
+    let nan = C64::new(f64::NAN, f64::NAN);
+    let h1 = (0..bins)
+        .map(|k| if sxx[k] > 0.0 { sxy[k] / sxx[k] } else { nan })
+        .collect();
+    // H2 = Syy / Syx, Syx = conj(Sxy).
+    let h2 = (0..bins)
+        .map(|k| {
+            if sxy[k].norm() > 0.0 {
+                sxy[k].conj().inv() * syy[k]
+            } else {
+                nan
+            }
+        })
+        .collect();
+    let coherence = (0..bins)
+        .map(|k| {
+            let d = sxx[k] * syy[k];
+            if d > 0.0 { sxy[k].norm_sqr() / d } else { f64::NAN }
+        })
+        .collect();
+    Ok(TriggeredFrf {
+        f_hz: (0..bins).map(|k| k as f64 * fs_hz / n as f64).collect(),
+        h1,
+        h2,
+        coherence,
+        captures: captures.len(),
+        tau_s,
+        sigma_per_s: 1.0 / tau_s,
+    })
+}
+
+/// `s = j 2 pi f + sigma`: where the windowed estimate samples the transfer function.
+pub fn shifted_s(f_hz: f64, sigma_per_s: f64) -> C64 {
+    C64::new(sigma_per_s, 2.0 * PI * f_hz)
+}
+
+#[cfg(feature = "cli")]
+#[path = "triggered_cli.rs"]
+pub mod cli;
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+    use super::*;
+
+    /// A first-order system y' = -a y + a x, driven by a short pulse from rest: the windowed
+    /// H1 is a / (s + a) at s = j omega + 1/tau (its discrete form, in the limit of a fine step).
+    #[test]
+    fn the_window_shifts_a_first_order_system_by_sigma() {
+        let (fs, a, n): (f64, f64, usize) = (2000.0, 20.0, 8000);
+        let dt = 1.0 / fs;
+        let x: Vec<f64> = (0..n)
+            .map(|i| if (100..110).contains(&i) { 1.0 } else { 0.0 })
+            .collect();
+        // Exact discretization of y' = -a y + a x for x held over each step (zero-order hold).
+        let mut y = vec![0.0; n];
+        let e = (-a * dt).exp();
+        for i in 1..n {
+            y[i] = e * y[i - 1] + (1.0 - e) * x[i - 1];
+        }
+        let tau = 0.5;
+        let r = triggered_frf(&[(&x, &y)], 100, fs, tau).unwrap();
+        for (k, &f) in r.f_hz.iter().enumerate().take(200).skip(1) {
+            // The zero-order hold's discrete transfer function, in z = exp(s dt).
+            let z = (shifted_s(f, 1.0 / tau) * dt).exp();
+            let want = C64::new(1.0 - e, 0.0) / (z - e);
+            assert!(
+                (r.h1[k] - want).norm() < 1e-6 * want.norm(),
+                "{f} Hz: {} {}",
+                r.h1[k],
+                want
+            );
+            assert!((r.coherence[k] - 1.0).abs() < 1e-9);
+        }
+    }
+}
