@@ -58,6 +58,8 @@ pub enum FilesError {
         topic: String,
         field: String,
     },
+    #[error("{}: no clean piece is long enough to calibrate on: {pieces}", input.display())]
+    NoCleanPiece { input: PathBuf, pieces: String },
     #[error("{}: calibration needs gap-free samples (cut the run there)", input.display())]
     CalibrationGap {
         input: PathBuf,
@@ -889,6 +891,66 @@ pub struct CalibrateJob {
     pub band: Option<Band>,
     /// Left out at both ends [s].
     pub skip_s: f64,
+    pub linearization: calibrate::Linearization,
+    /// Fit over the record's clean pieces (the default): no piece spans a gap, a link fault or
+    /// an overload of the fitted channels. Without it a gap is refused, as before.
+    pub gate: bool,
+}
+
+/// What the gated fit used of a record, and why the rest went.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct PieceUse {
+    /// Clean pieces found, and those long enough to fit (2 `skip_s` + 100 samples).
+    pub pieces: usize,
+    pub fitted: usize,
+    /// Frames in the record and in the fitted pieces.
+    pub frames: usize,
+    pub frames_fitted: usize,
+    /// Breaks by kind (`gap`, `counter`, `link`, `clock`), frames missing at gaps, frames
+    /// overloaded on the fitted channels, and frames in pieces too short to fit.
+    pub breaks: BTreeMap<&'static str, usize>,
+    pub missing: u64,
+    pub overloaded: usize,
+    pub too_short: usize,
+    /// The shortest piece fitted [frames].
+    pub min_len: usize,
+}
+
+impl PieceUse {
+    /// One line: "2 of 3 pieces, 57000 of 60000 frames (1 gap, 900 frames missing; 400 in
+    /// pieces shorter than 6.1 s)".
+    pub fn line(&self, fs_hz: f64) -> String {
+        let mut why: Vec<String> = self
+            .breaks
+            .iter()
+            .map(|(k, n)| format!("{n} {k} break{}", if *n == 1 { "" } else { "s" }))
+            .collect();
+        if self.missing > 0 {
+            why.push(format!("{} frames missing", self.missing));
+        }
+        if self.overloaded > 0 {
+            why.push(format!("{} frames overloaded", self.overloaded));
+        }
+        if self.too_short > 0 {
+            why.push(format!(
+                "{} frames in pieces shorter than {:.1} s",
+                self.too_short,
+                self.min_len as f64 / fs_hz
+            ));
+        }
+        format!(
+            "{} of {} clean pieces, {} of {} frames{}",
+            self.fitted,
+            self.pieces,
+            self.frames_fitted,
+            self.frames,
+            if why.is_empty() {
+                String::new()
+            } else {
+                format!(" ({})", why.join("; "))
+            }
+        )
+    }
 }
 
 /// A calibration's outcome and what the report says about its data.
@@ -903,10 +965,15 @@ pub struct CalibrateOutcome {
     /// The recording's integrity note (TRUNCATED, DAMAGED or RECOVERED), for the binary to
     /// warn with: a calibration on part of a run must say so.
     pub integrity: Option<String>,
+    /// With the gate: the pieces fitted of the record, and why the rest went.
+    pub pieces: Option<PieceUse>,
 }
 
-/// Reads the fields of `job` from the recording (gap-free, advancing device times), and
-/// estimates the free parameters with [`calibrate::calibrate`].
+/// Reads the fields of `job` from the recording and estimates the free parameters with
+/// [`calibrate::calibrate_pieces`]: over the clean pieces of the record's fault map (no gap,
+/// counter break, link fault or overload of the fitted channels inside; pieces shorter than
+/// 2 `skip_s` + 100 samples left out) with the gate, else over the whole record, which must
+/// then be gap-free.
 pub fn calibrate_recording(job: &CalibrateJob) -> Result<CalibrateOutcome> {
     let rec = Recording::open(&job.file)?;
     let cols = rec.read_columns(&job.topic, TimeRange::ALL)?;
@@ -919,10 +986,6 @@ pub fn calibrate_recording(job: &CalibrateJob) -> Result<CalibrateOutcome> {
     };
     let (u, y) = (field(&job.input)?, field(&job.output)?);
     let yp = job.precession.as_deref().map(field).transpose()?;
-    sim::check_contiguous(&cols.seq).map_err(|source| FilesError::CalibrationGap {
-        input: job.file.clone(),
-        source,
-    })?;
     let n = cols.len();
     if n < 2 {
         return Err(FilesError::TooFewFrames {
@@ -931,26 +994,71 @@ pub fn calibrate_recording(job: &CalibrateJob) -> Result<CalibrateOutcome> {
             frames: n,
         });
     }
-    let span = cols.device_time_s[n - 1] - cols.device_time_s[0];
-    if span.is_nan() || span <= 0.0 {
-        return Err(FilesError::TimesDoNotAdvance {
+    let settings = calibrate::Settings {
+        band_hz: job.band.map(|b| (b.lo_hz, b.hi_hz)),
+        skip_s: job.skip_s,
+        linearization: job.linearization,
+    };
+    let (ranges, fs, pieces) = if job.gate {
+        let events = rec.events()?;
+        let map = datasets::FaultMap::of(&cols.seq, &cols.device_time_s, &events);
+        let mut channels = vec![job.input.as_str(), job.output.as_str()];
+        channels.extend(job.precession.as_deref());
+        let clean = map.clean_pieces(&channels);
+        // The rate from the longest clean piece (a gap inside the span would bend it).
+        let longest = clean.iter().max_by_key(|r| r.len()).cloned().unwrap_or(0..n);
+        let fs = rate(&cols.device_time_s[longest.clone()]).ok_or_else(|| FilesError::TimesDoNotAdvance {
             input: job.file.clone(),
-        });
-    }
-    let fs = (n - 1) as f64 / span;
+        })?;
+        let min_len = (2.0 * job.skip_s * fs).round() as usize + 100;
+        let mut usage = PieceUse {
+            pieces: clean.len(),
+            frames: n,
+            missing: map.breaks.iter().map(|b| b.missing).sum(),
+            overloaded: map.overloads_on(&channels).map(|r| r.frames.len()).sum(),
+            min_len,
+            ..PieceUse::default()
+        };
+        for b in &map.breaks {
+            *usage.breaks.entry(b.kind.as_str()).or_default() += 1;
+        }
+        let mut fitted = Vec::new();
+        for r in clean {
+            if r.len() >= min_len {
+                usage.fitted += 1;
+                usage.frames_fitted += r.len();
+                fitted.push(r);
+            } else {
+                usage.too_short += r.len();
+            }
+        }
+        if fitted.is_empty() {
+            return Err(FilesError::NoCleanPiece {
+                input: job.file.clone(),
+                pieces: usage.line(fs),
+            });
+        }
+        (fitted, fs, Some(usage))
+    } else {
+        sim::check_contiguous(&cols.seq).map_err(|source| FilesError::CalibrationGap {
+            input: job.file.clone(),
+            source,
+        })?;
+        let fs = rate(&cols.device_time_s).ok_or_else(|| FilesError::TimesDoNotAdvance {
+            input: job.file.clone(),
+        })?;
+        (std::iter::once(0..n).collect::<Vec<_>>(), fs, None)
+    };
+    let pieces_in: Vec<calibrate::Piece<'_>> = ranges
+        .iter()
+        .map(|r| calibrate::Piece {
+            input: &u[r.clone()],
+            output: &y[r.clone()],
+            precession: yp.map(|p| &p[r.clone()]),
+        })
+        .collect();
     let started = Instant::now();
-    let calibration = calibrate::calibrate(
-        &job.start,
-        &job.free,
-        u,
-        y,
-        yp,
-        fs,
-        calibrate::Settings {
-            band_hz: job.band.map(|b| (b.lo_hz, b.hi_hz)),
-            skip_s: job.skip_s,
-        },
-    )?;
+    let calibration = calibrate::calibrate_pieces(&job.start, &job.free, &pieces_in, fs, settings)?;
     let wall_s = started.elapsed().as_secs_f64();
     Ok(CalibrateOutcome {
         calibration,
@@ -959,7 +1067,15 @@ pub fn calibrate_recording(job: &CalibrateJob) -> Result<CalibrateOutcome> {
         truth: truth_of(&rec),
         wall_s,
         integrity: rec.integrity_note(),
+        pieces,
     })
+}
+
+/// The sampling rate of uniformly sampled device times (None unless they advance).
+fn rate(device_time_s: &[f64]) -> Option<f64> {
+    let n = device_time_s.len();
+    let span = device_time_s.last()? - device_time_s.first()?;
+    (n >= 2 && span > 0.0).then(|| (n - 1) as f64 / span)
 }
 
 /// The truth of an emulated tandem run (its typed `emulator` record: MODEL.md's values when
@@ -1464,6 +1580,147 @@ mod tests {
             Err(FilesError::CsvNumber { .. })
         ));
         assert!(matches!(objective("settling"), Ok(Objective::Settling)));
+    }
+
+    /// A tandem run of `secs` from the nonlinear engine (a 0.5-15 Hz multisine of 0.01 rad,
+    /// seeded noise on the angles), written with the frames of `lost` left out (the counter
+    /// jumps there).
+    fn tandem_run(path: &Path, secs: f64, lost: std::ops::Range<u64>) {
+        use rand::{Rng, SeedableRng};
+        let n = (secs * 1000.0) as usize;
+        let t: Vec<f64> = (0..n).map(|i| i as f64 / 1000.0).collect();
+        let u: Vec<f64> = t
+            .iter()
+            .map(|t| {
+                (1..=145)
+                    .map(|k| {
+                        let f = 0.4 + 0.1 * f64::from(k);
+                        0.01 * (2.0 / 145.0f64).sqrt()
+                            * (2.0 * std::f64::consts::PI * (f * t + 0.37 * f64::from(k))).sin()
+                    })
+                    .sum()
+            })
+            .collect();
+        let sim = crate::engine::replay_tandem(&TandemParams::default(), &ReplaySettings::default(), &t, &u)
+            .unwrap();
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
+        let fields = vec![
+            Field::new(field::BASE_ANGLE_RAD, "rad", "base"),
+            Field::new(field::FRAME_ANGLE_RAD, "rad", "frame"),
+            Field::new(field::PRECESSION_ANGLE_RAD, "rad", "precession"),
+        ];
+        let layout = ChannelLayout::new("/rig/samples", "gyrorig/msg/RigSamples", fields).unwrap();
+        let mut w = WriterOptions::new().overwrite(true).create(path).unwrap();
+        w.write_metadata(&RunInfo {
+            run_id: "tandem".into(),
+            ..RunInfo::default()
+        })
+        .unwrap();
+        let ch = w.add_channel(&layout).unwrap();
+        for i in 0..n {
+            let mut noise = || (rng.random::<f64>() - 0.5) * 2e-5 * 12f64.sqrt();
+            let values = [
+                u[i] + noise(),
+                sim.frame_angle_rad[i] + noise(),
+                sim.precession_angle_rad[i] + noise(),
+            ];
+            if lost.contains(&(i as u64)) {
+                continue;
+            }
+            let ns = 1_000_000_000 + i as u64 * 1_000_000;
+            w.write_frame(
+                ch,
+                &Frame {
+                    seq: i as u64,
+                    device_time_s: t[i],
+                    log_time_ns: ns,
+                    publish_time_ns: ns,
+                    values: &values,
+                },
+            )
+            .unwrap();
+        }
+        w.finish().unwrap();
+    }
+
+    #[test]
+    fn a_gapped_run_calibrates_over_its_pieces_as_the_pieces_do_and_as_the_clean_run() {
+        let dir = tempfile::tempdir().unwrap();
+        let (clean, gapped) = (dir.path().join("clean.mcap"), dir.path().join("gapped.mcap"));
+        tandem_run(&clean, 40.0, 0..0);
+        tandem_run(&gapped, 40.0, 15_000..16_000);
+        let job = |file: &Path, gate: bool| CalibrateJob {
+            file: file.to_path_buf(),
+            topic: "/rig/samples".into(),
+            input: field::BASE_ANGLE_RAD.into(),
+            output: field::FRAME_ANGLE_RAD.into(),
+            precession: Some(field::PRECESSION_ANGLE_RAD.into()),
+            start: TandemParams::default(),
+            free: vec![Param::H, Param::K, Param::B, Param::Kc, Param::Kk],
+            band: None,
+            skip_s: 3.0,
+            linearization: calibrate::Linearization::Correct,
+            gate,
+        };
+        // Without the gate the gap is refused, as before.
+        assert!(matches!(
+            calibrate_recording(&job(&gapped, false)),
+            Err(FilesError::CalibrationGap { .. })
+        ));
+        let g = calibrate_recording(&job(&gapped, true)).unwrap();
+        let usage = g.pieces.clone().unwrap();
+        assert_eq!((usage.pieces, usage.fitted, usage.missing), (2, 2, 1000));
+        assert_eq!(usage.breaks.get("gap"), Some(&1));
+        assert_eq!((usage.frames, usage.frames_fitted), (39_000, 39_000));
+        assert!(
+            usage
+                .line(g.fs_hz)
+                .starts_with("2 of 2 clean pieces, 39000 of 39000 frames (1 gap break; 1000 frames missing)")
+        );
+        // Exactly the two pieces cut here by the counter, fitted by the library.
+        let rec = Recording::open(&gapped).unwrap();
+        let cols = rec.read_columns("/rig/samples", TimeRange::ALL).unwrap();
+        let cut = cols.seq.windows(2).position(|w| w[1] != w[0] + 1).unwrap() + 1;
+        let f = |name: &str| cols.field(name).unwrap();
+        let (u, y, yp) = (
+            f(field::BASE_ANGLE_RAD),
+            f(field::FRAME_ANGLE_RAD),
+            f(field::PRECESSION_ANGLE_RAD),
+        );
+        let pieces: Vec<calibrate::Piece<'_>> = [0..cut, cut..cols.len()]
+            .into_iter()
+            .map(|r| calibrate::Piece {
+                input: &u[r.clone()],
+                output: &y[r.clone()],
+                precession: Some(&yp[r]),
+            })
+            .collect();
+        let direct = calibrate::calibrate_pieces(
+            &TandemParams::default(),
+            &job(&gapped, true).free,
+            &pieces,
+            g.fs_hz,
+            calibrate::Settings::default(),
+        )
+        .unwrap();
+        for (a, b) in g.calibration.estimates.iter().zip(&direct.estimates) {
+            assert_eq!(
+                (a.value.to_bits(), a.std.to_bits()),
+                (b.value.to_bits(), b.std.to_bits())
+            );
+        }
+        // And the clean run's estimates within the gapped one's 95 % interval.
+        let c = calibrate_recording(&job(&clean, true)).unwrap();
+        assert_eq!(c.pieces.unwrap().pieces, 1);
+        for (a, b) in c.calibration.estimates.iter().zip(&g.calibration.estimates) {
+            assert!(
+                (b.ci95.0..=b.ci95.1).contains(&a.value),
+                "{}: clean {} vs gapped {:?}",
+                a.param.name(),
+                a.value,
+                b.ci95
+            );
+        }
     }
 
     #[test]

@@ -8,7 +8,7 @@ use std::path::Path;
 
 use vocab::{Band, Model};
 
-use crate::calibrate::Calibration;
+use crate::calibrate::{Calibration, Linearization};
 use crate::error::{ReplayError, Result};
 use crate::linear;
 use crate::params::{ParamFile, TandemParams};
@@ -374,6 +374,8 @@ pub struct CalibrationReport<'a> {
     pub wall_s: f64,
     /// The parameter file written, if one was.
     pub out: Option<&'a Path>,
+    /// With the gate: the pieces fitted, and why the rest of the record went.
+    pub pieces: Option<&'a crate::files::PieceUse>,
 }
 
 impl CalibrationReport<'_> {
@@ -382,7 +384,12 @@ impl CalibrationReport<'_> {
         let (fs, wall_s, truth) = (self.fs_hz, self.wall_s, self.truth);
         let json = serde_json::json!({
             "estimates": c.estimates.iter().map(|e| {
-                let mut j = serde_json::json!({"param": e.param.name(), "key": e.key, "start": e.start, "value": e.value, "std": e.std});
+                let mut j = serde_json::json!({
+                    "param": e.param.name(), "key": e.key, "start": e.start, "value": e.value,
+                    "std": e.std, "ci95": [e.ci95.0, e.ci95.1], "linear_fit": e.linear_fit,
+                    "std_noise": e.std_noise, "std_stat": e.std_stat,
+                    "linearization_bias": e.linearization_bias, "std_lin": e.std_lin,
+                });
                 if let Some(t) = truth {
                     j["truth"] = e.param.get(t).into();
                 }
@@ -395,6 +402,16 @@ impl CalibrationReport<'_> {
             "rms_after_rad": c.rms_after_rad,
             "samples": c.samples,
             "residuals": c.residuals,
+            "pieces": c.pieces,
+            "hac_lag": c.hac_lag,
+            "linearization": c.settings.linearization.name(),
+            "check_evaluations": c.check_evaluations,
+            "gate": self.pieces.map(|u| serde_json::json!({
+                "pieces": u.pieces, "fitted": u.fitted, "frames": u.frames,
+                "frames_fitted": u.frames_fitted, "breaks": u.breaks, "missing": u.missing,
+                "overloaded": u.overloaded, "too_short": u.too_short, "min_len": u.min_len,
+                "line": u.line(fs),
+            })),
             "fs_hz": fs,
             "band_hz": self.band.map(|b| (b.lo_hz, b.hi_hz)),
             "evaluations": c.evaluations,
@@ -416,16 +433,20 @@ impl CalibrationReport<'_> {
                 .unwrap_or_default(),
             c.evaluations
         );
+        if let Some(u) = self.pieces {
+            let _ = writeln!(s, "  gated: {}", u.line(fs));
+        }
         let _ = writeln!(
             s,
-            "  {:<8} {:>12} {:>12} {:>11} {:>7}{}",
+            "  {:<8} {:>12} {:>12} {:>11} {:>25} {:>7}{}",
             "param",
             "start",
             "estimate",
             "± 1 sigma",
+            "95 % interval",
             "change",
             if truth.is_some() {
-                "      truth   error"
+                "      truth   error  in 95 %"
             } else {
                 ""
             }
@@ -433,19 +454,59 @@ impl CalibrationReport<'_> {
         for e in &c.estimates {
             let _ = write!(
                 s,
-                "  {:<8} {:>12.5} {:>12.5} {:>11.2e} {:>+6.2}%",
+                "  {:<8} {:>12.5} {:>12.5} {:>11.2e} {:>25} {:>+6.2}%",
                 e.param.name(),
                 e.start,
                 e.value,
                 e.std,
+                format!("[{:.6}, {:.6}]", e.ci95.0, e.ci95.1),
                 100.0 * (e.value - e.start) / e.start
             );
             if let Some(t) = truth {
                 let tv = e.param.get(t);
-                let _ = write!(s, " {tv:>10.5} {:>+6.2}%", 100.0 * (e.value - tv) / tv);
+                let inside = if (e.ci95.0..=e.ci95.1).contains(&tv) {
+                    "yes"
+                } else {
+                    "NO"
+                };
+                let _ = write!(
+                    s,
+                    " {tv:>10.5} {:>+6.3}% {inside:>7}",
+                    100.0 * (e.value - tv) / tv
+                );
             }
             s.push('\n');
         }
+        let _ = writeln!(
+            s,
+            "  1 sigma by component: {:<8} {:>11} {:>11} {:>13} {:>11}",
+            "param", "noise", "stat", "linearization", "lin. bias"
+        );
+        for e in &c.estimates {
+            let _ = writeln!(
+                s,
+                "  {:>21} {:<8} {:>11.2e} {:>11.2e} {:>13.2e} {:>+11.2e}",
+                "",
+                e.param.name(),
+                e.std_noise,
+                e.std_stat,
+                e.std_lin,
+                e.linearization_bias
+            );
+        }
+        let _ = writeln!(
+            s,
+            "  noise: white residuals (Gauss-Newton); stat: with their correlation (Bartlett sandwich, lag {} {}); linearization: {}",
+            c.hac_lag,
+            if self.band.is_some() { "lines" } else { "samples" },
+            match c.settings.linearization {
+                Linearization::Correct =>
+                    "the nonlinear engine's bias at the estimate, corrected (in the estimate, not in the sigma)",
+                Linearization::Systematic =>
+                    "the nonlinear engine's bias at the estimate, counted as a systematic error (not corrected)",
+                Linearization::Off => "not checked (--linearization off)",
+            }
+        );
         let _ = writeln!(
             s,
             "  fit {:.2} % -> {:.2} %, residual RMS {:.3e} -> {:.3e} rad{}",
@@ -495,8 +556,8 @@ impl CalibrationReport<'_> {
         for e in &c.estimates {
             let _ = writeln!(
                 text,
-                "# {} = {} ± {} (1 sigma, noise only)",
-                e.key, e.value, e.std
+                "# {} = {} ± {} (1 sigma: noise {:.2e}, stat {:.2e}, linearization {:.2e}; 95 % {} to {})",
+                e.key, e.value, e.std, e.std_noise, e.std_stat, e.std_lin, e.ci95.0, e.ci95.1
             );
         }
         text += &new_file.to_toml();

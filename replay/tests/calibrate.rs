@@ -40,12 +40,17 @@ fn recovers_h_k_b_kc_kk_within_2_percent_from_two_minutes() {
             let want = e.param.get(&t);
             let err = (e.value - want) / want;
             eprintln!(
-                "{band:?} {} {}: {} ± {} vs truth {want} ({:+.3} %)",
+                "{band:?} {} {}: {} ± {} (noise {:.2e} stat {:.2e} bias {:+.2e}) vs truth {want} ({:+.4} %, {:+.2} sigma; linear fit {:+.2} noise sigma)",
                 precession.is_some(),
                 e.param.name(),
                 e.value,
                 e.std,
-                err * 100.0
+                e.std_noise,
+                e.std_stat,
+                e.linearization_bias,
+                err * 100.0,
+                (e.value - want) / e.std,
+                (e.linear_fit - want) / e.std_noise,
             );
             assert!(
                 err.abs() < 0.02,
@@ -54,19 +59,16 @@ fn recovers_h_k_b_kc_kk_within_2_percent_from_two_minutes() {
                 e.value,
                 err * 100.0
             );
-            // Frame angle alone, the noise dominates the error: the standard error is honest,
-            // the truth within 4 of them. (With the precession angle, measured far above its
-            // noise, the linearization's own error is the larger, and the noise-only standard
-            // error says nothing of it.)
-            if precession.is_none() {
-                assert!(
-                    (e.value - want).abs() < 4.0 * e.std,
-                    "{band:?} {}: {} ± {} vs {want}",
-                    e.param.name(),
-                    e.value,
-                    e.std
-                );
-            }
+            // The combined sigma covers the noise, the residuals' correlation and the
+            // linearization (corrected): the truth within 4 of them, with the precession angle
+            // too (where the noise-only sigma put H 13 of its sigmas off).
+            assert!(
+                (e.value - want).abs() < 4.0 * e.std,
+                "{band:?} {}: {} ± {} vs {want}",
+                e.param.name(),
+                e.value,
+                e.std
+            );
         }
         assert!(c.fit_after_pct > c.fit_before_pct, "{c:?}");
         assert!(c.rms_after_rad < 0.5 * c.rms_before_rad);
@@ -120,4 +122,83 @@ fn bad_settings_are_errors_not_panics() {
     let mut zero = p.clone();
     zero.k_k_n_m_per_rad = 0.0;
     assert!(msg(calibrate(&zero, &[Param::Kk], &u, &y, None, FS, s)).contains("positive start"));
+}
+
+#[test]
+fn a_record_with_a_gap_fitted_over_its_pieces_agrees_with_the_clean_record() {
+    use replay::calibrate::{Piece, calibrate_pieces};
+    let (u, y, yp) = data(60.0);
+    let s = Settings::default();
+    let p = TandemParams::default();
+    let clean = calibrate(&p, &FREE, &u, &y, Some(&yp), FS, s).unwrap();
+    // One second lost at 25 s: the pieces before and after it, each simulated from its start.
+    let (a, b) = (0..25_000, 26_000..u.len());
+    let piece = |r: std::ops::Range<usize>| Piece {
+        input: &u[r.clone()],
+        output: &y[r.clone()],
+        precession: Some(&yp[r]),
+    };
+    let gapped = calibrate_pieces(&p, &FREE, &[piece(a), piece(b)], FS, s).unwrap();
+    assert_eq!(gapped.pieces, 2);
+    // Two windows of the gapped record, each with its skipped ends, instead of one.
+    assert_eq!(gapped.samples, 60_000 - 1_000 - 4 * 3_000);
+    for (c, g) in clean.estimates.iter().zip(&gapped.estimates) {
+        eprintln!(
+            "{}: clean {} ± {}, gapped {} ± {}",
+            c.param.name(),
+            c.value,
+            c.std,
+            g.value,
+            g.std
+        );
+        assert!(
+            (c.value - g.value).abs() < 1.96 * g.std,
+            "{}: clean {} vs gapped {} ± {}",
+            c.param.name(),
+            c.value,
+            g.value,
+            g.std
+        );
+        assert!(g.std > c.std, "{}: less data, a larger sigma", c.param.name());
+    }
+}
+
+#[test]
+fn a_piece_given_twice_weighs_as_one_with_twice_the_information() {
+    // The cost is the sum of the pieces' costs and their errors are independent: the same
+    // piece twice has the same optimum and the same linearization bias, and the sandwich's
+    // covariance halves (J^T J and S both double).
+    use replay::calibrate::{Piece, calibrate_pieces};
+    let (u, y, yp) = data(30.0);
+    let s = Settings::default();
+    let p = TandemParams::default();
+    let piece = Piece {
+        input: &u,
+        output: &y,
+        precession: Some(&yp),
+    };
+    let once = calibrate_pieces(&p, &FREE, &[piece], FS, s).unwrap();
+    let twice = calibrate_pieces(&p, &FREE, &[piece, piece], FS, s).unwrap();
+    assert_eq!(twice.samples, 2 * once.samples);
+    assert_eq!(twice.hac_lag, once.hac_lag);
+    for (a, b) in once.estimates.iter().zip(&twice.estimates) {
+        let name = a.param.name();
+        assert!(
+            ((a.value - b.value) / a.std).abs() < 1e-3,
+            "{name}: {} vs {}",
+            a.value,
+            b.value
+        );
+        assert!(
+            ((a.linearization_bias - b.linearization_bias) / a.std).abs() < 1e-3,
+            "{name}: bias {} vs {}",
+            a.linearization_bias,
+            b.linearization_bias
+        );
+        let ratio = b.std_stat / a.std_stat;
+        assert!(
+            (ratio * 2f64.sqrt() - 1.0).abs() < 1e-3,
+            "{name}: sigma ratio {ratio}"
+        );
+    }
 }

@@ -4,7 +4,7 @@ use std::path::PathBuf;
 
 use anyhow::{Context, bail};
 use clap::Args;
-use replay::calibrate::Param;
+use replay::calibrate::{Linearization, Param};
 use replay::files::{self, CalibrateJob, FilesError};
 use replay::params::ParamFile;
 use replay::report::CalibrationReport;
@@ -42,6 +42,13 @@ pub struct CalibrateArgs {
     /// Left out at both ends [s] (the start from rest).
     #[arg(long, default_value_t = 3.0)]
     skip: f64,
+    /// The linearization check (the nonlinear engine at the estimate, fitted again): correct
+    /// the estimates by its bias, count the bias as a systematic error, or skip it.
+    #[arg(long, default_value = "correct", value_parser = parse_linearization)]
+    linearization: Linearization,
+    /// Fit the whole record as today (refusing one with gaps) instead of its clean pieces.
+    #[arg(long)]
+    no_gate: bool,
     /// Write the calibrated parameter file here (for `replay --params` and `analyze report`).
     #[arg(long)]
     out: Option<PathBuf>,
@@ -74,6 +81,8 @@ pub fn run(a: &CalibrateArgs) -> anyhow::Result<()> {
         free,
         band,
         skip_s: a.skip,
+        linearization: a.linearization,
+        gate: !a.no_gate,
     };
     let c = files::calibrate_recording(&job).map_err(|e| match e {
         FilesError::NoFieldToFit { ref field, .. } if !a.frame_only && *field == a.precession => {
@@ -94,9 +103,21 @@ pub fn run(a: &CalibrateArgs) -> anyhow::Result<()> {
         truth: c.truth.as_ref(),
         wall_s: c.wall_s,
         out: a.out.as_deref(),
+        pieces: c.pieces.as_ref(),
     };
     if let Some(path) = &a.out {
         files::write_new_file(path, &r.param_file(&file, &a.free, a.band.as_deref()), a.force)?;
     }
     print(&r.report(), a.json)
+}
+
+fn parse_linearization(s: &str) -> Result<Linearization, String> {
+    [
+        Linearization::Correct,
+        Linearization::Systematic,
+        Linearization::Off,
+    ]
+    .into_iter()
+    .find(|l| l.name() == s)
+    .ok_or_else(|| format!("{s:?}: expected correct, systematic or off"))
 }
