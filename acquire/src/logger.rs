@@ -1492,6 +1492,18 @@ impl<'a> Logger<'a> {
                         format!("port lost: {reason}"),
                         None,
                     );
+                    // No capture or pre-trigger spans the loss.
+                    if let Some(t) = self.trigger.as_mut() {
+                        let all = &mut self.health_all;
+                        let file = self.file.as_mut().map(|f| &mut f.health);
+                        let mut file = file;
+                        t.interrupt(&mut |h| {
+                            if let Some(fh) = file.as_deref_mut() {
+                                fh.not_captured(h.seq, h.device_time_s, h.log_time_ns);
+                            }
+                            all.not_captured(h.seq, h.device_time_s, h.log_time_ns);
+                        });
+                    }
                     if let Some(f) = self.file.as_mut() {
                         let _ = f.writer.flush();
                     }
@@ -1518,7 +1530,8 @@ impl<'a> Logger<'a> {
                 self.open_file()?;
             }
             let waited = started.elapsed();
-            if self.health_all.frames() == 0 && waited >= self.opts.start_timeout && !draining {
+            // Frames a triggered run leaves out before its first capture came in all the same.
+            if self.health_all.received() == 0 && waited >= self.opts.start_timeout && !draining {
                 let c = self.counters;
                 return Err(if c.bytes == 0 {
                     AcquireError::Silent {

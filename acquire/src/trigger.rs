@@ -117,6 +117,9 @@ impl Condition {
     }
 }
 
+/// The longest pre-trigger: its frames wait in memory until the trigger fires.
+pub const MAX_PRETRIGGER: Duration = Duration::from_secs(60);
+
 /// What the user asked for.
 #[derive(Debug, Clone, PartialEq)]
 pub struct TriggerSettings {
@@ -137,6 +140,24 @@ impl TriggerSettings {
             && !(h.is_finite() && h >= 0.0)
         {
             return bad("hysteresis", format!("{h} (a finite value >= 0)"));
+        }
+        if self.pretrigger > MAX_PRETRIGGER {
+            return bad(
+                "pretrigger",
+                format!(
+                    "{} s (at most {} s: the pre-trigger is held in memory)",
+                    self.pretrigger.as_secs_f64(),
+                    MAX_PRETRIGGER.as_secs()
+                ),
+            );
+        }
+        if self.hysteresis() == 0.0 && self.hysteresis.is_none() {
+            return bad(
+                "hysteresis",
+                "needed with a level of 0 (10 % of |LEVEL| is none: noise about the level would \
+                 fire capture after capture)"
+                    .into(),
+            );
         }
         if self.posttrigger.is_zero() {
             return bad(
@@ -176,6 +197,7 @@ impl TriggerSettings {
             post_samples: post as u64,
             rearm: self.rearm,
             captures,
+            cut: 0,
         }
     }
 }
@@ -203,6 +225,8 @@ pub struct Trigger<T> {
     /// Samples still to capture after the trigger sample.
     remaining: usize,
     captures: u32,
+    /// Captures cut short by [`Trigger::interrupt`].
+    cut: u32,
 }
 
 impl<T> Trigger<T> {
@@ -216,11 +240,32 @@ impl<T> Trigger<T> {
             pre,
             post,
             rearm: settings.rearm,
-            ring: VecDeque::with_capacity(pre),
+            ring: VecDeque::with_capacity(pre.min(4096)),
             armed: false,
             remaining: 0,
             captures: 0,
+            cut: 0,
         }
+    }
+
+    /// The link was lost: the samples around the loss are not contiguous, so the pre-trigger
+    /// held is let go (none captured), the trigger must arm again, and a capture being taken
+    /// is cut short: it stays in the count of captures taken but not of whole ones, so
+    /// `rearm` still gets its whole captures.
+    pub fn interrupt(&mut self, out: &mut impl FnMut(T, Fate)) {
+        for held in self.ring.drain(..) {
+            out(held, Fate::NotCaptured);
+        }
+        self.armed = false;
+        if self.remaining > 0 {
+            self.remaining = 0;
+            self.cut += 1;
+        }
+    }
+
+    /// Captures cut short by a lost link.
+    pub fn cut(&self) -> u32 {
+        self.cut
     }
 
     /// Captures taken (the one being taken included).
@@ -230,7 +275,7 @@ impl<T> Trigger<T> {
 
     /// True after the last capture's last sample.
     pub fn done(&self) -> bool {
-        self.captures >= self.rearm && self.remaining == 0
+        self.captures - self.cut >= self.rearm && self.remaining == 0
     }
 
     /// One sample: `value` is the trigger channel's, `item` the frame. Returns the capture
@@ -356,9 +401,14 @@ impl Armed {
         self.machine.finish(&mut |h, _| out(h));
     }
 
-    /// (taken, asked for)
+    /// (whole captures taken, asked for)
     pub fn captures(&self) -> (u32, u32) {
-        (self.machine.captures(), self.settings.rearm)
+        (self.machine.captures() - self.machine.cut(), self.settings.rearm)
+    }
+
+    /// The link was lost ([`Trigger::interrupt`]); `out` gets the frames let go.
+    pub fn interrupt(&mut self, out: &mut impl FnMut(Held)) {
+        self.machine.interrupt(&mut |h, _| out(h));
     }
 
     pub fn done(&self) -> bool {
@@ -366,7 +416,9 @@ impl Armed {
     }
 
     pub fn record(&self) -> datasets::TriggerRecord {
-        self.settings.record(self.fs_hz, self.machine.captures())
+        let mut r = self.settings.record(self.fs_hz, self.machine.captures());
+        r.cut = self.machine.cut();
+        r
     }
 }
 

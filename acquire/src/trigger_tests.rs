@@ -102,3 +102,54 @@ fn bad_settings_are_refused() {
     assert!(settings("x > 1", None, 0, 10, 1).check().is_ok());
     assert_eq!(settings("x > -2", None, 0, 10, 1).hysteresis(), 0.2);
 }
+
+#[test]
+fn a_lost_link_cuts_the_capture_lets_the_pretrigger_go_and_rearm_waits_for_whole_ones() {
+    // Steps up at 100, 300, 500, 700; the link is lost at sample 320, inside capture 2.
+    let v: Vec<f64> = (0..900)
+        .map(|i| if (i / 100) % 2 == 1 { 1.0 } else { 0.0 })
+        .collect();
+    let s = settings("x > 0.5", None, 20, 50, 3);
+    let mut t = Trigger::new(&s, 1000.0);
+    let (mut captured, mut fates, mut fired) = (Vec::new(), Vec::new(), Vec::new());
+    for (i, &x) in v.iter().enumerate() {
+        if i == 320 {
+            t.interrupt(&mut |j, f| {
+                assert_eq!(f, Fate::NotCaptured);
+                fates.push(j);
+            });
+        }
+        if t.feed(x, i, &mut |j, f| {
+            fates.push(j);
+            if f == Fate::Captured {
+                captured.push(j);
+            }
+        })
+        .is_some()
+        {
+            fired.push(i);
+        }
+    }
+    t.finish(&mut |j, _| fates.push(j));
+    // Capture 2 is cut at 320; three whole ones still come: 100, 500, 700.
+    assert_eq!(fired, vec![100, 300, 500, 700]);
+    assert_eq!((t.captures(), t.cut()), (4, 1));
+    assert!(t.done());
+    let mut want: Vec<usize> = (80..150).collect();
+    want.extend(280..320);
+    want.extend((480..550).chain(680..750));
+    assert_eq!(captured, want);
+    assert_eq!(fates, (0..900).collect::<Vec<_>>());
+}
+
+#[test]
+fn a_long_pretrigger_and_a_zero_level_without_hysteresis_are_refused() {
+    let e = settings("x > 1", None, 61_000, 10, 1)
+        .check()
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("at most 60 s"), "{e}");
+    let e = settings("x > 0", None, 0, 10, 1).check().unwrap_err().to_string();
+    assert!(e.contains("needed with a level of 0"), "{e}");
+    assert!(settings("x > 0", Some(0.01), 0, 10, 1).check().is_ok());
+}

@@ -160,6 +160,14 @@ fn bad_trigger_arguments_are_one_line_and_a_nonzero_exit() {
         ),
         (vec!["--trigger", "base_angle_rad > 1", "--rearm", "0"], "--rearm"),
         (
+            vec!["--trigger", "base_angle_rad > 1", "--pretrigger", "5h"],
+            "at most 60 s",
+        ),
+        (
+            vec!["--trigger", "base_angle_rad > 0"],
+            "needed with a level of 0",
+        ),
+        (
             vec!["--trigger", "base_angle_rad > 1", "--split-every", "5s"],
             "one file",
         ),
@@ -176,4 +184,25 @@ fn bad_trigger_arguments_are_one_line_and_a_nonzero_exit() {
         );
         assert!(!err.contains("panicked"), "{err}");
     }
+}
+
+/// A tap test where the first tap comes after the start timeout (5 s): the frames left out
+/// before it are frames received, so the run waits for its capture instead of calling the rig
+/// silent.
+#[test]
+fn a_first_trigger_after_the_start_timeout_is_waited_for() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("late.mcap");
+    let o = run(acquire()
+        .args(["--emulate", "--quiet", "--duration", "20s", "--excitation", "tap"])
+        .args(["--tap-every", "6s", "--tap-width", "10ms"])
+        .args(["--base-std", &AMPLITUDE.to_string()])
+        .args(["--trigger", "base_angle_rad > 0.005", "--pretrigger", "0.2s"])
+        .args(["--posttrigger", "0.4s", "--out", p(&out)]));
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let rec = Recording::open(&out).unwrap();
+    let cols = rec.read_columns("/rig/samples", TimeRange::ALL).unwrap();
+    assert_eq!(cols.seq.len() as u64, PRE + POST);
+    // The first tap at 6 s, first beyond the level 2 ms in.
+    assert_eq!(cols.seq[PRE as usize], 6002);
 }

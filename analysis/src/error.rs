@@ -115,10 +115,11 @@ pub enum AnalysisError {
         reference_grid: String,
         other_grid: String,
     },
-    /// The linearized model evaluates to a non-finite value: parameters its arithmetic cannot
-    /// carry (an `h_n_m_s` of 1e308, say).
+    /// A triggered recording's captures cannot be read as `--segments triggered` needs them.
     #[error("{}: {reason}", path.display())]
     Captures { path: PathBuf, reason: String },
+    /// The linearized model evaluates to a non-finite value: parameters its arithmetic cannot
+    /// carry (an `h_n_m_s` of 1e308, say).
     #[error(
         "{params}: the linearized model's |T| at {f_hz:.4} Hz is {value} (not a finite number): {}",
         match culprits.as_slice() {

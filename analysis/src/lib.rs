@@ -50,8 +50,8 @@ pub mod sensors;
 pub mod spectral;
 #[cfg(feature = "cli")]
 pub mod stream;
-#[cfg(feature = "tui")]
 pub mod triggered;
+#[cfg(feature = "tui")]
 pub mod tui;
 pub mod uff;
 pub mod validation;

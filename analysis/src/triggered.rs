@@ -35,7 +35,9 @@ pub struct TriggeredFrf {
 }
 
 /// The exponentially windowed transforms `sum_n w_n (v_n - v0) exp(-j 2 pi k n / N)` of one
-/// capture, `v0` its baseline (the mean of its first `pre` samples, else its first).
+/// capture, `v0` its baseline: the mean of its `pre` samples before the trigger, the rest the
+/// rig was at; without a pre-trigger there is no rest to take, and nothing is taken (`v0` = 0:
+/// the values must then be deviations from rest themselves).
 fn transform(
     v: &[f64],
     pre: usize,
@@ -46,7 +48,7 @@ fn transform(
     let base = if pre > 0 {
         v[..pre].iter().sum::<f64>() / pre as f64
     } else {
-        v.first().copied().unwrap_or(0.0)
+        0.0
     };
     let mut buf: Vec<f64> = v
         .iter()

@@ -36,8 +36,8 @@ pub fn frf(
             "no trigger record: not a triggered recording (acquire --trigger)".into(),
         ));
     };
-    let triggers: Vec<f64> = rec
-        .events()?
+    let events = rec.events()?;
+    let triggers: Vec<f64> = events
         .iter()
         .filter(|e| e.kind == EventKind::Trigger)
         .filter_map(|e| e.device_time_s)
@@ -57,9 +57,15 @@ pub fn frf(
     let (x, y) = (field(input)?, field(output)?);
     let (pre, post) = (t.pre_samples as usize, t.post_samples as usize);
     let n = pre + post;
-    // A capture is whole when its frames are there, one counter step apart.
+    // A capture is whole when its frames are there, one counter step apart; one that an
+    // overload of the input or output touches is dropped, as the gated Welch drops a segment.
+    let faults = datasets::FaultMap::of(&cols.seq, &cols.device_time_s, &events);
+    let overloaded: Vec<std::ops::Range<usize>> = faults
+        .overloads_on(&[input, output])
+        .map(|r| r.frames.clone())
+        .collect();
     let mut spans = Vec::new();
-    let mut skipped = Vec::new();
+    let (mut skipped, mut clipped) = (Vec::new(), Vec::new());
     for (i, &at) in triggers.iter().enumerate() {
         let whole = cols
             .device_time_s
@@ -67,11 +73,18 @@ pub fn frf(
             .position(|&d| d == at)
             .and_then(|k| k.checked_sub(pre))
             .filter(|&a| a + n <= cols.seq.len())
-            .filter(|&a| cols.seq[a + n - 1] - cols.seq[a] == n as u64 - 1);
+            .filter(|&a| cols.seq[a + n - 1].checked_sub(cols.seq[a]) == Some(n as u64 - 1));
         match whole {
+            Some(a) if overloaded.iter().any(|r| r.start < a + n && a < r.end) => clipped.push(i + 1),
             Some(a) => spans.push(a..a + n),
             None => skipped.push(i + 1),
         }
+    }
+    if spans.is_empty() {
+        return Err(bad(format!(
+            "none of the {} captures is whole and free of overloads (cut: {skipped:?}, overloaded: {clipped:?})",
+            triggers.len()
+        )));
     }
     let fs_hz = rec
         .metadata::<datasets::RigInfo>()?
@@ -119,7 +132,8 @@ pub fn frf(
         "coherence": r.coherence,
         "model_shifted_re": model.iter().map(|h| h.re).collect::<Vec<_>>(),
         "model_shifted_im": model.iter().map(|h| h.im).collect::<Vec<_>>(),
-        "captures": r.captures, "captures_skipped": skipped, "trigger_events": triggers.len(),
+        "captures": r.captures, "captures_skipped": skipped, "captures_overloaded": clipped,
+        "trigger_events": triggers.len(),
         "pre_samples": pre, "post_samples": post, "fs_hz": fs_hz,
         "exp_window_tau_s": tau, "added_damping_sigma_per_s": r.sigma_per_s,
         "correction": correction, "condition": t.condition, "band": band,
@@ -135,6 +149,16 @@ pub fn frf(
             format!(" (not whole, skipped: capture {skipped:?})")
         },
     );
+    if !clipped.is_empty() {
+        text += &format!("overloaded, dropped: capture {clipped:?}\n");
+    }
+    if r.captures == 1 {
+        text +=
+            "one capture: its coherence is 1 by construction and says nothing; average several (--rearm N)\n";
+    }
+    if let Some(note) = rec.integrity_note() {
+        text += &format!("{note}\n");
+    }
     text += &format!(
         "  {:>9} {:>10} {:>10} {:>10} {:>9} {:>12}\n",
         "f [Hz]", "|H1|", "|H2|", "phase[deg]", "coh", "model |T(s)|"

@@ -102,6 +102,11 @@ impl HealthTracker {
         self.frames
     }
 
+    /// Frames received so far, recorded or left out between captures.
+    pub fn received(&self) -> u64 {
+        self.frames + self.not_captured
+    }
+
     /// The health so far (decoder counters zero).
     pub fn health(&self) -> Health {
         let (first_seq, first_t) = self.first.unwrap_or((0, 0.0));

@@ -359,8 +359,12 @@ pub struct TriggerRecord {
     pub post_samples: u64,
     /// Captures asked for (`--rearm`).
     pub rearm: u32,
-    /// Captures taken into this file.
+    /// Captures taken into this file (cut ones included).
     pub captures: u32,
+    /// Of them, cut short by a lost link (not whole: `analyze` skips them; they do not count
+    /// toward `rearm`).
+    #[serde(default)]
+    pub cut: u32,
 }
 
 impl MetadataRecord for TriggerRecord {
