@@ -11,9 +11,13 @@
 //! window so adds the damping `sigma` [1/s] to every mode: a mode fitted to `H1` decays at
 //! `sigma_fit`, and its own decay rate is `sigma_fit - sigma` (`zeta omega_n` less `1/tau`).
 //!
-//! Each capture's baseline (the mean of its pre-trigger samples, else its first sample) is
-//! taken off input and output first: the system's rest before the trigger is the zero the
+//! Each capture's baseline (the mean of its pre-trigger samples; without a pre-trigger, none)
+//! is taken off input and output first: the system's rest before the trigger is the zero the
 //! transform needs, as after a step down from a held level.
+//!
+//! "Exactly" holds when input and output have both decayed within the capture. A tap's do; a
+//! step's input never does, and the capture's end truncates it: the error is of the order of
+//! the window's last value, `exp(-T/tau)` (1.8 % with the default tau = T/4).
 
 use std::f64::consts::PI;
 
@@ -180,5 +184,73 @@ mod tests {
             );
             assert!((r.coherence[k] - 1.0).abs() < 1e-9);
         }
+    }
+
+    /// Three captures with independent output noise: H1, H2 and the coherence are the
+    /// averages across captures, held to a plain DFT of the windowed, baseline-free samples.
+    #[test]
+    fn h1_h2_and_coherence_average_across_captures_as_their_definitions() {
+        let (fs, n, pre, tau) = (500.0, 256usize, 32usize, 0.2);
+        // A deterministic pseudo-noise (a linear congruential sequence), different per capture.
+        let mut state: u64 = 12345;
+        let mut noise = move || {
+            state = state
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        let caps: Vec<(Vec<f64>, Vec<f64>)> = (0..3)
+            .map(|c| {
+                let x: Vec<f64> = (0..n)
+                    .map(|i| {
+                        0.3 + if (pre..pre + 5).contains(&i) {
+                            1.0 + 0.2 * c as f64
+                        } else {
+                            0.0
+                        }
+                    })
+                    .collect();
+                let y: Vec<f64> = (0..n)
+                    .map(|i| 0.5 * x[i] + if i > 0 { 0.25 * x[i - 1] } else { 0.0 } + 0.05 * noise())
+                    .collect();
+                (x, y)
+            })
+            .collect();
+        let pairs: Vec<(&[f64], &[f64])> = caps.iter().map(|(x, y)| (&x[..], &y[..])).collect();
+        let r = triggered_frf(&pairs, pre, fs, tau).unwrap();
+        assert_eq!(r.captures, 3);
+        let dft = |v: &[f64], k: usize| -> C64 {
+            let base = v[..pre].iter().sum::<f64>() / pre as f64;
+            v.iter().enumerate().fold(C64::new(0.0, 0.0), |acc, (i, &x)| {
+                let w = (-(i as f64) / (fs * tau)).exp();
+                acc + C64::from_polar((x - base) * w, -2.0 * PI * (k * i) as f64 / n as f64)
+            })
+        };
+        let mut low = 0;
+        for k in 1..n / 2 {
+            let (mut sxx, mut syy, mut sxy) = (0.0, 0.0, C64::new(0.0, 0.0));
+            for (x, y) in &caps {
+                let (fx, fy) = (dft(x, k), dft(y, k));
+                sxx += fx.norm_sqr();
+                syy += fy.norm_sqr();
+                sxy += fx.conj() * fy;
+            }
+            let (h1, h2, coh) = (
+                sxy / sxx,
+                C64::new(syy, 0.0) / sxy.conj(),
+                sxy.norm_sqr() / (sxx * syy),
+            );
+            assert!((r.h1[k] - h1).norm() <= 1e-9 * h1.norm(), "H1 at bin {k}");
+            assert!((r.h2[k] - h2).norm() <= 1e-9 * h2.norm(), "H2 at bin {k}");
+            assert!((r.coherence[k] - coh).abs() <= 1e-9, "coherence at bin {k}");
+            // Noise makes H2 >= H1 in magnitude, and the coherence their ratio.
+            assert!(h2.norm() >= h1.norm() * (1.0 - 1e-12));
+            assert!((coh - h1.norm() / h2.norm()).abs() < 1e-9);
+            low += usize::from(coh < 0.999);
+        }
+        assert!(
+            low > 10,
+            "the noise shows in the coherence: {low} bins below 0.999"
+        );
     }
 }
