@@ -11,6 +11,7 @@
 use std::time::Instant;
 
 use analysis::frf::Frf;
+use analysis::gate::{FaultBreak, FaultKind, Faults, Gate};
 use analysis::spectral::{Welch, WelchSettings};
 
 fn noise(n: usize, seed: u64) -> Vec<f64> {
@@ -81,8 +82,45 @@ fn main() {
         t_one = t_one.min(best_of(1, || one.install(run)).0);
         t_fft = t_fft.min(best_of(1, &mut floor).0);
     }
+    // Integrity-gated: a clean gate (one piece, the same segments), and a gate with a fault
+    // every 100 s (100 pieces, each on its own grid), against the ungated estimate; on one
+    // core, interleaved, best of 7 each.
+    let clean = Gate::clean(n);
+    let step = n / 100;
+    let faulty = Gate {
+        faults: Faults {
+            frames: n,
+            breaks: (1..100)
+                .map(|i| FaultBreak {
+                    at: i * step,
+                    kind: FaultKind::Gap,
+                    missing: 10,
+                })
+                .collect(),
+            overloads: Vec::new(),
+        },
+        pieces: (0..100).map(|i| i * step..((i + 1) * step).min(n)).collect(),
+    };
+    let (mut t_plain, mut t_clean, mut t_faulty) = (f64::INFINITY, f64::INFINITY, f64::INFINITY);
+    let mut kept = 0;
+    for _ in 0..7 {
+        t_plain = t_plain.min(best_of(1, || one.install(|| welch.cross(&x, &y).unwrap())).0);
+        t_clean = t_clean.min(best_of(1, || one.install(|| welch.cross_gated(&x, &y, &clean).unwrap())).0);
+        let (t, (_, g)) = best_of(1, || one.install(|| welch.cross_gated(&x, &y, &faulty).unwrap()));
+        t_faulty = t_faulty.min(t);
+        kept = g.kept;
+    }
     let mid = frf.coherence.len() / 2;
     println!("rust      H1+H2+coherence, all cores  {t_all:>8.4} s");
+    println!("rust      cross spectra, one core     {t_plain:>8.4} s");
+    println!(
+        "gated     clean record, one core      {t_clean:>8.4} s  = {:+.1} % over ungated",
+        100.0 * (t_clean / t_plain - 1.0)
+    );
+    println!(
+        "gated     100 pieces, one core        {t_faulty:>8.4} s  = {:+.1} % over ungated ({kept} of {k} segments kept)",
+        100.0 * (t_faulty / t_plain - 1.0)
+    );
     println!(
         "rust      H1+H2+coherence, one core   {t_one:>8.4} s  = {:.2}x the FFT floor",
         t_one / t_fft

@@ -9,6 +9,7 @@ use rayon::prelude::*;
 
 use crate::error::{AnalysisError, Result};
 use crate::frf::{Frf, frf_band, psd_band};
+use crate::gate::GateSummary;
 use crate::metrics::{self, Band, Tolerances};
 use crate::recording::{Integrity, Signals, not_all_zero};
 use crate::spectral::{C64, CrossSpectra, SpectralOptions, Welch, WelchSettings};
@@ -57,31 +58,58 @@ pub fn spectra(s: &Signals, fields: &[String], opts: &SpectralOptions) -> Result
     let s = whole.as_ref().unwrap_or(s);
     let ws = opts.settings(s.fs_hz, s.frames)?;
     let welch = Welch::new(ws)?;
+    // Each field's gate: its own overloads, every break.
+    let gates: Option<Vec<crate::gate::Gate>> = s
+        .faults
+        .as_ref()
+        .map(|_| names.iter().filter_map(|n| s.gate(&[n.as_str()])).collect());
     // Each field's auto spectra and RMS, from the columns or streamed through the recording.
-    let spectra: Vec<Result<(CrossSpectra, f64)>> = if s.streamed {
+    let spectra: Vec<Result<(CrossSpectra, f64, Option<GateSummary>)>> = if s.streamed {
         let index: Vec<Option<usize>> = names.iter().map(|n| s.field_index(n).ok()).collect();
+        // The gates of the fields there are, in the order auto_spectra takes them.
+        let present: Option<Vec<crate::gate::Gate>> = gates.as_ref().map(|g| {
+            g.iter()
+                .zip(&index)
+                .filter(|(_, i)| i.is_some())
+                .map(|(g, _)| g.clone())
+                .collect()
+        });
         let rec = Recording::open(&s.path)?;
-        let streamed = stream::auto_spectra(&rec, &s.columns.topic, &index, ws)?;
+        let streamed = stream::auto_spectra(&rec, &s.columns.topic, &index, ws, present.as_deref())?;
         names
             .iter()
             .zip(streamed)
-            .map(|(name, r)| {
+            .enumerate()
+            .map(|(k, (name, r))| {
                 let (c, m) = r.ok_or_else(|| s.no_field(name))?;
                 if m.all_zero {
                     return Err(AnalysisError::AllZero {
                         channel: name.clone(),
                     });
                 }
-                Ok((c?, metrics::rms_of_sum(m.sum_sq.0, s.frames)))
+                let gate = gates.as_ref().and_then(|g| g.get(k));
+                if let Some(g) = gate {
+                    g.require_segments(&ws)?;
+                }
+                let c = c?;
+                let summary = gate.map(|g| g.summary(&ws, c.segments));
+                Ok((c, metrics::rms_of_sum(m.sum_sq.0, s.frames), summary))
             })
             .collect()
     } else {
         names
             .par_iter()
-            .map(|name| {
+            .enumerate()
+            .map(|(k, name)| {
                 let x = s.field(name)?;
                 not_all_zero(x, name)?;
-                Ok((welch.auto(x)?, metrics::rms(x)))
+                match gates.as_ref().and_then(|g| g.get(k)) {
+                    Some(g) => {
+                        let (c, summary) = welch.auto_gated(x, g)?;
+                        Ok((c, metrics::rms(x), Some(summary)))
+                    }
+                    None => Ok((welch.auto(x)?, metrics::rms(x), None)),
+                }
             })
             .collect()
     };
@@ -110,13 +138,14 @@ pub fn spectra(s: &Signals, fields: &[String], opts: &SpectralOptions) -> Result
         hi: Vec<f64>,
         segments: usize,
         edof: f64,
+        gate: Option<GateSummary>,
     }
     // Channels are independent: estimate them in parallel, report them in order.
     let results: Vec<Result<One>> = names
         .par_iter()
         .zip(spectra)
         .map(|(name, r)| {
-            let (c, rms) = r?;
+            let (c, rms, gate) = r?;
             let mut frf = Frf::from_cross(&c, welch.window());
             // A peak hold is a level, not an estimate of a mean: no degrees of freedom, no band.
             let (lo, hi) = if ws.average == crate::spectral::Average::PeakHold {
@@ -141,10 +170,14 @@ pub fn spectra(s: &Signals, fields: &[String], opts: &SpectralOptions) -> Result
                 c.f_hz[peak.0],
                 format!("{unit}^2/Hz")
             );
-            let json = serde_json::json!({"f_hz": c.f_hz, "psd": c.pxx, "lo": lo, "hi": hi, "segments": c.segments, "edof": frf.edof, "unit": unit});
+            let mut json = serde_json::json!({"f_hz": c.f_hz, "psd": c.pxx, "lo": lo, "hi": hi, "segments": c.segments, "edof": frf.edof, "unit": unit});
+            if let (Some(g), Some(map)) = (gate, json.as_object_mut()) {
+                map.insert("gate".into(), serde_json::json!(g));
+            }
             Ok(One {
                 line,
                 json,
+                gate,
                 f_hz: c.f_hz,
                 psd: c.pxx,
                 lo,
@@ -172,6 +205,12 @@ pub fn spectra(s: &Signals, fields: &[String], opts: &SpectralOptions) -> Result
         })
         .collect();
     let uff = export::psd_uff(s, &ws, &psds)?;
+    text += &gate_lines(
+        names
+            .iter()
+            .map(String::as_str)
+            .zip(results.iter().map(|o| o.gate)),
+    );
     for (i, (name, one)) in names.iter().zip(results).enumerate() {
         text += &one.line;
         json.insert(name.clone(), one.json);
@@ -189,6 +228,26 @@ pub fn spectra(s: &Signals, fields: &[String], opts: &SpectralOptions) -> Result
         table,
         uff: Some(uff),
     })
+}
+
+/// The gate's account as text lines: one `segments: ...` line when every estimate kept the
+/// same, else one per estimate (`segments (NAME): ...`); nothing without the gate.
+fn gate_lines<'a>(summaries: impl Iterator<Item = (&'a str, Option<GateSummary>)>) -> String {
+    let all: Vec<(&str, GateSummary)> = summaries.filter_map(|(n, g)| Some((n, g?))).collect();
+    match all.first() {
+        None => String::new(),
+        Some((_, first)) if all.iter().all(|(_, g)| g == first) => format!("{first}\n"),
+        Some(_) => all
+            .iter()
+            .map(|(n, g)| {
+                format!(
+                    "{}\n",
+                    g.to_string()
+                        .replacen("segments:", &format!("segments ({n}):"), 1)
+                )
+            })
+            .collect(),
+    }
 }
 
 /// What the welch line adds for an average other than the linear one (whose line is as it
@@ -269,29 +328,47 @@ fn culprits(p: &replay::params::TandemParams, f_hz: f64) -> Vec<String> {
 }
 
 /// The Welch cross spectra of `input -> output` of one loaded channel: from its columns, or
-/// in one pass over the file when it is streamed.
+/// in one pass over the file when it is streamed; gated (over the clean pieces of both
+/// fields) when the channel was loaded with the gate, with the gate's account.
 pub(crate) fn cross_spectra(
     s: &Signals,
     input: &str,
     output: &str,
     opts: &SpectralOptions,
-) -> Result<(WelchSettings, Welch, CrossSpectra)> {
+) -> Result<(WelchSettings, Welch, CrossSpectra, Option<GateSummary>)> {
     Ok(if s.streamed {
         let (xi, yi) = (s.field_index(input)?, s.field_index(output)?);
         let p = run_pass(s, (xi, yi), None, opts, false, 0)?;
         zero(p.t.x.all_zero, input)?;
         zero(p.t.y.all_zero, output)?;
         let ws = p.ws?;
-        (ws, Welch::new(ws)?, p.t.cross?)
+        let welch = Welch::new(ws)?;
+        let (cross, summary) = gated_pass(p.gate.as_ref(), p.t.cross, &ws)?;
+        (ws, welch, cross, summary)
     } else {
         let (x, y) = (s.field(input)?, s.field(output)?);
         not_all_zero(x, input)?;
         not_all_zero(y, output)?;
         let ws = opts.settings(s.fs_hz, s.frames)?;
         let welch = Welch::new(ws)?;
-        let cross = welch.cross(x, y)?;
-        (ws, welch, cross)
+        let (cross, summary) = gated_cross(&welch, s, x, y, &[input, output])?;
+        (ws, welch, cross, summary)
     })
+}
+
+/// `welch.cross(x, y)`, gated over the clean pieces of `channels` when `s` was loaded with
+/// the gate.
+pub(crate) fn gated_cross(
+    welch: &Welch,
+    s: &Signals,
+    x: &[f64],
+    y: &[f64],
+    channels: &[&str],
+) -> Result<(CrossSpectra, Option<GateSummary>)> {
+    match s.gate(channels) {
+        Some(g) => welch.cross_gated(x, y, &g).map(|(c, g)| (c, Some(g))),
+        None => Ok((welch.cross(x, y)?, None)),
+    }
 }
 
 /// The transmission `input -> output` of one channel: H1, H2, coherence and their bands, the
@@ -307,7 +384,7 @@ pub fn frf(
 ) -> Result<Output> {
     let whole = in_memory(s, opts)?;
     let s = whole.as_ref().unwrap_or(s);
-    let (ws, welch, cross) = cross_spectra(s, input, output, opts)?;
+    let (ws, welch, cross, gate) = cross_spectra(s, input, output, opts)?;
     let frf = Frf::from_cross(&cross, welch.window());
     let (lo, hi, phase_hw) = frf_band(&frf.h1, &frf.coherence, frf.edof, opts.level)?;
     let source = params.map_or_else(|| "MODEL.md defaults".to_owned(), |p| p.display().to_string());
@@ -342,8 +419,12 @@ pub fn frf(
         "band": band, "band_mean_h1": mean, "band_max_h1": max,
         "settings": ws,
     });
+    if let (Some(g), Some(map)) = (gate, json.as_object_mut()) {
+        map.insert("gate".into(), serde_json::json!(g));
+    }
     let mut t = format!("{}\n{}\n", s.path.display(), s.note);
     integrity(&[s], &mut t, &mut json);
+    t += &gate_lines(std::iter::once(("", gate)));
     t += &format!(
         "{input} -> {output}: {} segments, edof {:.1}, resolution {:.4} Hz, {} window\n",
         frf.segments,
@@ -394,7 +475,8 @@ pub fn measured_frf(
     not_all_zero(x, input)?;
     let ws = opts.settings(m.fs_hz, m.frames)?;
     let welch = Welch::new(ws)?;
-    let meas = Frf::from_cross(&welch.cross(x, y)?, welch.window());
+    let (cross, _) = gated_cross(&welch, m, x, y, &[input, output])?;
+    let meas = Frf::from_cross(&cross, welch.window());
     Ok((ws, welch, meas))
 }
 
@@ -412,7 +494,10 @@ pub fn compare_recordings(
     let (x, y) = (m.field(input)?, m.field(output)?);
     let ys = s.field(output)?;
     m.same_frames(s)?;
-    compare(x, y, ys, welch, meas, tol)
+    match m.gate(&[input, output]) {
+        Some(g) => crate::validation::compare_gated(x, y, ys, welch, meas, tol, &g),
+        None => compare(x, y, ys, welch, meas, tol),
+    }
 }
 
 /// `analyze metrics`: the comparison, with the header lines of its text.
@@ -424,14 +509,18 @@ pub fn metrics(
     tol: &Tolerances,
     opts: &SpectralOptions,
 ) -> Result<(Comparison, Output)> {
-    let (m_whole, s_whole) = (in_memory(m, opts)?, in_memory(s, opts)?);
+    let (m_whole, s_whole) = (in_memory_gated(m, opts)?, in_memory(s, opts)?);
     let (m, s) = (m_whole.as_ref().unwrap_or(m), s_whole.as_ref().unwrap_or(s));
+    let s_beside = whole_beside(m, s)?;
+    let s = s_beside.as_ref().unwrap_or(s);
     let moved = crate::recording::in_step(m, s)?;
     let (m, s) = moved.as_ref().map_or((m, s), |(m, s)| (m, s));
     let c = if m.streamed || s.streamed {
         let (xi, yi) = (m.field_index(input)?, m.field_index(output)?);
         let ysi = s.field_index(output).ok();
-        let Pass { ws, mut t, centred } = run_pass(m, (xi, yi), ysi.map(|i| (s, i)), opts, true, 0)?;
+        let Pass {
+            ws, mut t, centred, ..
+        } = run_pass(m, (xi, yi), ysi.map(|i| (s, i)), opts, true, 0)?;
         zero(t.x.all_zero, input)?;
         let welch = Welch::new(ws?)?;
         let cross = std::mem::replace(&mut t.cross, Err(stream::no_settings()));
@@ -446,6 +535,15 @@ pub fn metrics(
     let mut text = format!("{} against {}\n{}\n", m.path.display(), s.path.display(), m.note);
     let mut json = c.json();
     integrity(&[m, s], &mut text, &mut json);
+    // The gate's account: the simulated transmission is laid on the measured one's segments.
+    let gate = match m.gate(&[input, output]) {
+        Some(g) => Some(g.summary(&opts.settings(m.fs_hz, m.frames)?, c.simulated.segments)),
+        None => None,
+    };
+    if let (Some(g), Some(map)) = (gate, json.as_object_mut()) {
+        map.insert("gate".into(), serde_json::json!(g));
+    }
+    text += &gate_lines(std::iter::once(("", gate)));
     text += &c.text(input, output);
     let out = Output {
         text,
@@ -464,7 +562,37 @@ pub fn metrics(
 /// linear average does); `None` when it is fine as it is.
 pub(crate) fn in_memory(s: &Signals, opts: &SpectralOptions) -> Result<Option<Signals>> {
     if s.streamed && opts.average != crate::spectral::Average::Mean {
-        return Ok(Some(crate::recording::load(&s.path, &s.columns.topic, false)?));
+        return Ok(Some(crate::recording::load(
+            &s.path,
+            &s.columns.topic,
+            s.sampling(),
+        )?));
+    }
+    Ok(None)
+}
+
+/// [`in_memory`], and a streamed channel with faults under the gate read whole too: the
+/// time-domain metrics over the clean pieces (fit %, RMS) are computed in memory only.
+pub(crate) fn in_memory_gated(s: &Signals, opts: &SpectralOptions) -> Result<Option<Signals>> {
+    if s.streamed && s.faults.as_ref().is_some_and(|f| !f.is_clean()) {
+        return Ok(Some(crate::recording::load(
+            &s.path,
+            &s.columns.topic,
+            s.sampling(),
+        )?));
+    }
+    in_memory(s, opts)
+}
+
+/// The simulated channel `s` read whole when the measured `m` has faults under the gate (its
+/// time-domain metrics are computed in memory, over the clean pieces); `None` otherwise.
+pub(crate) fn whole_beside(m: &Signals, s: &Signals) -> Result<Option<Signals>> {
+    if s.streamed && m.faults.as_ref().is_some_and(|f| !f.is_clean()) {
+        return Ok(Some(crate::recording::load(
+            &s.path,
+            &s.columns.topic,
+            s.sampling(),
+        )?));
     }
     Ok(None)
 }
@@ -485,6 +613,23 @@ pub(crate) struct Pass {
     pub ws: Result<WelchSettings>,
     pub t: stream::Transmission,
     pub centred: Option<stream::Centred>,
+    /// The gate the pass laid its segments by (`None` without the gate).
+    pub gate: Option<crate::gate::Gate>,
+}
+
+/// A streamed cross spectrum with the account of `gate`, the gate's own error first when no
+/// piece held a segment (what the in-memory path meets).
+pub(crate) fn gated_pass(
+    gate: Option<&crate::gate::Gate>,
+    cross: Result<CrossSpectra>,
+    ws: &WelchSettings,
+) -> Result<(CrossSpectra, Option<GateSummary>)> {
+    if let Some(g) = gate {
+        g.require_segments(ws)?;
+    }
+    let c = cross?;
+    let summary = gate.map(|g| g.summary(ws, c.segments));
+    Ok((c, summary))
 }
 
 /// Goes through the recording of `m` (fields `x`, `y` by layout index) and, with `sim`, the
@@ -503,6 +648,8 @@ pub(crate) fn run_pass(
     // where the in-memory path meets it.
     let usable = ws.as_ref().ok().filter(|w| Welch::new(**w).is_ok()).copied();
     let rec = Recording::open(&m.path)?;
+    let name = |i: usize| m.columns.fields.get(i).map_or("", |f| f.0.as_str());
+    let gate = m.gate(&[name(x), name(y)]);
     let sim_rec = sim.map(|(s, _)| Recording::open(&s.path)).transpose()?;
     let sim_arg = sim
         .zip(sim_rec.as_ref())
@@ -516,8 +663,9 @@ pub(crate) fn run_pass(
         usable,
         centred,
         head,
+        gate.as_ref(),
     )?;
-    Ok(Pass { ws, t, centred })
+    Ok(Pass { ws, t, centred, gate })
 }
 
 /// The comparison's whole-record values of a pass through `m` and `s`, once the simulated

@@ -26,6 +26,16 @@ pub enum AnalysisError {
         #[source]
         source: vocab::VocabError,
     },
+    /// Gated averaging found no clean stretch long enough for one segment.
+    #[error(
+        "no clean stretch holds a segment of {nperseg} samples (the longest has {longest} frames; {summary}): choose a shorter segment"
+    )]
+    NothingKept {
+        nperseg: usize,
+        longest: usize,
+        /// The gate's account ([`crate::gate::GateSummary`]).
+        summary: String,
+    },
     #[error("signals differ in length: {x} and {y} samples")]
     LengthMismatch { x: usize, y: usize },
     #[error("sample {index} of {channel} is {value} (not a finite number)")]

@@ -58,7 +58,7 @@ impl Frf {
             hv,
             coherence,
             segments: c.segments,
-            edof: equivalent_dof(window, step, c.segments),
+            edof: runs_dof(window, step, &c.runs, c.segments),
         }
     }
 
@@ -92,6 +92,16 @@ pub fn equivalent_dof(w: &[f64], step: usize, k: usize) -> f64 {
         sum += (1.0 - m as f64 / k as f64) * rho * rho;
     }
     2.0 * k as f64 / (1.0 + 2.0 * sum)
+}
+
+/// The equivalent degrees of freedom of segments laid as independent contiguous `runs` (their
+/// segment counts; a gated estimate's pieces): [`equivalent_dof`] of each run, summed (no
+/// segment of one run overlaps one of another). Without runs, `segments` as one run.
+pub fn runs_dof(w: &[f64], step: usize, runs: &[usize], segments: usize) -> f64 {
+    if runs.is_empty() {
+        return equivalent_dof(w, step, segments);
+    }
+    runs.iter().map(|&k| equivalent_dof(w, step, k)).sum()
 }
 
 fn check_level(level: f64) -> Result<()> {

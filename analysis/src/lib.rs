@@ -7,7 +7,8 @@
 //! bounded memory; [`frf`] turns cross spectra into H1, H2, Hv with coherence, equivalent degrees
 //! of freedom and confidence bands; [`sampling`] checks that the sampling is uniform (device
 //! counter and time stamps) before any FFT and resamples a record onto a uniform grid;
-//! [`window`] makes SciPy's windows; [`metrics`] and [`validation`] hold the fit metrics and
+//! [`gate`] lays the segments only on a record's clean pieces (integrity-gated averaging) and
+//! accounts for the segments dropped; [`window`] makes SciPy's windows; [`metrics`] and [`validation`] hold the fit metrics and
 //! the measured-against-simulated comparison with its tolerance checks; [`report`] renders
 //! the validation report; [`compare`] sets runs side by side, band by band, with a test of
 //! whether they differ beyond their combined uncertainty; [`uff`] writes spectra and FRFs
@@ -38,6 +39,7 @@ pub mod compare;
 pub mod confidence;
 mod error;
 pub mod frf;
+pub mod gate;
 #[cfg(feature = "live-model")]
 pub mod live_model;
 pub mod metrics;

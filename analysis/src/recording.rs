@@ -32,6 +32,30 @@ use crate::stream::{self, StreamMode};
 /// sampling interval.
 pub const SAMPLING_TOLERANCE: f64 = 0.05;
 
+/// How a channel's sampling is dealt with before spectra.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Sampling {
+    /// Integrity-gated (the default): gaps, counter faults, link faults, clock steps and
+    /// overloads are mapped ([`Signals::faults`]) and the spectra are laid around them.
+    Gate,
+    /// A record whose sampling is not uniform is an error (no gate).
+    Strict,
+    /// A record whose sampling is not uniform is resampled onto a uniform grid (no gate).
+    Resample,
+}
+
+impl Sampling {
+    /// Resampling asked for wins (it is today's whole-record resampling, ungated); else the
+    /// gate unless it is off.
+    pub fn of(resample: bool, gate: bool) -> Self {
+        match (resample, gate) {
+            (true, _) => Sampling::Resample,
+            (false, true) => Sampling::Gate,
+            (false, false) => Sampling::Strict,
+        }
+    }
+}
+
 /// A channel's columns with the sampling checked (or resampled), its rate and what the check
 /// found. Streamed ([`load_with`]), the columns hold only the first frames (the first 10 s, at
 /// most all of them) and the commands go through the recording again for the rest.
@@ -53,6 +77,9 @@ pub struct Signals {
     pub note: String,
     /// Set when the recording is not whole: what was read is not all there was.
     pub integrity: Option<Integrity>,
+    /// With the gate ([`Sampling::Gate`]): where the record is not clean, every frame mapped
+    /// (also when streamed); `None` without the gate.
+    pub faults: Option<datasets::FaultMap>,
 }
 
 /// A recording that is not whole: cut off, damaged, or rebuilt by `datasets recover`. What a
@@ -79,6 +106,23 @@ impl Integrity {
 }
 
 impl Signals {
+    /// The gate for an estimate from `channels` (their overloads, every break); `None`
+    /// without the gate.
+    pub fn gate(&self, channels: &[&str]) -> Option<crate::gate::Gate> {
+        self.faults.as_ref().map(|m| crate::gate::Gate::of(m, channels))
+    }
+
+    /// How the channel was loaded: to load it again the same way.
+    pub fn sampling(&self) -> Sampling {
+        if self.faults.is_some() {
+            Sampling::Gate
+        } else if self.resampled {
+            Sampling::Resample
+        } else {
+            Sampling::Strict
+        }
+    }
+
     /// The values of field `name`; the error lists the fields there are.
     pub fn field(&self, name: &str) -> Result<&[f64]> {
         self.columns.field(name).ok_or_else(|| self.no_field(name))
@@ -153,15 +197,38 @@ fn read_channel(path: &Path, topic: &str, purpose: &'static str) -> Result<(Reco
 }
 
 /// Channel `topic` of the recording at `path`, ready for spectra: its sampling checked against
-/// the device counter, and, when it is not uniform, an error ([`AnalysisError::is_non_uniform`])
-/// or, with `resample`, the whole record linearly interpolated onto a uniform grid.
-pub fn load(path: &Path, topic: &str, resample: bool) -> Result<Signals> {
+/// the device counter. Gated, the faults are mapped (the counter's gaps and reversals, the
+/// link-fault and overload events, and clock steps) and nothing is refused; otherwise a
+/// sampling that is not uniform is an error ([`AnalysisError::is_non_uniform`]) or, with
+/// [`Sampling::Resample`], the whole record linearly interpolated onto a uniform grid.
+pub fn load(path: &Path, topic: &str, sampling: Sampling) -> Result<Signals> {
     let (rec, cols) = read_channel(path, topic, "analyze")?;
     let integrity = Integrity::of(&rec);
     let report = sampling::check(&cols.seq, &cols.device_time_s, SAMPLING_TOLERANCE)?;
-    checked(path, topic, report, integrity, resample, |fs_hz| {
-        Ok(resampled(&cols, fs_hz))
-    })
+    let faults = if sampling == Sampling::Gate {
+        let mut map = datasets::FaultMap::of(&cols.seq, &cols.device_time_s, &rec.events()?);
+        let mut steps = Vec::new();
+        sampling::ClockCheck::new(report.fs_hz, SAMPLING_TOLERANCE).push(
+            &cols.seq,
+            &cols.device_time_s,
+            &mut steps,
+        );
+        for at in steps {
+            map.add_break(at, datasets::BreakKind::Clock);
+        }
+        Some(map)
+    } else {
+        None
+    };
+    checked(
+        path,
+        topic,
+        report,
+        integrity,
+        sampling,
+        faults.as_ref(),
+        |fs_hz| Ok(resampled(&cols, fs_hz)),
+    )
     .map(|(report, columns, note, integrity)| Signals {
         path: path.to_path_buf(),
         frames: columns.as_ref().map_or(cols.len(), Columns::len),
@@ -171,7 +238,27 @@ pub fn load(path: &Path, topic: &str, resample: bool) -> Result<Signals> {
         fs_hz: report.fs_hz,
         note,
         integrity,
+        faults,
     })
+}
+
+/// The note's words on a gated record's faults: `""` for a clean one.
+fn faults_note(map: &datasets::FaultMap) -> String {
+    if map.is_clean() {
+        return String::new();
+    }
+    let mut kinds = std::collections::BTreeMap::<&str, usize>::new();
+    for b in &map.breaks {
+        *kinds.entry(b.kind.as_str()).or_default() += 1;
+    }
+    let mut parts: Vec<String> = kinds.iter().map(|(k, n)| format!("{n} {k}")).collect();
+    if !map.overloads.is_empty() {
+        parts.push(format!("{} overload runs", map.overloads.len()));
+    }
+    format!(
+        "; GATED: segments only on the clean stretches between the faults ({})",
+        parts.join(", ")
+    )
 }
 
 /// What the sampling check decides, in memory or streamed: the report, the resampled columns
@@ -189,7 +276,8 @@ fn checked(
     topic: &str,
     report: sampling::SamplingReport,
     integrity: Option<Integrity>,
-    resample: bool,
+    sampling: Sampling,
+    faults: Option<&datasets::FaultMap>,
     resampled: impl FnOnce(f64) -> Result<Columns>,
 ) -> Result<Checked> {
     let mut note = format!(
@@ -199,9 +287,13 @@ fn checked(
         report.max_deviation_s,
         report.gaps.len()
     );
+    if let Some(map) = faults {
+        note += &faults_note(map);
+        return Ok((report, None, note, integrity));
+    }
     let columns = match report.require_uniform() {
         Ok(()) => None,
-        Err(e) if !resample => {
+        Err(e) if sampling != Sampling::Resample => {
             return Err(AnalysisError::InChannel {
                 path: path.to_path_buf(),
                 topic: topic.to_owned(),
@@ -209,7 +301,7 @@ fn checked(
             });
         }
         Err(_) => {
-            note += "; RESAMPLED onto a uniform grid (linear interpolation)";
+            note += "; RESAMPLED onto a uniform grid (linear interpolation), not gated";
             Some(resampled(report.fs_hz)?)
         }
     };
@@ -221,32 +313,46 @@ fn checked(
 /// the sampling is checked in one pass and only the first frames are kept (the first 10 s at
 /// the rate found, for the report's traces); a record that is to be resampled is read whole
 /// into memory whatever the mode (the resampling does not stream).
-pub fn load_with(path: &Path, topic: &str, resample: bool, mode: StreamMode) -> Result<Signals> {
+pub fn load_with(path: &Path, topic: &str, sampling: Sampling, mode: StreamMode) -> Result<Signals> {
     let rec = Recording::open(path)?;
     let ch = rec.channel(topic)?;
     let (frames, fields, name) = (ch.frames, ch.layout.fields.len(), ch.topic.clone());
     if frames < 2 || !mode.streams(frames, fields) {
         drop(rec);
-        return load(path, topic, resample);
+        return load(path, topic, sampling);
     }
     let head = |fs_hz: f64| (10.0 * fs_hz) as usize;
     let guess = stream::last_frame_guess(&rec, topic)?.unwrap_or((0, f64::NAN));
-    let pass = match stream::check_sampling(&rec, topic, guess, SAMPLING_TOLERANCE, head)? {
+    let events = if sampling == Sampling::Gate {
+        Some(rec.events()?)
+    } else {
+        None
+    };
+    let events = events.as_deref();
+    let pass = match stream::check_sampling(&rec, topic, guess, SAMPLING_TOLERANCE, head, events)? {
         Ok(p) => p,
-        Err(Some(last)) => match stream::check_sampling(&rec, topic, last, SAMPLING_TOLERANCE, head)? {
+        Err(Some(last)) => match stream::check_sampling(&rec, topic, last, SAMPLING_TOLERANCE, head, events)?
+        {
             Ok(p) => p,
-            Err(_) => return load(path, topic, resample),
+            Err(_) => return load(path, topic, sampling),
         },
-        Err(None) => return load(path, topic, resample),
+        Err(None) => return load(path, topic, sampling),
     };
     let integrity = Integrity::of(&rec);
-    let (report, columns, note, integrity) = checked(path, topic, pass.report, integrity, resample, |_| {
-        Ok(Columns::default())
-    })?;
+    let faults = pass.faults;
+    let (report, columns, note, integrity) = checked(
+        path,
+        topic,
+        pass.report,
+        integrity,
+        sampling,
+        faults.as_ref(),
+        |_| Ok(Columns::default()),
+    )?;
     if columns.is_some() {
         // Not uniform, and to be resampled: in memory.
         drop(rec);
-        return load(path, topic, resample);
+        return load(path, topic, sampling);
     }
     let mut head = pass.head;
     head.topic = name;
@@ -259,6 +365,7 @@ pub fn load_with(path: &Path, topic: &str, resample: bool, mode: StreamMode) -> 
         fs_hz: report.fs_hz,
         note,
         integrity,
+        faults,
     })
 }
 
@@ -267,10 +374,13 @@ pub fn load_with(path: &Path, topic: &str, resample: bool, mode: StreamMode) -> 
 /// memory (which is not what its file holds) is read into memory too; `None` when they are
 /// fine as they are.
 pub fn in_step(m: &Signals, s: &Signals) -> Result<Option<(Signals, Signals)>> {
-    let whole = |x: &Signals| load(&x.path, &x.columns.topic, true);
     Ok(match (m.streamed, s.streamed) {
-        (true, false) if s.resampled => Some((whole(m)?, s.clone())),
-        (false, true) if m.resampled => Some((m.clone(), whole(s)?)),
+        (true, false) if s.resampled => {
+            Some((load(&m.path, &m.columns.topic, Sampling::Resample)?, s.clone()))
+        }
+        (false, true) if m.resampled => {
+            Some((m.clone(), load(&s.path, &s.columns.topic, Sampling::Resample)?))
+        }
         _ => None,
     })
 }
@@ -502,7 +612,7 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("gap.mcap");
         recording(&path, (0..100).chain(110..200));
-        let e = load(&path, vocab::topic::RIG_SAMPLES, false).unwrap_err();
+        let e = load(&path, vocab::topic::RIG_SAMPLES, Sampling::Strict).unwrap_err();
         assert!(e.is_non_uniform());
         let line = datasets::error_line(&e);
         assert!(
@@ -513,10 +623,10 @@ mod tests {
             "{line}"
         );
         assert!(!line.contains("--"), "no flag in a library message: {line}");
-        let s = load(&path, vocab::topic::RIG_SAMPLES, true).unwrap();
+        let s = load(&path, vocab::topic::RIG_SAMPLES, Sampling::Resample).unwrap();
         assert!(
             s.note
-                .ends_with("RESAMPLED onto a uniform grid (linear interpolation)"),
+                .ends_with("RESAMPLED onto a uniform grid (linear interpolation), not gated"),
             "{}",
             s.note
         );
@@ -543,7 +653,7 @@ mod tests {
         let (a, b) = (dir.path().join("a.mcap"), dir.path().join("b.mcap"));
         recording(&a, 0..300);
         recording(&b, 1..301);
-        let m = load(&a, vocab::topic::RIG_SAMPLES, false).unwrap();
+        let m = load(&a, vocab::topic::RIG_SAMPLES, Sampling::Strict).unwrap();
         assert!((m.fs_hz - 1000.0).abs() < 1e-6, "{}", m.fs_hz);
         assert!(
             m.note.starts_with("sampling: 300 frames at 1000.0000 Hz"),
@@ -551,7 +661,7 @@ mod tests {
             m.note
         );
         assert!(m.same_frames(&m.clone()).is_ok());
-        let s = load(&b, vocab::topic::RIG_SAMPLES, false).unwrap();
+        let s = load(&b, vocab::topic::RIG_SAMPLES, Sampling::Strict).unwrap();
         assert!(matches!(
             m.same_frames(&s),
             Err(AnalysisError::FramesDiffer { .. })

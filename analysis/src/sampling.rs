@@ -110,6 +110,49 @@ pub fn check(seq: &[u64], t_s: &[f64], tolerance: f64) -> Result<SamplingReport>
     })
 }
 
+/// The gated form of the time-stamp check: a clock step between two frames whose device
+/// times differ from the counter's steps times the nominal interval by more than the
+/// tolerance (a fraction of the interval). A slow drift passes; a jump, a stall or a
+/// time stamp off the grid is a clock break there for the gate ([`crate::gate`]).
+/// Fed batch by batch, it finds what it finds over the whole.
+#[derive(Debug, Clone)]
+pub struct ClockCheck {
+    dt_s: f64,
+    tolerance_s: f64,
+    prev: Option<(u64, f64)>,
+    at: usize,
+}
+
+impl ClockCheck {
+    /// For a rate `fs_hz` (from the counter) and `tolerance` as a fraction of the interval.
+    pub fn new(fs_hz: f64, tolerance: f64) -> Self {
+        let dt_s = if fs_hz > 0.0 { 1.0 / fs_hz } else { 0.0 };
+        Self {
+            dt_s,
+            tolerance_s: tolerance * dt_s,
+            prev: None,
+            at: 0,
+        }
+    }
+
+    /// The next frames; the index of each frame after a clock step is pushed to `steps`.
+    pub fn push(&mut self, seq: &[u64], t_s: &[f64], steps: &mut Vec<usize>) {
+        for (&s, &t) in seq.iter().zip(t_s) {
+            if let Some((s0, t0)) = self.prev
+                && s > s0
+                && self.dt_s > 0.0
+            {
+                let expected = (s - s0) as f64 * self.dt_s;
+                if !((t - t0) - expected).abs().le(&self.tolerance_s) {
+                    steps.push(self.at);
+                }
+            }
+            self.prev = Some((s, t));
+            self.at += 1;
+        }
+    }
+}
+
 /// Linear interpolation of (t, x) onto the uniform grid t0 + i / fs covering [t0, t_end].
 pub fn resample_uniform(t_s: &[f64], x: &[f64], fs_hz: f64) -> Vec<f64> {
     if t_s.is_empty() || fs_hz <= 0.0 {
@@ -178,6 +221,23 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(err.contains("deviate"), "{err}");
+    }
+
+    #[test]
+    fn a_clock_step_is_found_batch_by_batch_and_a_gap_is_not_one() {
+        let seq: Vec<u64> = (0..100).chain(110..200).collect();
+        let mut t: Vec<f64> = seq.iter().map(|&s| s as f64 * 1e-3 * (1.0 + 30e-6)).collect();
+        for v in &mut t[150..] {
+            *v += 0.4e-3; // a step of 40 % of an interval before frame 150
+        }
+        t[60] += 0.1e-3; // one stamp 10 % late: steps into and out of frame 60
+        for cut in [1, 61, 150, 189] {
+            let mut c = ClockCheck::new(1000.0, 0.05);
+            let mut steps = Vec::new();
+            c.push(&seq[..cut], &t[..cut], &mut steps);
+            c.push(&seq[cut..], &t[cut..], &mut steps);
+            assert_eq!(steps, [60, 61, 150], "cut at {cut}");
+        }
     }
 
     #[test]

@@ -266,6 +266,9 @@ pub struct SpectralOptions {
     pub average: Average,
     /// Confidence level of the bands (0.95).
     pub level: f64,
+    /// Integrity-gated averaging ([`crate::gate`]): segments only on the clean pieces of a
+    /// record (on by default); off, a record with faults is refused or resampled.
+    pub gate: bool,
 }
 
 impl Default for SpectralOptions {
@@ -280,6 +283,7 @@ impl Default for SpectralOptions {
             scaling: Scaling::Density,
             average: Average::Mean,
             level: 0.95,
+            gate: true,
         }
     }
 }
@@ -364,6 +368,9 @@ pub struct CrossSpectra {
     /// conj(X) Y averaged: SciPy's `csd(x, y)`.
     pub pxy: Vec<C64>,
     pub segments: usize,
+    /// The segments of each contiguous run they were laid on, in order (one run, all of them,
+    /// unless gated: [`crate::gate`]); the equivalent degrees of freedom add over runs.
+    pub runs: Vec<usize>,
     pub settings: WelchSettings,
 }
 
@@ -530,8 +537,6 @@ impl Welch {
                 y: y.len(),
             });
         }
-        // Non-finite samples are found after the fact: a NaN or infinity in any segment makes its
-        // bins non-finite, which costs a check over the bins instead of a pass over the input.
         let k = self.s.segments(x.len());
         if k == 0 {
             return Err(AnalysisError::TooFewSamples {
@@ -539,6 +544,29 @@ impl Welch {
                 nperseg: self.s.nperseg,
             });
         }
+        let starts = self.grid(0, k);
+        self.cross_at(x, y, &starts, &[k])
+    }
+
+    /// The first samples of `k` segments on SciPy's grid from sample `first` on.
+    pub(crate) fn grid(&self, first: usize, k: usize) -> Vec<usize> {
+        let step = self.s.nperseg - self.s.noverlap();
+        (0..k).map(|i| first + i * step).collect()
+    }
+
+    /// [`Welch::cross`] on the segments starting at `starts` (in time order, each whole inside
+    /// `x`; at least one), laid as `runs` contiguous runs (their segment counts): the segments
+    /// are summed in blocks of [`BLOCK`] in the order given, as `cross` sums its own.
+    pub(crate) fn cross_at(
+        &self,
+        x: &[f64],
+        y: &[f64],
+        starts: &[usize],
+        runs: &[usize],
+    ) -> Result<CrossSpectra> {
+        // Non-finite samples are found after the fact: a NaN or infinity in any segment makes its
+        // bins non-finite, which costs a check over the bins instead of a pass over the input.
+        let k = starts.len();
         let step = self.s.nperseg - self.s.noverlap();
         let bins = self.bins();
         let mut averages = k;
@@ -546,7 +574,7 @@ impl Welch {
             Average::PeakHold => return Err(peak_hold_is_for_psds()),
             Average::Exponential { tau_s } => {
                 let mut e = Exponential::new(bins, step as f64 / self.s.fs_hz, tau_s);
-                self.each_segment(x, y, k, |a, b| e.add(a, b));
+                self.each_segment(x, y, starts, |a, b| e.add(a, b));
                 averages = equivalent_segments(&e);
                 (e.pxx, e.pyy, e.pxy)
             }
@@ -558,8 +586,8 @@ impl Welch {
                         || self.scratch(),
                         |sc, b| {
                             let mut acc = (vec![0.0; bins], vec![0.0; bins], vec![C64::new(0.0, 0.0); bins]);
-                            for i in b * BLOCK..((b + 1) * BLOCK).min(k) {
-                                let r = i * step..i * step + self.s.nperseg;
+                            for &first in &starts[b * BLOCK..((b + 1) * BLOCK).min(k)] {
+                                let r = first..first + self.s.nperseg;
                                 self.transform(&x[r.clone()], sc, false);
                                 self.transform(&y[r], sc, true);
                                 accumulate(&sc.spec_x, &sc.spec_y, &mut acc.0, &mut acc.1, &mut acc.2);
@@ -589,7 +617,7 @@ impl Welch {
                     .map_init(
                         || self.scratch(),
                         |sc, i| {
-                            let r = i * step..i * step + self.s.nperseg;
+                            let r = starts[i]..starts[i] + self.s.nperseg;
                             self.transform(&x[r.clone()], sc, false);
                             self.transform(&y[r], sc, true);
                             (
@@ -609,9 +637,7 @@ impl Welch {
                     a.iter().chain(b).all(|v| v.is_finite())
                         && c.iter().all(|v| v.re.is_finite() && v.im.is_finite())
                 }) {
-                    let used = (k - 1) * step + self.s.nperseg;
-                    check_finite(&x[..used], "x")?;
-                    check_finite(&y[..used], "y")?;
+                    self.check_used(x, y, starts)?;
                 }
                 let bias = median_bias(k);
                 let mut pxx = vec![0.0; bins];
@@ -635,29 +661,32 @@ impl Welch {
         if !pxx.iter().chain(&pyy).all(|v| v.is_finite())
             || !pxy.iter().all(|v| v.re.is_finite() && v.im.is_finite())
         {
-            let used = (k - 1) * step + self.s.nperseg;
-            check_finite(&x[..used], "x")?;
-            check_finite(&y[..used], "y")?;
+            self.check_used(x, y, starts)?;
             return Err(AnalysisError::BadSetting {
                 name: "input",
                 reason: "the spectra overflowed (values too large to square)".into(),
             });
         }
-        Ok(self.finish(pxx, pyy, pxy, averages))
+        let runs = if averages == k {
+            runs.to_vec()
+        } else {
+            vec![averages]
+        };
+        Ok(self.finish_runs(pxx, pyy, pxy, averages, runs))
     }
 
     /// The segments' spectra in time order: transformed in parallel, a chunk at a time, and
     /// handed to `f` one by one.
-    fn each_segment(&self, x: &[f64], y: &[f64], k: usize, mut f: impl FnMut(&[C64], &[C64])) {
+    fn each_segment(&self, x: &[f64], y: &[f64], starts: &[usize], mut f: impl FnMut(&[C64], &[C64])) {
         const CHUNK: usize = 64;
-        let step = self.s.nperseg - self.s.noverlap();
+        let k = starts.len();
         for first in (0..k).step_by(CHUNK) {
             let specs: Vec<(Vec<C64>, Vec<C64>)> = (first..(first + CHUNK).min(k))
                 .into_par_iter()
                 .map_init(
                     || self.scratch(),
                     |sc, i| {
-                        let r = i * step..i * step + self.s.nperseg;
+                        let r = starts[i]..starts[i] + self.s.nperseg;
                         self.transform(&x[r.clone()], sc, false);
                         self.transform(&y[r], sc, true);
                         (sc.spec_x.clone(), sc.spec_y.clone())
@@ -683,19 +712,58 @@ impl Welch {
                 nperseg: self.s.nperseg,
             });
         }
+        self.peak_hold_at(x, &self.grid(0, k), &[k])
+    }
+
+    /// [`Welch::auto`] on the segments starting at `starts` in `runs` ([`Welch::cross_at`]).
+    pub(crate) fn auto_at(&self, x: &[f64], starts: &[usize], runs: &[usize]) -> Result<CrossSpectra> {
+        if self.s.average != Average::PeakHold {
+            return self.cross_at(x, x, starts, runs);
+        }
+        self.peak_hold_at(x, starts, runs)
+    }
+
+    fn peak_hold_at(&self, x: &[f64], starts: &[usize], runs: &[usize]) -> Result<CrossSpectra> {
         // Checked first: a maximum passes over a NaN (f64::max), so the result cannot tell.
-        let used = (k - 1) * (self.s.nperseg - self.s.noverlap()) + self.s.nperseg;
-        check_finite(&x[..used], "x")?;
+        self.check_used(x, x, starts)?;
         let mut p = PeakHold::new(self.bins());
-        self.each_segment(x, x, k, |a, b| p.add(a, b));
+        self.each_segment(x, x, starts, |a, b| p.add(a, b));
         let pxy = p.pxx.iter().map(|&v| C64::new(v, 0.0)).collect();
         let k = p.segments();
-        Ok(self.finish(p.pxx.clone(), p.pxx, pxy, k))
+        Ok(self.finish_runs(p.pxx.clone(), p.pxx, pxy, k, runs.to_vec()))
+    }
+
+    /// The first non-finite sample the segments at `starts` use, of `x` before `y`.
+    fn check_used(&self, x: &[f64], y: &[f64], starts: &[usize]) -> Result<()> {
+        for (v, channel) in [(x, "x"), (y, "y")] {
+            let mut from = 0;
+            for &s in starts {
+                let (a, b) = (s.max(from), s + self.s.nperseg);
+                if b > a
+                    && let Some(i) = v[a..b].iter().position(|t| !t.is_finite())
+                {
+                    return Err(AnalysisError::NonFinite {
+                        channel,
+                        index: a + i,
+                        value: v[a + i],
+                    });
+                }
+                from = from.max(b);
+            }
+        }
+        Ok(())
     }
 
     /// Scaling and one-sided doubling, as SciPy applies them (scale before averaging is the same
-    /// linear operation, applied after here).
-    fn finish(&self, mut pxx: Vec<f64>, mut pyy: Vec<f64>, mut pxy: Vec<C64>, k: usize) -> CrossSpectra {
+    /// linear operation, applied after here); `runs` the segments' contiguous runs.
+    fn finish_runs(
+        &self,
+        mut pxx: Vec<f64>,
+        mut pyy: Vec<f64>,
+        mut pxy: Vec<C64>,
+        k: usize,
+        runs: Vec<usize>,
+    ) -> CrossSpectra {
         let nfft = self.s.nfft();
         for j in 0..pxx.len() {
             let doubled = self.s.onesided && j > 0 && (nfft % 2 == 1 || j < pxx.len() - 1);
@@ -710,6 +778,7 @@ impl Welch {
             pyy,
             pxy,
             segments: k,
+            runs,
             settings: self.s,
         }
     }
@@ -751,6 +820,8 @@ pub struct WelchStream {
     in_block: usize,
     total: Sums,
     segments: usize,
+    /// The segment counts of the runs ended by [`WelchStream::restart`] (those with any).
+    runs: Vec<usize>,
 }
 
 impl std::fmt::Debug for WelchStream {
@@ -806,7 +877,31 @@ impl WelchStream {
             in_block: 0,
             total: zero_sums(bins),
             segments: 0,
+            runs: Vec::new(),
         })
+    }
+
+    /// Drops the samples carried towards the next segment: what is fed next starts a new
+    /// grid (after a fault, say). The segments so far stay in the sums, in their order, so
+    /// the estimate over runs fed with restarts between them is [`Welch::cross_at`]'s on the
+    /// same segments bit for bit.
+    pub fn restart(&mut self) {
+        self.carry_x.clear();
+        self.carry_y.clear();
+        let ended: usize = self.runs.iter().sum();
+        if self.segments > ended {
+            self.runs.push(self.segments - ended);
+        }
+    }
+
+    /// The segment counts of the runs so far, the current one last (if it has any).
+    pub fn runs(&self) -> Vec<usize> {
+        let mut runs = self.runs.clone();
+        let ended: usize = runs.iter().sum();
+        if self.segments > ended {
+            runs.push(self.segments - ended);
+        }
+        runs
     }
 
     /// The estimator's settings.
@@ -862,7 +957,7 @@ impl WelchStream {
         if let Some(e) = &mut self.exponential {
             // Folded in time order: each segment's weight depends on those before it.
             let (welch, cx, cy) = (&self.welch, &self.carry_x, &self.carry_y);
-            welch.each_segment(cx, cy, ready, |a, b| e.add(a, b));
+            welch.each_segment(cx, cy, &welch.grid(0, ready), |a, b| e.add(a, b));
             self.segments += ready;
             self.carry_x.drain(..ready * step);
             self.carry_y.drain(..ready * step);
@@ -959,7 +1054,18 @@ impl WelchStream {
             });
         }
         let (pxx, pyy, pxy) = self.averaged();
-        Ok(self.welch.finish(pxx, pyy, pxy, self.averages()))
+        Ok(self.finished(pxx, pyy, pxy))
+    }
+
+    /// Scaled, with the runs of a linear average (an exponential one has one, its
+    /// equivalent count).
+    fn finished(&self, pxx: Vec<f64>, pyy: Vec<f64>, pxy: Vec<C64>) -> CrossSpectra {
+        let runs = if self.exponential.is_some() {
+            vec![self.averages()]
+        } else {
+            self.runs()
+        };
+        self.welch.finish_runs(pxx, pyy, pxy, self.averages(), runs)
     }
 
     /// The estimate over everything fed, with [`Welch::cross`]'s errors: too few samples, a
@@ -993,7 +1099,7 @@ impl WelchStream {
                 reason: "the spectra overflowed (values too large to square)".into(),
             });
         }
-        Ok(self.welch.finish(pxx, pyy, pxy, self.averages()))
+        Ok(self.finished(pxx, pyy, pxy))
     }
 }
 

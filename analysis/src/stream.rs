@@ -11,6 +11,7 @@ use datasets::{ColumnBatches, Columns, Recording, TimeRange};
 use rayon::prelude::*;
 
 use crate::error::{AnalysisError, Result};
+use crate::gate::{Gate, PieceCursor, feed_piece};
 use crate::sampling::SamplingReport;
 use crate::spectral::{CrossSpectra, WelchSettings, WelchStream};
 
@@ -164,6 +165,8 @@ pub(crate) fn last_frame_guess(rec: &Recording, topic: &str) -> Result<Option<(u
 pub(crate) struct SamplingPass {
     pub report: SamplingReport,
     pub head: Columns,
+    /// With events (the gate): the fault map of every frame, clock steps included.
+    pub faults: Option<datasets::FaultMap>,
 }
 
 /// [`crate::sampling::check`] of channel `topic` streamed, with `last` the counter and device
@@ -177,7 +180,11 @@ pub(crate) fn check_sampling(
     last: (u64, f64),
     tolerance: f64,
     head: impl Fn(f64) -> usize,
+    events: Option<&[datasets::Event]>,
 ) -> Result<std::result::Result<SamplingPass, Option<(u64, f64)>>> {
+    let mut scanner = events.map(datasets::FaultScanner::new);
+    let mut clock: Option<crate::sampling::ClockCheck> = None;
+    let mut steps = Vec::new();
     let layout = &rec.channel(topic)?.layout;
     let mut kept = Columns::with_capacity(layout, 0);
     let mut first = true;
@@ -200,6 +207,15 @@ pub(crate) fn check_sampling(
             };
             dt = if fs_hz > 0.0 { 1.0 / fs_hz } else { 0.0 };
             head_len = head(fs_hz);
+            if scanner.is_some() {
+                clock = Some(crate::sampling::ClockCheck::new(fs_hz, tolerance));
+            }
+        }
+        if let Some(sc) = scanner.as_mut() {
+            sc.push(p.seq, p.t_s);
+        }
+        if let Some(c) = clock.as_mut() {
+            c.push(p.seq, p.t_s, &mut steps);
         }
         for (k, (&s, &t)) in p.seq.iter().zip(p.t_s).enumerate() {
             if let Some(w0) = prev {
@@ -248,6 +264,13 @@ pub(crate) fn check_sampling(
             tolerance,
         },
         head: kept,
+        faults: scanner.map(|sc| {
+            let mut map = sc.finish();
+            for at in steps {
+                map.add_break(at, datasets::BreakKind::Clock);
+            }
+            map
+        }),
     }))
 }
 
@@ -288,19 +311,33 @@ pub(crate) fn auto_spectra(
     topic: &str,
     fields: &[Option<usize>],
     ws: WelchSettings,
+    gates: Option<&[Gate]>,
 ) -> Result<Vec<Option<AutoSpectrum>>> {
     let present: Vec<usize> = fields.iter().flatten().copied().collect();
-    let mut accs: Vec<(WelchStream, Moments)> = present
+    let mut accs: Vec<(WelchStream, Moments, Option<PieceCursor>)> = present
         .iter()
-        .map(|_| Ok((WelchStream::new(ws)?, Moments::new())))
+        .enumerate()
+        .map(|(k, _)| {
+            let cursor = gates.and_then(|g| g.get(k)).map(PieceCursor::new);
+            Ok((WelchStream::new(ws)?, Moments::new(), cursor))
+        })
         .collect::<Result<_>>()?;
     pass(rec, topic, None, |p, _| {
-        accs.par_iter_mut().zip(&present).try_for_each(|((w, m), &f)| {
-            m.add(p.fields[f]);
-            w.feed(p.fields[f], p.fields[f])
-        })
+        accs.par_iter_mut()
+            .zip(&present)
+            .try_for_each(|((w, m, cursor), &f)| {
+                let v = p.fields[f];
+                m.add(v);
+                match cursor {
+                    Some(c) => c
+                        .cut(v.len())
+                        .iter()
+                        .try_for_each(|piece| feed_piece(w, piece, v, v)),
+                    None => w.feed(v, v),
+                }
+            })
     })?;
-    let mut done = accs.into_iter().map(|(w, m)| (w.finish(), m));
+    let mut done = accs.into_iter().map(|(w, m, _)| (w.finish(), m));
     Ok(fields.iter().map(|f| f.and_then(|_| done.next())).collect())
 }
 
@@ -309,7 +346,8 @@ pub(crate) fn auto_spectra(
 pub(crate) struct Transmission {
     pub x: Moments,
     pub y: Moments,
-    /// `Welch::cross(x, y)` (an error without settings: [`no_settings`]).
+    /// `Welch::cross(x, y)` (an error without settings: [`no_settings`]); gated, over the
+    /// gate's pieces.
     pub cross: Result<CrossSpectra>,
     pub sim: Option<SimulatedPass>,
 }
@@ -360,7 +398,9 @@ pub(crate) fn transmission(
     ws: Option<WelchSettings>,
     centred: bool,
     head: usize,
+    gate: Option<&Gate>,
 ) -> Result<(Transmission, Option<Centred>)> {
+    let mut cursor = gate.map(PieceCursor::new);
     let mut t = Transmission {
         x: Moments::new(),
         y: Moments::new(),
@@ -396,15 +436,20 @@ pub(crate) fn transmission(
             _ => None,
         };
         let ys = sims.as_ref().map(|(_, s)| s.fields[ys_index]);
+        let cuts = cursor.as_mut().map(|c| c.cut(xv.len()));
+        let feed = |w: &mut WelchStream, y: &[f64]| match &cuts {
+            Some(cuts) => cuts.iter().try_for_each(|piece| feed_piece(w, piece, xv, y)),
+            None => w.feed(xv, y),
+        };
         let (a, b) = rayon::join(
             || -> Result<()> {
                 t.x.add(xv);
                 t.y.add(yv);
-                w.as_mut().map_or(Ok(()), |w| w.feed(xv, yv))
+                w.as_mut().map_or(Ok(()), |w| feed(w, yv))
             },
             || -> Result<()> {
                 if let (Some(ys), Some(w)) = (ys, ws_sim.as_mut()) {
-                    w.feed(xv, ys)?;
+                    feed(w, ys)?;
                 }
                 Ok(())
             },

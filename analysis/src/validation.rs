@@ -61,6 +61,55 @@ pub fn compare(
     compare_whole(whole, welch.window(), measured, tol)
 }
 
+/// [`compare`] over the clean pieces of `gate` only: the simulated cross spectra gated as the
+/// measured ones, and the time-domain metrics (fit %, RMS attenuation, peaks) over the samples
+/// of the clean pieces, taken together (a fault's stretch is neither measured nor compared).
+/// A gate of one piece, the whole record, gives [`compare`]'s values bit for bit.
+pub fn compare_gated(
+    input: &[f64],
+    output: &[f64],
+    simulated_output: &[f64],
+    welch: &Welch,
+    measured: &Frf,
+    tol: &Tolerances,
+    gate: &crate::gate::Gate,
+) -> Result<Comparison> {
+    let n = input.len();
+    if gate.pieces.len() == 1 && gate.pieces[0] == (0..n) {
+        let whole = WholeRecord {
+            simulated_cross: welch.cross_gated(input, simulated_output, gate).map(|r| r.0),
+            ..whole_of(input, output, simulated_output)
+        };
+        return compare_whole(whole, welch.window(), measured, tol);
+    }
+    let clean = |v: &[f64]| -> Vec<f64> {
+        gate.pieces
+            .iter()
+            .filter(|p| p.end <= v.len())
+            .flat_map(|p| v[p.clone()].iter().copied())
+            .collect()
+    };
+    let (x, y, ys) = (clean(input), clean(output), clean(simulated_output));
+    let whole = WholeRecord {
+        simulated_cross: welch.cross_gated(input, simulated_output, gate).map(|r| r.0),
+        ..whole_of(&x, &y, &ys)
+    };
+    compare_whole(whole, welch.window(), measured, tol)
+}
+
+/// The time-domain values of [`compare`], with no simulated cross spectrum (set it after).
+fn whole_of(input: &[f64], output: &[f64], simulated_output: &[f64]) -> WholeRecord {
+    let peak = |v: &[f64]| v.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+    WholeRecord {
+        simulated_cross: Err(crate::AnalysisError::TooFewSamples { got: 0, nperseg: 0 }),
+        fit_percent: metrics::nrmse_fit_percent(output, simulated_output),
+        rms_attenuation_measured: metrics::rms_attenuation(input, output),
+        rms_attenuation_simulated: metrics::rms_attenuation(input, simulated_output),
+        peak_measured: peak(output),
+        peak_simulated: peak(simulated_output),
+    }
+}
+
 /// What [`compare`] computes over the whole record, however it was computed (from slices, or
 /// streamed through a long recording), each with its error.
 #[derive(Debug)]

@@ -176,10 +176,30 @@ fn bad_inputs_are_one_line_errors() {
         .unwrap();
     }
     w.finish().unwrap();
+    // Ungated, the gap is refused; gated (the default), the segments go around it.
     assert_fails(
-        &analyze(&["frf", p(&odd)]),
+        &analyze(&["frf", p(&odd), "--no-gate"]),
         "sampling is not uniform: 1 gap(s) in the device counter, 100 samples missing",
     );
+    assert_fails(&analyze(&["frf", p(&odd)]), "base_angle_rad is all zero");
+    let v = json(&analyze(&[
+        "spectra",
+        p(&odd),
+        "--fields",
+        "frame_angle_rad",
+        "--nperseg",
+        "512",
+        "--json",
+    ]));
+    // 3000 and 2900 frames: 10 and 10 segments of 512 every 256; the span of 6000 holds 22,
+    // of which those touching frames 3000..3100 (positions 2745..3355 overlap) went.
+    let g = &v["frame_angle_rad"]["gate"];
+    assert_eq!(
+        (g["kept"].as_u64(), g["nominal"].as_u64()),
+        (Some(20), Some(22)),
+        "{g}"
+    );
+    assert_eq!(g["dropped"]["gap"].as_u64(), Some(3), "{g}");
     assert_fails(
         &analyze(&["frf", p(&odd), "--resample"]),
         "base_angle_rad is all zero",

@@ -77,6 +77,77 @@ fn write_run(path: &Path, seq: &[u64], chunk: u64, last_log_early: bool) {
     w.finish().unwrap();
 }
 
+/// [`write_run`] with events: link faults stamped at the device times `links` and overload
+/// runs of `base_angle_rad` over the device-time ranges `overloads`.
+fn write_run_with_events(path: &Path, seq: &[u64], chunk: u64, links: &[f64], overloads: &[(f64, f64)]) {
+    let plain = path.with_extension("plain.mcap");
+    write_run(&plain, seq, chunk, false);
+    // The same frames again, with the events beside them.
+    let rec = datasets::Recording::open(&plain).unwrap();
+    let cols = rec
+        .read_columns(vocab::topic::RIG_SAMPLES, datasets::TimeRange::ALL)
+        .unwrap();
+    drop(rec);
+    let layout = ChannelLayout::new(
+        vocab::topic::RIG_SAMPLES,
+        vocab::topic::RIG_SAMPLES_SCHEMA,
+        vec![
+            Field::new("base_angle_rad", "rad", ""),
+            Field::new("frame_angle_rad", "rad", ""),
+            Field::new("base_rate_rad_s", "rad/s", ""),
+        ],
+    )
+    .unwrap();
+    let mut w = WriterOptions::new().chunk_size(chunk).create(path).unwrap();
+    let ch = w.add_channel(&layout).unwrap();
+    let event = |kind, level, t: f64, channel: Option<&str>| {
+        let mut e = datasets::Event::new(1_000_000_000 + ((t - 3.0) * 1e9) as u64, kind, level, "injected");
+        e.device_time_s = Some(t);
+        e.channel = channel.map(str::to_owned);
+        e
+    };
+    for &t in links {
+        w.write_event(&event(
+            datasets::EventKind::Fault,
+            datasets::Level::Warning,
+            t,
+            None,
+        ))
+        .unwrap();
+    }
+    for &(a, b) in overloads {
+        w.write_event(&event(
+            datasets::EventKind::Overload,
+            datasets::Level::Error,
+            a,
+            Some("base_angle_rad"),
+        ))
+        .unwrap();
+        w.write_event(&event(
+            datasets::EventKind::Overload,
+            datasets::Level::Info,
+            b,
+            Some("base_angle_rad"),
+        ))
+        .unwrap();
+    }
+    for i in 0..cols.len() {
+        let values: Vec<f64> = cols.fields.iter().map(|f| f.2[i]).collect();
+        w.write_frame(
+            ch,
+            &Frame {
+                seq: cols.seq[i],
+                device_time_s: cols.device_time_s[i],
+                log_time_ns: cols.log_time_ns[i],
+                publish_time_ns: cols.log_time_ns[i],
+                values: &values,
+            },
+        )
+        .unwrap();
+    }
+    w.finish().unwrap();
+}
+
 /// The outputs of one invocation: exit code, stdout, stderr, and the files it wrote.
 #[derive(Debug, PartialEq)]
 struct Result {
@@ -265,9 +336,58 @@ fn errors_are_the_same_streamed() {
     let gap = dir.path().join("gap.mcap");
     let seq: Vec<u64> = (0..2000u64).chain(2010..4000).collect();
     write_run(&gap, &seq, 2048, false);
-    let r = same(&["frf", p(&gap)], &out);
+    let r = same(&["frf", p(&gap), "--no-gate"], &out);
     assert_eq!(r.code, Some(1));
     assert!(String::from_utf8_lossy(&r.stderr).contains("1 gap(s)"));
     let r = same(&["frf", p(&gap), "--resample", "--json"], &out);
     assert_eq!(r.code, Some(0), "{}", String::from_utf8_lossy(&r.stderr));
+}
+
+#[test]
+fn gated_streamed_equals_gated_in_memory_to_the_byte() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("out");
+    // Gaps, a link fault and two overload runs of the base angle in 20 000 frames.
+    let seq: Vec<u64> = (0..6000u64).chain(6020..13000).chain(13001..20000).collect();
+    let m = dir.path().join("faulty.mcap");
+    write_run_with_events(
+        &m,
+        &seq,
+        4096,
+        &[3.0 + 9.5005],
+        &[(3.0 + 4.2, 3.0 + 4.3), (3.0 + 16.0, 3.0 + 16.01)],
+    );
+    let sim = dir.path().join("sim.mcap");
+    common::fake_sim(&m, &sim, 1.1);
+    let (m, sim) = (p(&m), p(&sim));
+    for s in [
+        &[][..],
+        &["--nperseg", "256"],
+        &["--nperseg", "1000", "--noverlap", "0"],
+    ] {
+        let r = same(&[&["frf", m, "--json"][..], s].concat(), &out);
+        assert_eq!(r.code, Some(0), "{}", String::from_utf8_lossy(&r.stderr));
+        let v: serde_json::Value = serde_json::from_slice(&r.stdout).unwrap();
+        let g = &v["gate"];
+        assert!(
+            g["kept"].as_u64().unwrap() < g["nominal"].as_u64().unwrap(),
+            "{g}"
+        );
+        for kind in ["gap", "link", "overload"] {
+            assert!(g["dropped"][kind].as_u64().unwrap() > 0, "{kind}: {g}");
+        }
+        same(&[&["spectra", m][..], s].concat(), &out);
+        same(&[&["metrics", m, "--sim", sim, "--json"][..], s].concat(), &out);
+    }
+    let r = same(&["report", m, "--sim", sim, "--out", "{OUT}"], &out);
+    assert_eq!(r.code, Some(0), "{}", String::from_utf8_lossy(&r.stderr));
+    let manifest = &r.files.iter().find(|f| f.0 == "report.json").unwrap().1;
+    let v: serde_json::Value = serde_json::from_slice(manifest).unwrap();
+    assert!(
+        v["headline"]["gate"]["kept"].as_u64().is_some(),
+        "{}",
+        v["headline"]
+    );
+    let html = &r.files.iter().find(|f| f.0 == "report.html").unwrap().1;
+    assert!(String::from_utf8_lossy(html).contains("integrity-gated averaging"));
 }

@@ -703,3 +703,61 @@ fn health_panel_shows_the_confidence_meter_per_band_at_every_size() {
         screen(&d, w, h);
     }
 }
+
+#[test]
+fn a_gap_in_the_samples_restarts_the_estimate_s_grid_and_the_title_says_what_was_kept() {
+    // 12 s with frames 5000..5300 lost on the way: the estimate is the gated batch one over
+    // the two stretches, each on its own grid.
+    let (t, x, y) = signals(12_000, 7);
+    let keep: Vec<usize> = (0..12_000).filter(|i| !(5000..5300).contains(i)).collect();
+    let pick = |v: &[f64]| keep.iter().map(|&i| v[i]).collect::<Vec<f64>>();
+    let (t, x, y) = (pick(&t), pick(&x), pick(&y));
+    let mut d = Dashboard::new(Settings {
+        title: "test".into(),
+        ..Settings::default()
+    });
+    d.handle(Event::Channels {
+        source: Source::Measured,
+        channels: channels(),
+        fs_hz: FS,
+    });
+    for k in (0..x.len()).step_by(10) {
+        let e = (k + 10).min(x.len());
+        d.handle(Event::Samples {
+            source: Source::Measured,
+            t_s: t[k..e].to_vec(),
+            values: rows(&x[k..e], &y[k..e], 0.0),
+        });
+    }
+    let s = WelchSettings::new(FS, 2048);
+    let welch = Welch::new(s).unwrap();
+    let gate = analysis::gate::Gate {
+        faults: analysis::gate::Faults {
+            frames: x.len(),
+            breaks: vec![analysis::gate::FaultBreak {
+                at: 5000,
+                kind: analysis::gate::FaultKind::Gap,
+                missing: 300,
+            }],
+            overloads: Vec::new(),
+        },
+        pieces: vec![0..5000, 5000..x.len()],
+    };
+    let (c, summary) = welch.cross_gated(&x, &y, &gate).unwrap();
+    // 3 + 5 segments of 2048 every 1024 in 5000 and 6700 frames; 10 in the 12 s span.
+    assert_eq!((c.segments, summary.nominal), (3 + 5, 10));
+    assert_eq!(d.averages(), c.segments);
+    let (mut h, mut n) = (0.0, 0);
+    for (j, &f) in c.f_hz.iter().enumerate() {
+        if (5.0..=9.0).contains(&f) {
+            h += c.pxy[j].norm() / c.pxx[j];
+            n += 1;
+        }
+    }
+    let (bh, _) = d.band_summary().unwrap();
+    assert!((bh - h / n as f64).abs() < 1e-12, "{bh} vs {}", h / n as f64);
+    let shown = screen(&d, 200, 60);
+    assert!(shown.contains("kept 8 of 10"), "{shown}");
+    // A clean run says nothing of the kind.
+    assert!(!screen(&fed(12.0, 0.0), 200, 60).contains("kept "));
+}

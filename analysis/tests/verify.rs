@@ -250,19 +250,20 @@ fn an_edited_setting_table_or_page_is_named() {
         out.starts_with("not verified: re-computed report.md differs from the report's: line "),
         "{out}"
     );
-    // The first line that differs: the fit metrics, above the settings.
+    // The first line that differs: the gate's account of the segments in the health section
+    // (another nperseg lays other segments), above the fit metrics and the settings.
     let md = std::fs::read_to_string(rep.join("report.md")).unwrap();
     let line = 1 + md
         .lines()
-        .position(|l| l.starts_with("| \\|H1\\| measured in band, mean / max |"))
+        .position(|l| l.starts_with("| integrity-gated averaging |"))
         .unwrap();
     assert!(
         out.contains(&format!(
-            ": line {line}: the file has `…ed in band, mean / max | "
+            ": line {line}: the file has `…y-gated averaging | segments: "
         )),
         "{out}"
     );
-    assert_eq!(out.matches("ed in band, mean / max | ").count(), 2, "{out}");
+    assert_eq!(out.matches("y-gated averaging | segments: ").count(), 2, "{out}");
     // The same by another version: the message says the versions differ.
     m["versions"]["analyze"] = "0.0.9".into();
     std::fs::write(&json, serde_json::to_string_pretty(&m).unwrap()).unwrap();

@@ -72,7 +72,7 @@ fn transmission(
     output: &str,
     opts: &SpectralOptions,
 ) -> Result<(WelchSettings, Frf)> {
-    let (ws, welch, cross) = commands::cross_spectra(s, input, output, opts)?;
+    let (ws, welch, cross, _) = commands::cross_spectra(s, input, output, opts)?;
     Ok((ws, Frf::from_cross(&cross, welch.window())))
 }
 
@@ -170,7 +170,7 @@ pub fn gather(
     let labels = unique(job.runs.iter().map(|p| label_of(p)).collect(), &job.runs);
     let mut runs: Vec<RunData> = Vec::with_capacity(job.runs.len());
     for (i, (path, label)) in job.runs.iter().zip(labels).enumerate() {
-        let s = recording::load_with(path, &job.topic, resample, mode)?;
+        let s = recording::load_with(path, &job.topic, recording::Sampling::of(resample, false), mode)?;
         let (settings, frf) = transmission(&s, &job.input, &job.output, opts)?;
         // One grid and one segmenting: the bins' correlation is computed once, from the
         // reference's window, step and FFT length.
@@ -197,7 +197,12 @@ pub fn gather(
         let sim = match job.sims.get(i) {
             None => None,
             Some(sim_path) => {
-                let sim = recording::load_with(sim_path, &job.sim_topic, resample, mode)?;
+                let sim = recording::load_with(
+                    sim_path,
+                    &job.sim_topic,
+                    recording::Sampling::of(resample, false),
+                    mode,
+                )?;
                 integrity.extend(sim.integrity.iter().cloned());
                 let (c, _) = commands::metrics(&s, &sim, &job.input, &job.output, &tol, opts)?;
                 Some((sim_path.clone(), c))

@@ -70,6 +70,8 @@ pub struct ReportData {
     /// rms(output) / rms(input) measured, means removed (`None`: the input is constant, an
     /// error when the report is built).
     pub rms_attenuation: Option<f64>,
+    /// The gate's account of the measured transmission's segments (`None` without the gate).
+    pub gate: Option<crate::gate::GateSummary>,
     /// The run's `/events`, in time order, and each one's device time [s] (its own, else that
     /// of the first frame logged at or after it; `None` past the frames).
     pub events: Vec<datasets::Event>,
@@ -186,11 +188,28 @@ pub fn gather_in(
         crate::spectral::Average::Mean => mode,
         _ => StreamMode::Never,
     };
-    let mut m = recording::load_with(&open(&job.file), &job.topic, resample, mode)?;
+    let mut m = recording::load_with(
+        &open(&job.file),
+        &job.topic,
+        recording::Sampling::of(resample, opts.gate),
+        mode,
+    )?;
+    // Gated with faults, the time-domain metrics are computed in memory.
+    if let Some(whole) = commands::in_memory_gated(&m, opts)? {
+        m = whole;
+    }
     shown(&mut m, &job.file);
     // The simulation is loaded here, its error kept for where the in-memory path meets it.
     let mut sim_loaded = job.sim.as_ref().map(|path| {
-        let mut s = recording::load_with(&open(path), &job.sim_topic, resample, mode)?;
+        let mut s = recording::load_with(
+            &open(path),
+            &job.sim_topic,
+            recording::Sampling::of(resample, opts.gate),
+            mode,
+        )?;
+        if let Some(whole) = commands::whole_beside(&m, &s)? {
+            s = whole;
+        }
         shown(&mut s, path);
         Ok::<_, AnalysisError>(s)
     });
@@ -200,6 +219,7 @@ pub fn gather_in(
         (m, *s) = (m2, s2);
     }
     let streamed = m.streamed || matches!(&sim_loaded, Some(Ok(s)) if s.streamed);
+    let gate_summary;
     let (ws, welch, cross, mut pass, rms_attenuation) = if streamed {
         let (xi, yi) = (m.field_index(&job.input)?, m.field_index(&job.output)?);
         let n_show = ((10.0 * m.fs_hz) as usize).min(m.frames);
@@ -207,27 +227,46 @@ pub fn gather_in(
             Some(Ok(s)) => s.field_index(&job.output).ok().map(|i| (s, i)),
             _ => None,
         };
-        let commands::Pass { ws, mut t, centred } =
-            commands::run_pass(&m, (xi, yi), sim, opts, true, n_show)?;
+        let commands::Pass {
+            ws,
+            mut t,
+            centred,
+            gate,
+        } = commands::run_pass(&m, (xi, yi), sim, opts, true, n_show)?;
         commands::zero(t.x.all_zero, &job.input)?;
         commands::zero(t.y.all_zero, &job.output)?;
         let ws = ws?;
         let welch = Welch::new(ws)?;
         let cross = std::mem::replace(&mut t.cross, Err(crate::stream::no_settings()));
+        let (cross, summary) = commands::gated_pass(gate.as_ref(), cross, &ws)?;
+        gate_summary = summary;
         let rms = centred.as_ref().and_then(|c| {
             let n = m.frames;
             let rx = metrics::rms_of_sum(c.x.0, n);
             metrics::attenuation_of(rx, metrics::rms_of_sum(c.y.0, n)).ok()
         });
-        (ws, welch, cross?, Some((t, centred)), rms)
+        (ws, welch, cross, Some((t, centred)), rms)
     } else {
         let (x, y) = (m.field(&job.input)?, m.field(&job.output)?);
         not_all_zero(x, &job.input)?;
         not_all_zero(y, &job.output)?;
         let ws = opts.settings(m.fs_hz, m.frames)?;
         let welch = Welch::new(ws)?;
-        let cross = welch.cross(x, y)?;
-        let rms = metrics::rms_attenuation(x, y).ok();
+        let (cross, summary) = commands::gated_cross(&welch, &m, x, y, &[&job.input, &job.output])?;
+        gate_summary = summary;
+        // The RMS attenuation over the clean pieces only, gated.
+        let rms = match m.gate(&[&job.input, &job.output]) {
+            Some(g) if !g.is_clean() => {
+                let clean = |v: &[f64]| -> Vec<f64> {
+                    g.pieces
+                        .iter()
+                        .flat_map(|p| v[p.clone()].iter().copied())
+                        .collect()
+                };
+                metrics::rms_attenuation(&clean(x), &clean(y)).ok()
+            }
+            _ => metrics::rms_attenuation(x, y).ok(),
+        };
         (ws, welch, cross, None, rms)
     };
     let meas = Frf::from_cross(&cross, welch.window());
@@ -314,6 +353,7 @@ pub fn gather_in(
         params_source,
         recording_sha256: datasets::file_sha256(&open(&job.file))?,
         rms_attenuation,
+        gate: gate_summary,
         events,
         event_times,
         events_note,
@@ -382,7 +422,14 @@ pub fn build(d: &ReportData) -> Result<Report> {
     };
     let mut health = Section {
         title: "Acquisition health".into(),
-        rows: vec![kv("sampling check", &m.note)],
+        rows: vec![
+            kv("sampling check", &m.note),
+            kv(
+                "integrity-gated averaging",
+                d.gate
+                    .map_or_else(|| "off: every segment averaged".to_owned(), |g| g.to_string()),
+            ),
+        ],
     };
     match &info.health {
         Some(h) => health.rows.extend([

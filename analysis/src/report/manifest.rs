@@ -97,6 +97,9 @@ pub struct Settings {
     pub average: Average,
     pub level: f64,
     pub resample: bool,
+    /// Integrity-gated averaging (a manifest from before the gate has none: it was off).
+    #[serde(default)]
+    pub gate: bool,
     // No stream mode: streamed and in-memory reports are the same to the byte, and so must
     // their manifests be (`tests/stream.rs`).
 }
@@ -118,6 +121,9 @@ pub struct Headline {
     pub duration_s: Option<f64>,
     /// A line for each recording read that is not whole.
     pub integrity: Vec<String>,
+    /// The gate's account of the measured transmission's segments (none without the gate).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub gate: Option<crate::gate::GateSummary>,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -222,6 +228,7 @@ impl Settings {
             average: opts.average,
             level: opts.level,
             resample,
+            gate: opts.gate && !resample,
         }
     }
 
@@ -236,6 +243,7 @@ impl Settings {
             scaling: self.scaling,
             average: self.average,
             level: self.level,
+            gate: self.gate,
         }
     }
 }
@@ -266,6 +274,7 @@ impl Headline {
                 _ => None,
             },
             integrity: d.integrity().iter().map(|i| i.note.clone()).collect(),
+            gate: d.gate,
         }
     }
 }

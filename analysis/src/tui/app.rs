@@ -293,6 +293,9 @@ impl Stream {
 #[derive(Debug, Clone, Default)]
 pub(crate) struct SpectraView {
     pub averages: usize,
+    /// Gated: segments kept of the nominal ones on the time span fed, once a fault has
+    /// restarted the grid (`None` before any).
+    pub kept: Option<(usize, usize)>,
     pub resolution_hz: f64,
     /// (log10 f, log10 Pxx) of the excitation, and of the response.
     pub pxx: Vec<(f64, f64)>,
@@ -313,6 +316,11 @@ pub struct Dashboard {
     pub(crate) simulated: Stream,
     welch: Option<WelchStream>,
     welch_sim: Option<WelchStream>,
+    /// The measured stream's first and last sample times fed to the estimate [s], and the
+    /// faults that restarted its grid (a time gap in the samples, a link fault or an overload
+    /// in the health counters).
+    gate_span: Option<(f64, f64)>,
+    gate_restarts: usize,
     /// Excitation samples waiting for their simulated response (paired by position).
     pending_exc: VecDeque<f64>,
     pub(crate) spectra: Option<SpectraView>,
@@ -364,6 +372,8 @@ impl Dashboard {
             measured: Stream::default(),
             simulated: Stream::default(),
             welch: None,
+            gate_span: None,
+            gate_restarts: 0,
             welch_sim: None,
             pending_exc: VecDeque::new(),
             spectra: None,
@@ -558,12 +568,26 @@ impl Dashboard {
                         self.pending_exc.pop_front();
                     }
                 }
-                if let Some(w) = self.welch.as_mut() {
-                    let before = w.segments();
-                    if w.push(&x, &y).is_err() {
-                        self.bad_samples += rows as u64;
+                if self.welch.is_some() {
+                    let before = self.welch.as_ref().map_or(0, WelchStream::segments);
+                    // Gated: a time gap between samples restarts the grid after it.
+                    let dt = 1.0 / self.measured.fs_hz.max(f64::MIN_POSITIVE);
+                    let mut from = 0;
+                    let mut prev = self.gate_span.map(|s| s.1);
+                    for (i, &ti) in t[..rows].iter().enumerate() {
+                        if prev.is_some_and(|p| ti - p > 1.5 * dt) {
+                            self.feed_measured(&x[from..i], &y[from..i]);
+                            self.restart_gate();
+                            from = i;
+                        }
+                        prev = Some(ti);
                     }
-                    if w.segments() != before {
+                    self.feed_measured(&x[from..], &y[from..]);
+                    if let Some(&last) = t[..rows].last() {
+                        let first = self.gate_span.map_or(t[0], |s| s.0);
+                        self.gate_span = Some((first, last));
+                    }
+                    if self.welch.as_ref().map_or(0, WelchStream::segments) != before {
                         self.spectra = self.view_of(false);
                     }
                 }
@@ -588,6 +612,35 @@ impl Dashboard {
         }
     }
 
+    /// Feeds measured excitation and response to the estimate.
+    fn feed_measured(&mut self, x: &[f64], y: &[f64]) {
+        if let Some(w) = self.welch.as_mut()
+            && !x.is_empty()
+            && w.push(x, y).is_err()
+        {
+            self.bad_samples += x.len() as u64;
+        }
+    }
+
+    /// A fault arrived: the measured estimate drops its partial segment and starts its grid
+    /// again with the next sample.
+    fn restart_gate(&mut self) {
+        if let Some(w) = self.welch.as_mut() {
+            w.restart();
+            self.gate_restarts += 1;
+        }
+    }
+
+    /// Segments kept, and the nominal ones on the span fed, once a fault has restarted the grid.
+    fn kept(&self) -> Option<(usize, usize)> {
+        let (w, (first, last)) = (self.welch.as_ref()?, self.gate_span?);
+        if self.gate_restarts == 0 {
+            return None;
+        }
+        let span = ((last - first) * self.measured.fs_hz).round().max(0.0) as usize + 1;
+        Some((w.segments(), w.settings().segments(span).max(w.segments())))
+    }
+
     /// Turns the running estimate into drawable points (runs when an average is added).
     fn view_of(&self, sim: bool) -> Option<SpectraView> {
         let w = if sim {
@@ -600,6 +653,7 @@ impl Dashboard {
         let (lo, hi) = self.settings.band_hz;
         let mut v = SpectraView {
             averages: c.segments,
+            kept: if sim { None } else { self.kept() },
             resolution_hz: c.settings.resolution_hz(),
             ..SpectraView::default()
         };
@@ -659,6 +713,22 @@ impl Dashboard {
         ));
         for name in up {
             self.last_overload_at.insert(name, h.elapsed_s);
+        }
+        // A link fault or an overload of the channels estimated restarts the gate's grid (a
+        // gap already has, from the samples' times).
+        let overloads = |v: &HealthView| {
+            [&self.settings.excitation, &self.settings.response]
+                .iter()
+                .map(|c| v.overloads.get(c.as_str()).copied().unwrap_or(0))
+                .sum::<u64>()
+        };
+        let faulted = self.health.as_ref().is_some_and(|old| {
+            h.crc_failures + h.framing_errors + h.resyncs + h.disconnects
+                > old.crc_failures + old.framing_errors + old.resyncs + old.disconnects
+                || overloads(&h) > overloads(old)
+        });
+        if faulted {
+            self.restart_gate();
         }
         if let Some(old) = &self.health {
             if h.gaps > old.gaps || h.disconnects > old.disconnects {

@@ -419,6 +419,9 @@ impl Dashboard {
                 if let Some(sim) = &self.sim_spectra {
                     t.push_str(&format!("  sim {}", num(sim.band_h1)));
                 }
+                if let Some((kept, of)) = s.kept {
+                    t.push_str(&format!("  kept {kept} of {of}"));
+                }
                 if let Some(c) = &self.compared {
                     // Both run ids, each one's band values (the channel names give way).
                     t = format!(

@@ -97,8 +97,16 @@ struct SpectralArgs {
     /// PSDs only, no confidence band).
     #[arg(long, value_name = "MODE", value_parser = Average::parse)]
     average: Option<Average>,
-    /// Resample onto a uniform grid when the sampling is not uniform (otherwise an error);
-    /// a resampled record is held in memory whole.
+    /// Average every segment of the record, as before the gate: a record with gaps is then
+    /// an error unless --resample. By default segments are laid only on the clean stretches
+    /// between faults (counter gaps and reversals, CRC failures, resyncs and disconnects,
+    /// clock steps, overloads of the fields used), and the output says how many were kept
+    /// of how many and why the others went.
+    #[arg(long)]
+    no_gate: bool,
+    /// Resample a record whose sampling is not uniform onto a uniform grid (linear
+    /// interpolation across the gaps) and average every segment: the ungated analysis
+    /// (implies --no-gate, and its note says so); a resampled record is held in memory whole.
     #[arg(long)]
     resample: bool,
     /// Read the recording chunk by chunk (bounded memory) or whole: auto streams when the
@@ -148,6 +156,7 @@ impl SpectralArgs {
                 (false, a) => a.unwrap_or(Average::Mean),
             },
             level: self.level,
+            gate: !self.no_gate && !self.resample,
         }
     }
 
@@ -164,7 +173,13 @@ impl SpectralArgs {
 
     /// A channel of a recording, the sampling hint added to its error.
     fn load(&self, path: &std::path::Path, topic: &str) -> anyhow::Result<recording::Signals> {
-        recording::load_with(path, topic, self.resample, self.mode()).map_err(hint)
+        recording::load_with(
+            path,
+            topic,
+            recording::Sampling::of(self.resample, !self.no_gate),
+            self.mode(),
+        )
+        .map_err(hint)
     }
 
     /// Writes the table if `--parquet`, then prints the JSON or the text.
@@ -361,7 +376,9 @@ fn print(text: &str) -> anyhow::Result<()> {
 /// The library's error, with the command-line flag that would help where there is one.
 fn hint(e: AnalysisError) -> anyhow::Error {
     let flag = match &e {
-        e if e.is_non_uniform() => "pass --resample to resample onto a uniform grid",
+        e if e.is_non_uniform() => {
+            "drop --no-gate to average around the faults, or pass --resample to resample onto a uniform grid"
+        }
         AnalysisError::OutputExists { .. } => "use --force to overwrite",
         _ => return e.into(),
     };

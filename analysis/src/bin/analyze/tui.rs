@@ -320,7 +320,8 @@ fn compared_run(
     io: &super::Transmission,
     settings: &Settings,
 ) -> anyhow::Result<(String, analysis::frf::Frf)> {
-    let s = analysis::recording::load(path, &io.topic, false).map_err(super::hint)?;
+    let s = analysis::recording::load(path, &io.topic, analysis::recording::Sampling::Strict)
+        .map_err(super::hint)?;
     let (x, y) = (s.field(&io.input)?, s.field(&io.output)?);
     analysis::recording::not_all_zero(x, &io.input)?;
     let n = tui::segment_samples(settings, s.fs_hz).min(s.frames);
