@@ -117,8 +117,10 @@ impl Dropped {
 }
 
 impl std::fmt::Display for GateSummary {
-    /// `segments: 41 of 50 kept; dropped: 6 gap, 3 overload` (no `dropped` part when no
-    /// segment touches a fault).
+    /// `segments: 41 of 50 kept; of the 50, touching a fault: 6 gap, 3 overload` (no second
+    /// part when none does). The 50 are the segments of a fault-free record of the same span;
+    /// each piece is segmented on its own grid, so more may be kept than the 50 less those
+    /// touching a fault.
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         write!(f, "segments: {} of {} kept", self.kept, self.nominal)?;
         let reasons: Vec<String> = FaultKind::ALL
@@ -127,7 +129,12 @@ impl std::fmt::Display for GateSummary {
             .map(|k| format!("{} {}", self.dropped.get(*k), k.as_str()))
             .collect();
         if !reasons.is_empty() {
-            write!(f, "; dropped: {}", reasons.join(", "))?;
+            write!(
+                f,
+                "; of the {}, touching a fault: {}",
+                self.nominal,
+                reasons.join(", ")
+            )?;
         }
         Ok(())
     }
@@ -242,8 +249,9 @@ impl Gate {
         let span = usize::try_from(span).unwrap_or(usize::MAX);
         let nominal = s.segments(span);
         let (len, step) = (s.nperseg as i128, (s.nperseg - s.noverlap()) as i128);
-        // Bit k of marks[j]: nominal segment j touches a fault of kind ALL[k].
-        let mut marks = vec![0u8; nominal];
+        // The nominal segments each fault touches, as index ranges: a counter jump of any size
+        // is a range, never a loop over the segments it spans.
+        let mut touched: Vec<(FaultKind, i128, i128)> = Vec::new();
         let mut mark = |a: i128, b: i128, kind: FaultKind| {
             // Segment j covers positions [j step, j step + len - 1]; it touches [a, b] when
             // j step <= b and j step + len - 1 >= a (for a break a > b: it spans the break).
@@ -253,11 +261,8 @@ impl Gate {
             let lo = (a - len + 1).max(0);
             let first = (lo + step - 1) / step;
             let last = (b / step).min(nominal as i128 - 1);
-            let bit = 1u8 << (kind as u8);
-            let mut j = first;
-            while j <= last {
-                marks[j as usize] |= bit;
-                j += 1;
+            if first <= last {
+                touched.push((kind, first, last));
             }
         };
         for b in &self.faults.breaks {
@@ -276,13 +281,23 @@ impl Gate {
                 );
             }
         }
+        // Per kind, the union of its ranges.
+        touched.sort_by_key(|&(k, a, _)| (k, a));
         let mut dropped = Dropped::default();
-        for m in &marks {
-            for k in FaultKind::ALL {
-                if m & (1 << (k as u8)) != 0 {
-                    *dropped.get_mut(k) += 1;
+        let mut open: Option<(FaultKind, i128, i128)> = None;
+        for &(k, a, b) in &touched {
+            match open {
+                Some((ko, ao, bo)) if ko == k && a <= bo + 1 => open = Some((ko, ao, bo.max(b))),
+                _ => {
+                    if let Some((ko, ao, bo)) = open {
+                        *dropped.get_mut(ko) += (bo - ao + 1) as usize;
+                    }
+                    open = Some((k, a, b));
                 }
             }
+        }
+        if let Some((ko, ao, bo)) = open {
+            *dropped.get_mut(ko) += (bo - ao + 1) as usize;
         }
         GateSummary {
             kept,

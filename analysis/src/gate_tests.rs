@@ -239,7 +239,7 @@ fn the_reasons_count_the_nominal_segments_touching_each_fault() {
     assert_eq!(
         gate.summary(&s, 20).to_string(),
         format!(
-            "segments: 20 of {nominal} kept; dropped: {} gap, {} counter, {} link, {} clock, {} overload",
+            "segments: 20 of {nominal} kept; of the {nominal}, touching a fault: {} gap, {} counter, {} link, {} clock, {} overload",
             d.gap, d.counter, d.link, d.clock, d.overload
         )
     );
@@ -296,5 +296,5 @@ fn no_piece_long_enough_is_a_clear_error() {
         pieces: vec![0..300, 300..600, 700..1000],
     };
     let e = w.cross_gated(&x, &y, &gate).unwrap_err().to_string();
-    assert!(e.starts_with("no clean stretch holds a segment of 400 samples (the longest has 300 frames; segments: 0 of 4 kept; dropped: "), "{e}");
+    assert!(e.starts_with("no clean stretch holds a segment of 400 samples (the longest has 300 frames; segments: 0 of 4 kept; of the 4, touching a fault: "), "{e}");
 }

@@ -206,7 +206,8 @@ pub fn load(path: &Path, topic: &str, sampling: Sampling) -> Result<Signals> {
     let integrity = Integrity::of(&rec);
     let report = sampling::check(&cols.seq, &cols.device_time_s, SAMPLING_TOLERANCE)?;
     let faults = if sampling == Sampling::Gate {
-        let mut map = datasets::FaultMap::of(&cols.seq, &cols.device_time_s, &rec.events()?);
+        let (events, _) = gate_events(&rec);
+        let mut map = datasets::FaultMap::of(&cols.seq, &cols.device_time_s, &events);
         let mut steps = Vec::new();
         sampling::ClockCheck::new(report.fs_hz, SAMPLING_TOLERANCE).push(
             &cols.seq,
@@ -230,16 +231,35 @@ pub fn load(path: &Path, topic: &str, sampling: Sampling) -> Result<Signals> {
         |fs_hz| Ok(resampled(&cols, fs_hz)),
     )
     .map(|(report, columns, note, integrity)| Signals {
+        note: note + &unreadable_events_note(sampling, &rec),
         path: path.to_path_buf(),
         frames: columns.as_ref().map_or(cols.len(), Columns::len),
         resampled: columns.is_some(),
         columns: columns.unwrap_or(cols),
         streamed: false,
         fs_hz: report.fs_hz,
-        note,
         integrity,
         faults,
     })
+}
+
+/// The run's events for the gate: those that read, or none (a damaged `/events` costs the
+/// analysis nothing: the gate then works from the counter and the clock alone) with why.
+fn gate_events(rec: &Recording) -> (Vec<datasets::Event>, Option<String>) {
+    match rec.events() {
+        Ok(e) => (e, None),
+        Err(e) => (Vec::new(), Some(datasets::error_line(&e))),
+    }
+}
+
+/// The note's words when the gate could not read the events.
+fn unreadable_events_note(sampling: Sampling, rec: &Recording) -> String {
+    match (sampling, gate_events(rec).1) {
+        (Sampling::Gate, Some(why)) => format!(
+            "; the events do not read ({why}): gated on the counter and the clock only, no link faults or overloads"
+        ),
+        _ => String::new(),
+    }
 }
 
 /// The note's words on a gated record's faults: `""` for a clean one.
@@ -324,7 +344,7 @@ pub fn load_with(path: &Path, topic: &str, sampling: Sampling, mode: StreamMode)
     let head = |fs_hz: f64| (10.0 * fs_hz) as usize;
     let guess = stream::last_frame_guess(&rec, topic)?.unwrap_or((0, f64::NAN));
     let events = if sampling == Sampling::Gate {
-        Some(rec.events()?)
+        Some(gate_events(&rec).0)
     } else {
         None
     };
@@ -363,7 +383,7 @@ pub fn load_with(path: &Path, topic: &str, sampling: Sampling, mode: StreamMode)
         streamed: true,
         resampled: false,
         fs_hz: report.fs_hz,
-        note,
+        note: note + &unreadable_events_note(sampling, &rec),
         integrity,
         faults,
     })

@@ -110,27 +110,30 @@ pub fn check(seq: &[u64], t_s: &[f64], tolerance: f64) -> Result<SamplingReport>
     })
 }
 
-/// The gated form of the time-stamp check: a clock step between two frames whose device
-/// times differ from the counter's steps times the nominal interval by more than the
-/// tolerance (a fraction of the interval). A slow drift passes; a jump, a stall or a
-/// time stamp off the grid is a clock break there for the gate ([`crate::gate`]).
-/// Fed batch by batch, it finds what it finds over the whole.
+/// The gated form of the time-stamp check: [`check`]'s grid, `t0 + (seq - seq0) / fs`, with a
+/// clock break before every frame that lies off it by more than the tolerance (a fraction of
+/// the interval), the grid then anchored anew at that frame. So a record [`check`] finds
+/// uniform has no clock break at all, and a jump, a stall or a time going back is one break
+/// where it happens, for the gate ([`crate::gate`]). Fed batch by batch, it finds what it
+/// finds over the whole.
 #[derive(Debug, Clone)]
 pub struct ClockCheck {
     dt_s: f64,
     tolerance_s: f64,
-    prev: Option<(u64, f64)>,
+    /// The grid's anchor: the first frame, or the frame after the last break.
+    anchor: Option<(u64, f64)>,
     at: usize,
 }
 
 impl ClockCheck {
-    /// For a rate `fs_hz` (from the counter) and `tolerance` as a fraction of the interval.
+    /// For a rate `fs_hz` (from the counter, as [`check`] finds it) and `tolerance` as a
+    /// fraction of the interval.
     pub fn new(fs_hz: f64, tolerance: f64) -> Self {
         let dt_s = if fs_hz > 0.0 { 1.0 / fs_hz } else { 0.0 };
         Self {
             dt_s,
             tolerance_s: tolerance * dt_s,
-            prev: None,
+            anchor: None,
             at: 0,
         }
     }
@@ -138,16 +141,17 @@ impl ClockCheck {
     /// The next frames; the index of each frame after a clock step is pushed to `steps`.
     pub fn push(&mut self, seq: &[u64], t_s: &[f64], steps: &mut Vec<usize>) {
         for (&s, &t) in seq.iter().zip(t_s) {
-            if let Some((s0, t0)) = self.prev
-                && s > s0
-                && self.dt_s > 0.0
-            {
-                let expected = (s - s0) as f64 * self.dt_s;
-                if !((t - t0) - expected).abs().le(&self.tolerance_s) {
-                    steps.push(self.at);
+            match self.anchor {
+                Some((s0, t0)) if self.dt_s > 0.0 => {
+                    let grid = t0 + s.wrapping_sub(s0) as f64 * self.dt_s;
+                    if !(t - grid).abs().le(&self.tolerance_s) {
+                        steps.push(self.at);
+                        self.anchor = Some((s, t));
+                    }
                 }
+                Some(_) => {}
+                None => self.anchor = Some((s, t)),
             }
-            self.prev = Some((s, t));
             self.at += 1;
         }
     }
@@ -221,6 +225,24 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(err.contains("deviate"), "{err}");
+    }
+
+    #[test]
+    fn a_record_check_finds_uniform_has_no_clock_break() {
+        // Stamps alternately 4 % late and early (the first and last on the grid): consecutive
+        // steps differ by 8 % of an interval, every stamp is within 5 % of the grid.
+        let seq: Vec<u64> = (0..1000).collect();
+        let off = |s: u64| match s {
+            0 | 999 => 0.0,
+            s if s % 2 == 1 => 0.04e-3,
+            _ => -0.04e-3,
+        };
+        let t: Vec<f64> = seq.iter().map(|&s| s as f64 * 1e-3 + off(s)).collect();
+        let r = check(&seq, &t, 0.05).unwrap();
+        assert!(r.uniform(), "{r:?}");
+        let mut steps = Vec::new();
+        ClockCheck::new(r.fs_hz, 0.05).push(&seq, &t, &mut steps);
+        assert!(steps.is_empty(), "{steps:?}");
     }
 
     #[test]
