@@ -28,6 +28,13 @@ pub enum ReplayError {
         model: &'static str,
         field: &'static str,
     },
+    /// The calibration's linearization check (the nonlinear engine at the fitted parameters,
+    /// fitted again) failed; the main fit had succeeded.
+    #[error("the linearization check of the calibration failed (the main fit succeeded)")]
+    LinearizationCheck {
+        #[source]
+        source: Box<ReplayError>,
+    },
     #[error("input has {got} samples; at least {need} are needed")]
     TooFewSamples { got: usize, need: usize },
     #[error("input time stamps are not increasing at sample {index} ({prev_s} s then {t_s} s)")]

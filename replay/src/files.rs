@@ -60,6 +60,15 @@ pub enum FilesError {
     },
     #[error("{}: no clean piece is long enough to calibrate on: {pieces}", input.display())]
     NoCleanPiece { input: PathBuf, pieces: String },
+    /// A clean piece whose device times are not uniform at the record's rate.
+    #[error("{}: the clean piece of frames {start}..{end} is not sampled at {fs_hz:.3} Hz: {reason}", input.display())]
+    PieceRate {
+        input: PathBuf,
+        start: usize,
+        end: usize,
+        fs_hz: f64,
+        reason: String,
+    },
     #[error("{}: calibration needs gap-free samples (cut the run there)", input.display())]
     CalibrationGap {
         input: PathBuf,
@@ -917,7 +926,7 @@ pub struct CalibrateJob {
 /// What the gated fit used of a record, and why the rest went.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct PieceUse {
-    /// Clean pieces found, and those long enough to fit (2 `skip_s` + 100 samples).
+    /// Clean pieces found, and those long enough to fit ([`calibrate::min_piece_len`]).
     pub pieces: usize,
     pub fitted: usize,
     /// Frames in the record and in the fitted pieces.
@@ -934,8 +943,8 @@ pub struct PieceUse {
 }
 
 impl PieceUse {
-    /// One line: "2 of 3 pieces, 57000 of 60000 frames (1 gap, 900 frames missing; 400 in
-    /// pieces shorter than 6.1 s)".
+    /// One line: "2 of 3 clean pieces fitted, 57000 of 60000 frames in the fitted pieces (1 gap
+    /// break; 900 frames missing; 400 frames in pieces shorter than 6.1 s)".
     pub fn line(&self, fs_hz: f64) -> String {
         let mut why: Vec<String> = self
             .breaks
@@ -956,7 +965,7 @@ impl PieceUse {
             ));
         }
         format!(
-            "{} of {} clean pieces, {} of {} frames{}",
+            "{} of {} clean pieces fitted, {} of {} frames in the fitted pieces{}",
             self.fitted,
             self.pieces,
             self.frames_fitted,
@@ -989,7 +998,8 @@ pub struct CalibrateOutcome {
 /// Reads the fields of `job` from the recording and estimates the free parameters with
 /// [`calibrate::calibrate_pieces`]: over the clean pieces of the record's fault map (no gap,
 /// counter break, link fault or overload of the fitted channels inside; pieces shorter than
-/// 2 `skip_s` + 100 samples left out) with the gate, else over the whole record, which must
+/// [`calibrate::min_piece_len`] left out, each piece's device times checked uniform at the
+/// record's rate) with the gate, else over the whole record, which must
 /// then be gap-free.
 pub fn calibrate_recording(job: &CalibrateJob) -> Result<CalibrateOutcome> {
     let rec = Recording::open(&job.file)?;
@@ -1027,7 +1037,8 @@ pub fn calibrate_recording(job: &CalibrateJob) -> Result<CalibrateOutcome> {
         let fs = rate(&cols.device_time_s[longest.clone()]).ok_or_else(|| FilesError::TimesDoNotAdvance {
             input: job.file.clone(),
         })?;
-        let min_len = (2.0 * job.skip_s * fs).round() as usize + 100;
+        let skip = calibrate::skip_samples(job.skip_s, fs, longest.len())?;
+        let min_len = calibrate::min_piece_len(skip);
         let mut usage = PieceUse {
             pieces: clean.len(),
             frames: n,
@@ -1042,6 +1053,15 @@ pub fn calibrate_recording(job: &CalibrateJob) -> Result<CalibrateOutcome> {
         let mut fitted = Vec::new();
         for r in clean {
             if r.len() >= min_len {
+                if let Some(reason) = off_rate(&cols.device_time_s[r.clone()], fs) {
+                    return Err(FilesError::PieceRate {
+                        input: job.file.clone(),
+                        start: r.start,
+                        end: r.end,
+                        fs_hz: fs,
+                        reason,
+                    });
+                }
                 usage.fitted += 1;
                 usage.frames_fitted += r.len();
                 fitted.push(r);
@@ -1093,6 +1113,30 @@ fn rate(device_time_s: &[f64]) -> Option<f64> {
     let n = device_time_s.len();
     let span = device_time_s.last()? - device_time_s.first()?;
     (n >= 2 && span > 0.0).then(|| (n - 1) as f64 / span)
+}
+
+/// Relative difference of a piece's rate from the record's that refuses the piece.
+const RATE_TOLERANCE: f64 = 1e-3;
+
+/// Why the device times of a piece are not uniform at `fs_hz` (None: they are): its rate
+/// off by more than [`RATE_TOLERANCE`], or a step outside half to one and a half periods.
+fn off_rate(device_time_s: &[f64], fs_hz: f64) -> Option<String> {
+    let Some(piece_hz) = rate(device_time_s) else {
+        return Some("its device times do not advance".into());
+    };
+    if (piece_hz / fs_hz - 1.0).abs() > RATE_TOLERANCE {
+        return Some(format!("its own rate is {piece_hz:.3} Hz"));
+    }
+    let period = 1.0 / fs_hz;
+    device_time_s
+        .windows(2)
+        .position(|w| !((0.5 * period..=1.5 * period).contains(&(w[1] - w[0]))))
+        .map(|i| {
+            format!(
+                "its device time steps by {:.3e} s after frame {i} of the piece",
+                device_time_s[i + 1] - device_time_s[i]
+            )
+        })
 }
 
 /// The truth of an emulated tandem run (its typed `emulator` record: MODEL.md's values when
@@ -1662,6 +1706,21 @@ mod tests {
     }
 
     #[test]
+    fn a_piece_off_the_records_rate_or_with_a_jump_is_named() {
+        let at = |hz: f64| (0..5000).map(|i| 10.0 + i as f64 / hz).collect::<Vec<f64>>();
+        assert_eq!(off_rate(&at(1000.0), 1000.0), None);
+        assert_eq!(off_rate(&at(1000.5), 1000.0), None);
+        assert!(off_rate(&at(990.0), 1000.0).unwrap().contains("990.000 Hz"));
+        let mut jump = at(1000.0);
+        for t in &mut jump[2500..] {
+            *t += 0.002;
+        }
+        // The rate over the piece is 0.04 % off: the step is what names it.
+        assert!(off_rate(&jump, 1000.0).unwrap().contains("after frame 2499"));
+        assert!(off_rate(&[1.0, 1.0], 1000.0).unwrap().contains("do not advance"));
+    }
+
+    #[test]
     fn a_gapped_run_calibrates_over_its_pieces_as_the_pieces_do_and_as_the_clean_run() {
         let dir = tempfile::tempdir().unwrap();
         let (clean, gapped) = (dir.path().join("clean.mcap"), dir.path().join("gapped.mcap"));
@@ -1693,7 +1752,9 @@ mod tests {
         assert!(
             usage
                 .line(g.fs_hz)
-                .starts_with("2 of 2 clean pieces, 39000 of 39000 frames (1 gap break; 1000 frames missing)")
+                .starts_with(
+                    "2 of 2 clean pieces fitted, 39000 of 39000 frames in the fitted pieces (1 gap break; 1000 frames missing)"
+                )
         );
         // Exactly the two pieces cut here by the counter, fitted by the library.
         let rec = Recording::open(&gapped).unwrap();

@@ -402,12 +402,13 @@ impl CalibrationReport<'_> {
             "rms_after_rad": c.rms_after_rad,
             "samples": c.samples,
             "residuals": c.residuals,
-            "pieces": c.pieces,
+            "fitted_pieces": c.pieces,
             "hac_lag": c.hac_lag,
+            "restart": c.restart,
             "linearization": c.settings.linearization.name(),
             "check_evaluations": c.check_evaluations,
             "gate": self.pieces.map(|u| serde_json::json!({
-                "pieces": u.pieces, "fitted": u.fitted, "frames": u.frames,
+                "clean_pieces": u.pieces, "fitted": u.fitted, "frames": u.frames,
                 "frames_fitted": u.frames_fitted, "breaks": u.breaks, "missing": u.missing,
                 "overloaded": u.overloaded, "too_short": u.too_short, "min_len": u.min_len,
                 "line": u.line(fs),
@@ -446,7 +447,7 @@ impl CalibrationReport<'_> {
             "95 % interval",
             "change",
             if truth.is_some() {
-                "      truth   error  in 95 %"
+                "      truth   error in 95 %"
             } else {
                 ""
             }
@@ -459,7 +460,7 @@ impl CalibrationReport<'_> {
                 e.start,
                 e.value,
                 e.std,
-                format!("[{:.6}, {:.6}]", e.ci95.0, e.ci95.1),
+                format!("[{}, {}]", sig(e.ci95.0, 6), sig(e.ci95.1, 6)),
                 100.0 * (e.value - e.start) / e.start
             );
             if let Some(t) = truth {
@@ -532,6 +533,25 @@ impl CalibrationReport<'_> {
                 c.correlation[i][j]
             );
         }
+        if let Some(r) = &c.restart {
+            let costs = format!(
+                "cost {:.6e} first, {}",
+                r.cost_first,
+                r.cost_restart
+                    .map_or_else(|| "none restarted".to_owned(), |x| format!("{x:.6e} restarted"))
+            );
+            let _ = writeln!(
+                s,
+                "  restarted: {} ran away (over {}x off the start); {costs}; kept the {} fit{}",
+                r.ran_away.join(", "),
+                crate::calibrate::RUN_AWAY,
+                if r.kept_restart { "restarted" } else { "first" },
+                r.failure
+                    .as_ref()
+                    .map(|f| format!(" (the restart failed: {f})"))
+                    .unwrap_or_default()
+            );
+        }
         if let Some(p) = self.out {
             let _ = writeln!(s, "wrote {}", p.display());
         }
@@ -565,9 +585,32 @@ impl CalibrationReport<'_> {
     }
 }
 
+/// `x` to `digits` significant figures (exponent notation far from 1).
+fn sig(x: f64, digits: usize) -> String {
+    if x == 0.0 || !x.is_finite() {
+        return format!("{x}");
+    }
+    let e = x.abs().log10().floor() as i32;
+    let d = digits.max(1) as i32;
+    if !(-4..6).contains(&e) {
+        format!("{:.*e}", (d - 1) as usize, x)
+    } else {
+        format!("{:.*}", (d - 1 - e).max(0) as usize, x)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn significant_figures_keep_small_and_large_bounds_readable() {
+        assert_eq!(sig(0.012_345_678_9, 6), "0.0123457");
+        assert_eq!(sig(12_345.678, 6), "12345.7");
+        assert_eq!(sig(-2.5, 3), "-2.50");
+        assert_eq!(sig(1.5e-7, 3), "1.50e-7");
+        assert_eq!(sig(0.0, 6), "0");
+    }
     use crate::scenario::{Row, Series};
 
     #[test]

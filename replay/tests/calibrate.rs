@@ -109,7 +109,8 @@ fn bad_settings_are_errors_not_panics() {
     };
     assert!(msg(calibrate(&p, &[], &u, &y, None, FS, s)).contains("no parameter"));
     assert!(msg(calibrate(&p, &[Param::H, Param::H], &u, &y, None, FS, s)).contains("named twice"));
-    assert!(msg(calibrate(&p, &FREE, &u[..100], &y[..100], None, FS, s)).contains("samples"));
+    let short = Settings { skip_s: 0.01, ..s };
+    assert!(msg(calibrate(&p, &FREE, &u[..100], &y[..100], None, FS, short)).contains("samples"));
     assert!(msg(calibrate(&p, &FREE, &u, &y[1..], None, FS, s)).contains("frame samples"));
     let mut bad = y.clone();
     bad[500] = f64::NAN;
@@ -122,6 +123,46 @@ fn bad_settings_are_errors_not_panics() {
     let mut zero = p.clone();
     zero.k_k_n_m_per_rad = 0.0;
     assert!(msg(calibrate(&zero, &[Param::Kk], &u, &y, None, FS, s)).contains("positive start"));
+    for skip_s in [1e300, -1.0, f64::NAN, 5.1] {
+        let skip = Settings { skip_s, ..s };
+        let m = msg(calibrate(&p, &FREE, &u, &y, None, FS, skip));
+        assert!(m.contains("skip") && m.contains("half"), "{skip_s}: {m}");
+    }
+}
+
+#[test]
+fn a_marginal_piece_beside_a_long_one_does_not_shorten_its_lag() {
+    // The shortest piece the fit takes, 2 skip + MIN_FITTED samples, beside a long one: the
+    // sandwich's lag is per piece, so the long piece keeps its own (a lag capped at a quarter
+    // of the short piece, 25 samples, made the sigmas near the noise-only ones). The sigmas
+    // themselves are not compared: the marginal window, 3 s after a start from rest, holds a
+    // transient far above the long piece's residuals and moves the fit (docs/BENCHMARKS.md,
+    // the two-piece study).
+    use replay::calibrate::{MIN_FITTED, Piece, calibrate_pieces, min_piece_len};
+    let (u, y, yp) = data(40.0);
+    let s = Settings::default();
+    let p = TandemParams::default();
+    let cut = min_piece_len((s.skip_s * FS).round() as usize);
+    let piece = |r: std::ops::Range<usize>| Piece {
+        input: &u[r.clone()],
+        output: &y[r.clone()],
+        precession: Some(&yp[r]),
+    };
+    let n = u.len();
+    let one = calibrate_pieces(&p, &FREE, &[piece(cut..n)], FS, s).unwrap();
+    let two = calibrate_pieces(&p, &FREE, &[piece(0..cut), piece(cut..n)], FS, s).unwrap();
+    assert_eq!(two.pieces, 2);
+    eprintln!(
+        "lag: long piece alone {}, beside the marginal one {}",
+        one.hac_lag, two.hac_lag
+    );
+    assert!(one.hac_lag > 10 * MIN_FITTED, "{}", one.hac_lag);
+    assert!(
+        two.hac_lag * 10 > one.hac_lag * 9,
+        "lag {} vs {}",
+        two.hac_lag,
+        one.hac_lag
+    );
 }
 
 #[test]

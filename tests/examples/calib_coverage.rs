@@ -2,7 +2,8 @@
 //! [RUNS] [SECONDS] [SPREAD] [correct|systematic|off] [SKIP_S] [BAND_HZ]` (default 200 30 0.2
 //! correct 3, no band; a band as `1-15`). Prints, per free parameter, how many of the 95 %
 //! intervals hold the truth beside the old noise-only intervals' count, and medians of
-//! |error| / sigma; `CALIB_COVERAGE_RUNS=1` prints every run.
+//! |error| / sigma; `CALIB_COVERAGE_RUNS=1` prints every run, `CALIB_COVERAGE_SECOND=S` fits
+//! each record as two pieces, the second its last S seconds (0: as short as a piece may be).
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::print_stdout)]
 
 #[path = "coverage/study.rs"]
@@ -31,9 +32,12 @@ fn main() {
         skip_s,
         band_hz,
     };
+    let second_s: Option<f64> = std::env::var("CALIB_COVERAGE_SECOND")
+        .ok()
+        .map(|s| s.parse().unwrap());
     let started = std::time::Instant::now();
     let trials: Vec<Trial> = (1..=runs)
-        .map(|seed| Trial::run(seed, spread, secs, settings))
+        .map(|seed| Trial::run(seed, spread, secs, settings, second_s))
         .collect();
     let n = runs as usize;
     if std::env::var_os("CALIB_COVERAGE_RUNS").is_some() {

@@ -38,7 +38,8 @@
 //! From MODEL.md's start the fit can slide into a valley where k_k runs to 0 and k_c takes
 //! its share (the frame sees them mostly through their sum): a parameter that ends more than
 //! [`RUN_AWAY`] times off its start is put back, k_c and k_k splitting their fitted sum as the
-//! start does, and the fit run again; the better of the two is kept.
+//! start does, and the fit run again; the better of the two is kept (the first, at its own
+//! weights, when the restart fails), and [`Calibration::restart`] says so with both costs.
 //!
 //! A record with faults is fitted over its clean pieces ([`calibrate_pieces`]): each piece is
 //! simulated from rest at its own start, its first and last `skip_s` left out, and the
@@ -120,7 +121,8 @@ pub struct Estimate {
     pub param: Param,
     pub key: &'static str,
     pub start: f64,
-    /// The estimate: the linear fit, less the linearization bias when it is corrected.
+    /// The estimate: the linear fit, less the linearization bias when it is corrected (to
+    /// first order: the bias is found at the linear fit, not at the corrected value).
     pub value: f64,
     /// The linearized model's least-squares optimum.
     pub linear_fit: f64,
@@ -165,9 +167,53 @@ pub struct Calibration {
     pub residuals: usize,
     /// Pieces fitted (each simulated from its own start).
     pub pieces: usize,
-    /// The sandwich's Bartlett lag, in units (samples, or band lines).
+    /// The sandwich's Bartlett lag, in units (samples, or band lines): the largest of the
+    /// pieces' (a piece shorter than four lags has a quarter of its length).
     pub hac_lag: usize,
+    /// The restart after a run-away parameter, when there was one.
+    pub restart: Option<Restart>,
     pub settings: Settings,
+}
+
+/// A restart of the fit after a parameter ran away (see [`RUN_AWAY`]).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Restart {
+    /// The parameters that ran away (names).
+    pub ran_away: Vec<&'static str>,
+    /// The first fit's cost and the restarted fit's (None: it failed), both at the restarted
+    /// fit's weights (at the first fit's when the restart failed).
+    pub cost_first: f64,
+    pub cost_restart: Option<f64>,
+    /// Whether the restarted fit was kept (else the first, at its own weights).
+    pub kept_restart: bool,
+    /// Why the restarted fit failed, when it did.
+    pub failure: Option<String>,
+}
+
+/// Samples a piece needs beyond the two skipped ends.
+pub const MIN_FITTED: usize = 100;
+
+/// `skip_s` in samples at `fs_hz`, checked: finite, not negative, and at most half of the
+/// `longest` piece [samples].
+pub fn skip_samples(skip_s: f64, fs_hz: f64, longest: usize) -> Result<usize> {
+    let skip = (skip_s * fs_hz).round();
+    if !(skip.is_finite() && skip >= 0.0) || skip > (longest / 2) as f64 {
+        return Err(ReplayError::Setting {
+            name: "skip",
+            reason: format!(
+                "{skip_s} s is not between 0 and half the longest piece ({:.3} s)",
+                (longest / 2) as f64 / fs_hz
+            ),
+        });
+    }
+    // (at most longest / 2: the cast is exact)
+    Ok(skip as usize)
+}
+
+/// The shortest piece that can be fitted with `skip` samples left out at each end:
+/// 2 `skip` + [`MIN_FITTED`] samples (a lone piece also needs 10 per free parameter).
+pub fn min_piece_len(skip: usize) -> usize {
+    skip.saturating_mul(2).saturating_add(MIN_FITTED)
 }
 
 /// One gap-free stretch of a record: the base angle, the frame angle and (when fitted) the
@@ -250,7 +296,8 @@ fn check_free(start: &TandemParams, free: &[Param]) -> Result<()> {
 
 /// The parts of `pieces`: their windows and band transforms, checked.
 fn parts<'a>(pieces: &[Piece<'a>], free: usize, fs_hz: f64, settings: &Settings) -> Result<Vec<Part<'a>>> {
-    let skip = (settings.skip_s * fs_hz).round() as usize;
+    let longest = pieces.iter().map(|p| p.input.len()).max().unwrap_or(0);
+    let skip = skip_samples(settings.skip_s, fs_hz, longest)?;
     let with_precession = pieces.first().is_some_and(|p| p.precession.is_some());
     let mut parts = Vec::with_capacity(pieces.len());
     for (i, p) in pieces.iter().enumerate() {
@@ -277,7 +324,7 @@ fn parts<'a>(pieces: &[Piece<'a>], free: usize, fs_hz: f64, settings: &Settings)
             }
         }
         let n = p.input.len();
-        let need = 2 * skip + if pieces.len() == 1 { 10 * free } else { 0 } + 100;
+        let need = min_piece_len(skip) + if pieces.len() == 1 { 10 * free } else { 0 };
         if n < need {
             return Err(ReplayError::TooFewSamples { got: n, need });
         }
@@ -456,8 +503,9 @@ pub fn calibrate_pieces(
     let ran_away: Vec<usize> = (0..free.len())
         .filter(|&k| (problem.theta[k] - theta0[k]).abs() > RUN_AWAY.ln())
         .collect();
+    let mut restart = None;
     if !ran_away.is_empty() {
-        let first = problem.theta.clone();
+        let (first, first_weights) = (problem.theta.clone(), problem.weights);
         let mut retry = problem.theta.clone();
         for &k in &ran_away {
             retry[k] = theta0[k];
@@ -475,22 +523,48 @@ pub fn calibrate_pieces(
             retry[c] = (sum * share).ln();
             retry[k] = (sum * (1.0 - share)).ln();
         }
-        problem.theta = retry;
-        problem.weights = (1.0, 1.0);
-        let (again, e, t) = fit(problem, true)?;
-        evaluations += e;
-        problem = again;
-        // Both costs at the same (the retry's) weights.
-        let cost = |theta: &DVector<f64>| {
+        let cost = |problem: &Problem<'_>, theta: &DVector<f64>| {
             problem
                 .residuals_at(theta)
                 .map_or(f64::INFINITY, |r| r.norm_squared())
         };
-        let (cost_first, cost_again) = (cost(&first), cost(&problem.theta));
-        if cost_again <= cost_first {
-            termination = t;
-        } else {
-            problem.theta = first;
+        let names = ran_away.iter().map(|&k| free[k].name()).collect();
+        let mut again = problem.clone();
+        again.theta = retry;
+        again.weights = (1.0, 1.0);
+        match fit(again, true) {
+            Ok((again, e, t)) => {
+                evaluations += e;
+                // Both costs at the same (the restart's) weights.
+                let (cost_first, cost_again) = (cost(&again, &first), cost(&again, &again.theta));
+                let kept_restart = cost_again <= cost_first;
+                if kept_restart {
+                    termination = t;
+                    problem = again;
+                } else {
+                    // The first fit, at its own weights: theta is stationary there, and the
+                    // uncertainty and the check need that.
+                    problem.theta = first;
+                    problem.weights = first_weights;
+                }
+                restart = Some(Restart {
+                    ran_away: names,
+                    cost_first,
+                    cost_restart: Some(cost_again),
+                    kept_restart,
+                    failure: None,
+                });
+            }
+            // A failed restart leaves the first (successful) fit.
+            Err(e) => {
+                restart = Some(Restart {
+                    ran_away: names,
+                    cost_first: cost(&problem, &first),
+                    cost_restart: None,
+                    kept_restart: false,
+                    failure: Some(e.to_string()),
+                });
+            }
         }
     }
     let theta = problem.theta.clone();
@@ -504,11 +578,15 @@ pub fn calibrate_pieces(
         name: "fit",
         reason: "no Jacobian at the optimum".into(),
     })?;
-    let u = uncertainty::Uncertainty::of(&problem, &j, &r_all);
     let (bias, check_evaluations) = match settings.linearization {
         Linearization::Off => (DVector::zeros(free.len()), 0),
-        _ => linearization_bias(&problem)?,
+        _ => linearization_bias(&problem)
+            .map_err(|e| ReplayError::LinearizationCheck { source: Box::new(e) })?,
     };
+    // The scores are of the whole residual, the linearization's deterministic part included
+    // even when it is corrected: without it (at the optimum or at the check's) the coverage
+    // study's H intervals are too wide or far too narrow (docs/BENCHMARKS.md).
+    let u = uncertainty::Uncertainty::of(&problem, &j, &r_all);
     let linear = problem.params_at(&theta);
     let corrected = match settings.linearization {
         Linearization::Correct => &theta - &bias,
@@ -569,6 +647,7 @@ pub fn calibrate_pieces(
         residuals: r_all.len(),
         pieces: problem.parts.len(),
         hac_lag: u.lag,
+        restart,
         settings,
     })
 }

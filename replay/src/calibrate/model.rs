@@ -74,6 +74,7 @@ impl Discrete {
 
 /// The residual's spectrum over a band, as real residuals: by Parseval its energy is the
 /// band's share of the residual's.
+#[derive(Clone)]
 pub(super) struct BandResidual {
     fft: std::sync::Arc<dyn realfft::RealToComplex<f64>>,
     pub(super) bins: std::ops::Range<usize>,
@@ -116,6 +117,7 @@ impl BandResidual {
 }
 
 /// One contiguous stretch of the record, simulated from its own start.
+#[derive(Clone)]
 pub(super) struct Part<'a> {
     pub(super) u: &'a [f64],
     pub(super) y: &'a [f64],
@@ -154,6 +156,7 @@ impl Part<'_> {
     }
 }
 
+#[derive(Clone)]
 pub(super) struct Problem<'a> {
     pub(super) base: TandemParams,
     pub(super) free: &'a [Param],

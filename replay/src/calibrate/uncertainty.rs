@@ -11,9 +11,10 @@
 //! (the pieces' errors are independent).
 //!
 //! The lag L comes from the scores' own autocorrelation: Sokal's automatic window (the
-//! smallest M with M >= 5 tau(M), tau(M) = 1 + 2 sum_{l <= M} rho_l, per parameter, pooled
-//! over the pieces), doubled so that the Bartlett kernel's downward bias, about
-//! sum |l| Gamma_l / (L+1), stays a few percent; at most a quarter of the shortest piece.
+//! smallest M with M >= 5 tau(M), tau(M) = 1 + 2 sum_{l <= M} rho_l, per parameter, the
+//! pieces' autocorrelations averaged weighted by their lengths), doubled so that the Bartlett kernel's downward bias, about
+//! sum |l| Gamma_l / (L+1), stays a few percent; in each piece at most a quarter of that
+//! piece (per piece, so that a short piece does not shorten the lag of the long ones).
 
 use nalgebra::{DMatrix, DVector};
 use realfft::RealFftPlanner;
@@ -26,7 +27,8 @@ pub(super) struct Uncertainty {
     pub(super) noise: DMatrix<f64>,
     /// A S A: correlated residuals (Bartlett sandwich).
     pub(super) stat: DMatrix<f64>,
-    /// The Bartlett lag, in units.
+    /// The Bartlett lag, in units: the largest used (a piece shorter than four lags gets a
+    /// quarter of its length).
     pub(super) lag: usize,
 }
 
@@ -48,11 +50,13 @@ impl Uncertainty {
         let s2 = r.norm_squared() / (m - p as f64).max(1.0);
         let scores = scores(problem, j, r);
         let units: usize = scores.iter().map(DMatrix::nrows).sum();
-        let shortest = scores.iter().map(DMatrix::nrows).min().unwrap_or(0);
-        let lag = (2 * sokal_window(&scores)).min(shortest / 4);
+        let window = 2 * sokal_window(&scores);
         let mut s = DMatrix::<f64>::zeros(p, p);
+        let mut lag = 0;
         for g in &scores {
-            s += bartlett(g, lag);
+            let l = piece_lag(window, g.nrows());
+            lag = lag.max(l);
+            s += bartlett(g, l);
         }
         // The small-sample factor of s^2's (m - p).
         s *= units as f64 / (units as f64 - p as f64).max(1.0);
@@ -62,6 +66,13 @@ impl Uncertainty {
             lag,
         }
     }
+}
+
+/// The Bartlett lag of one piece of `units`: the window, at most a quarter of the piece. Per
+/// piece: a short piece must not cap the lag of the others (a marginal piece would bring the
+/// sigmas back to near the noise-only ones).
+fn piece_lag(window: usize, units: usize) -> usize {
+    window.min(units / 4)
 }
 
 /// (J^T J)^-1, with J's columns scaled to unit norm first: the parameters' sensitivities
@@ -108,7 +119,8 @@ fn scores(problem: &Problem<'_>, j: &DMatrix<f64>, r: &DVector<f64>) -> Vec<DMat
 }
 
 /// The largest over the parameters of Sokal's automatic window on the scores'
-/// autocorrelation, pooled over the pieces.
+/// autocorrelation, pooled over the pieces (each piece's autocorrelation weighted by its
+/// length).
 fn sokal_window(scores: &[DMatrix<f64>]) -> usize {
     let p = scores.first().map_or(0, DMatrix::ncols);
     let longest = scores.iter().map(DMatrix::nrows).max().unwrap_or(0);
@@ -134,8 +146,14 @@ fn sokal_window(scores: &[DMatrix<f64>]) -> usize {
             if inv.process(&mut spec, &mut x).is_err() {
                 continue;
             }
+            // Each piece's autocorrelation, weighted by its length: a short piece with large
+            // scores must not set the window of the long ones.
+            if x[0].partial_cmp(&0.0) != Some(std::cmp::Ordering::Greater) {
+                continue;
+            }
+            let norm = n as f64 / x[0];
             for (a, v) in acov.iter_mut().zip(&x[..n]) {
-                *a += v / len as f64;
+                *a += v * norm;
             }
         }
         if !(acov.first().is_some_and(|&c| c > 0.0)) {

@@ -8,7 +8,7 @@
 
 use acquire::emulator::{EmulatorConfig, Rig};
 use rand::{Rng, SeedableRng};
-use replay::calibrate::{Calibration, Param, Settings, Z95, calibrate};
+use replay::calibrate::{Calibration, Param, Piece, Settings, Z95, calibrate_pieces, min_piece_len};
 use replay::params::TandemParams;
 
 pub const FREE: [Param; 5] = [Param::H, Param::K, Param::B, Param::Kc, Param::Kk];
@@ -67,19 +67,28 @@ pub struct Trial {
 }
 
 impl Trial {
-    pub fn run(seed: u64, spread: f64, secs: f64, settings: Settings) -> Self {
+    /// Calibrates run `seed` on the whole record, or on two pieces of it, the second the last
+    /// `second_s` (at least as long as a piece may be, `calibrate::min_piece_len`), each
+    /// simulated from rest at its start, as the gate fits a record with a fault.
+    pub fn run(seed: u64, spread: f64, secs: f64, settings: Settings, second_s: Option<f64>) -> Self {
         let truth = truth(seed, spread);
         let (u, y, yp) = record(&truth, seed, secs);
-        let calibration = calibrate(
-            &TandemParams::default(),
-            &FREE,
-            &u,
-            &y,
-            Some(&yp),
-            1000.0,
-            settings,
-        )
-        .unwrap();
+        let fs = EmulatorConfig::default().fs_hz;
+        let n = u.len();
+        let cut = second_s.map_or(n, |s| {
+            let skip = (settings.skip_s * fs).round() as usize;
+            n - ((s * fs).round() as usize).max(min_piece_len(skip))
+        });
+        let pieces: Vec<Piece<'_>> = [0..cut, cut..n]
+            .into_iter()
+            .filter(|r| !r.is_empty())
+            .map(|r| Piece {
+                input: &u[r.clone()],
+                output: &y[r.clone()],
+                precession: Some(&yp[r]),
+            })
+            .collect();
+        let calibration = calibrate_pieces(&TandemParams::default(), &FREE, &pieces, fs, settings).unwrap();
         Self {
             seed,
             truth,
@@ -100,6 +109,25 @@ impl Trial {
                 (new, old)
             })
             .collect()
+    }
+
+    /// Per free parameter: |estimate - truth| / sigma.
+    pub fn abs_z(&self) -> Vec<f64> {
+        self.calibration
+            .estimates
+            .iter()
+            .map(|e| (e.value - e.param.get(&self.truth)).abs() / e.std)
+            .collect()
+    }
+}
+
+/// The median of `x` (NaN for none).
+pub fn median(mut x: Vec<f64>) -> f64 {
+    x.sort_by(f64::total_cmp);
+    match x.len() {
+        0 => f64::NAN,
+        n if n % 2 == 1 => x[n / 2],
+        n => 0.5 * (x[n / 2 - 1] + x[n / 2]),
     }
 }
 

@@ -46,7 +46,8 @@ pub struct CalibrateArgs {
     /// the estimates by its bias, count the bias as a systematic error, or skip it.
     #[arg(long, default_value = "correct", value_parser = parse_linearization)]
     linearization: Linearization,
-    /// Fit the whole record as today (refusing one with gaps) instead of its clean pieces.
+    /// Fit the whole record as before the gate (refusing one with gaps) instead of its clean
+    /// pieces.
     #[arg(long)]
     no_gate: bool,
     /// Write the calibrated parameter file here (for `replay --params` and `analyze report`).
