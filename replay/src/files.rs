@@ -938,13 +938,16 @@ pub struct PieceUse {
     pub missing: u64,
     pub overloaded: usize,
     pub too_short: usize,
+    /// Frames in clean pieces long enough but not the longest, which alone is fitted.
+    pub not_longest: usize,
     /// The shortest piece fitted [frames].
     pub min_len: usize,
 }
 
 impl PieceUse {
-    /// One line: "2 of 3 clean pieces fitted, 57000 of 60000 frames in the fitted pieces (1 gap
-    /// break; 900 frames missing; 400 frames in pieces shorter than 6.1 s)".
+    /// One line: "1 of 3 clean pieces fitted, 36000 of 60000 frames in the fitted pieces (1 gap
+    /// break; 900 frames missing; 400 frames in pieces shorter than 6.1 s; 22700 frames in
+    /// shorter clean pieces: the longest alone is fitted)".
     pub fn line(&self, fs_hz: f64) -> String {
         let mut why: Vec<String> = self
             .breaks
@@ -962,6 +965,12 @@ impl PieceUse {
                 "{} frames in pieces shorter than {:.1} s",
                 self.too_short,
                 self.min_len as f64 / fs_hz
+            ));
+        }
+        if self.not_longest > 0 {
+            why.push(format!(
+                "{} frames in shorter clean pieces: the longest alone is fitted",
+                self.not_longest
             ));
         }
         format!(
@@ -1050,9 +1059,17 @@ pub fn calibrate_recording(job: &CalibrateJob) -> Result<CalibrateOutcome> {
         for b in &map.breaks {
             *usage.breaks.entry(b.kind.as_str()).or_default() += 1;
         }
+        // The longest clean piece alone: the model starts each piece from rest, and a piece
+        // that begins with the rig in motion carries a start transient the skip does not
+        // cover, so fitted together with others its intervals held the truth in about half of
+        // the runs (docs/BENCHMARKS.md). One piece keeps the coverage the study shows.
         let mut fitted = Vec::new();
         for r in clean {
-            if r.len() >= min_len {
+            if r.len() < min_len {
+                usage.too_short += r.len();
+            } else if r != longest {
+                usage.not_longest += r.len();
+            } else {
                 if let Some(reason) = off_rate(&cols.device_time_s[r.clone()], fs) {
                     return Err(FilesError::PieceRate {
                         input: job.file.clone(),
@@ -1065,8 +1082,6 @@ pub fn calibrate_recording(job: &CalibrateJob) -> Result<CalibrateOutcome> {
                 usage.fitted += 1;
                 usage.frames_fitted += r.len();
                 fitted.push(r);
-            } else {
-                usage.too_short += r.len();
             }
         }
         if fitted.is_empty() {
@@ -1721,7 +1736,7 @@ mod tests {
     }
 
     #[test]
-    fn a_gapped_run_calibrates_over_its_pieces_as_the_pieces_do_and_as_the_clean_run() {
+    fn a_gapped_run_calibrates_over_its_longest_piece_as_the_library_does_and_as_the_clean_run() {
         let dir = tempfile::tempdir().unwrap();
         let (clean, gapped) = (dir.path().join("clean.mcap"), dir.path().join("gapped.mcap"));
         tandem_run(&clean, 40.0, 0..0);
@@ -1746,27 +1761,30 @@ mod tests {
         ));
         let g = calibrate_recording(&job(&gapped, true)).unwrap();
         let usage = g.pieces.clone().unwrap();
-        assert_eq!((usage.pieces, usage.fitted, usage.missing), (2, 2, 1000));
+        // The gap at 15-16 s cuts 15 000 frames before it and 24 000 after: the longer fitted.
+        assert_eq!((usage.pieces, usage.fitted, usage.missing), (2, 1, 1000));
         assert_eq!(usage.breaks.get("gap"), Some(&1));
-        assert_eq!((usage.frames, usage.frames_fitted), (39_000, 39_000));
-        assert!(
-            usage
-                .line(g.fs_hz)
-                .starts_with(
-                    "2 of 2 clean pieces fitted, 39000 of 39000 frames in the fitted pieces (1 gap break; 1000 frames missing)"
-                )
+        assert_eq!(
+            (usage.frames, usage.frames_fitted, usage.not_longest),
+            (39_000, 24_000, 15_000)
         );
-        // Exactly the two pieces cut here by the counter, fitted by the library.
+        assert_eq!(
+            usage.line(g.fs_hz),
+            "1 of 2 clean pieces fitted, 24000 of 39000 frames in the fitted pieces (1 gap break; \
+             1000 frames missing; 15000 frames in shorter clean pieces: the longest alone is fitted)"
+        );
+        // Exactly the longer of the two pieces cut here by the counter, fitted by the library.
         let rec = Recording::open(&gapped).unwrap();
         let cols = rec.read_columns("/rig/samples", TimeRange::ALL).unwrap();
         let cut = cols.seq.windows(2).position(|w| w[1] != w[0] + 1).unwrap() + 1;
+        assert_eq!(cut, 15_000);
         let f = |name: &str| cols.field(name).unwrap();
         let (u, y, yp) = (
             f(field::BASE_ANGLE_RAD),
             f(field::FRAME_ANGLE_RAD),
             f(field::PRECESSION_ANGLE_RAD),
         );
-        let pieces: Vec<calibrate::Piece<'_>> = [0..cut, cut..cols.len()]
+        let pieces: Vec<calibrate::Piece<'_>> = [cut..cols.len()]
             .into_iter()
             .map(|r| calibrate::Piece {
                 input: &u[r.clone()],

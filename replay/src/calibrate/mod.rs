@@ -43,7 +43,10 @@
 //!
 //! A record with faults is fitted over its clean pieces ([`calibrate_pieces`]): each piece is
 //! simulated from rest at its own start, its first and last `skip_s` left out, and the
-//! residuals of all pieces concatenated (the cost is the sum of the pieces' costs).
+//! residuals of all pieces concatenated (the cost is the sum of the pieces' costs). A piece
+//! cut out of motion does not start at rest, so `files::calibrate_recording` fits the longest
+//! clean piece alone: fitted together, split emulated runs had about half of their 95 %
+//! intervals hold the truth.
 
 use levenberg_marquardt::LevenbergMarquardt;
 use nalgebra::DVector;
