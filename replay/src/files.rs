@@ -1784,14 +1784,11 @@ mod tests {
             f(field::FRAME_ANGLE_RAD),
             f(field::PRECESSION_ANGLE_RAD),
         );
-        let pieces: Vec<calibrate::Piece<'_>> = [cut..cols.len()]
-            .into_iter()
-            .map(|r| calibrate::Piece {
-                input: &u[r.clone()],
-                output: &y[r.clone()],
-                precession: Some(&yp[r]),
-            })
-            .collect();
+        let pieces = vec![calibrate::Piece {
+            input: &u[cut..],
+            output: &y[cut..],
+            precession: Some(&yp[cut..]),
+        }];
         let direct = calibrate::calibrate_pieces(
             &TandemParams::default(),
             &job(&gapped, true).free,
