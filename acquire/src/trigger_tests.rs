@@ -12,9 +12,25 @@ fn settings(text: &str, hysteresis: Option<f64>, pre_ms: u64, post_ms: u64, rear
 
 /// The captured sample indices and the trigger samples, at 1 kHz.
 fn run(s: &TriggerSettings, values: &[f64]) -> (Vec<usize>, Vec<usize>, Vec<usize>) {
+    let (captured, fired, fates, _) = run_lost(s, values, None);
+    (captured, fired, fates)
+}
+
+/// [`run`] with the link lost before sample `lost`; also the trigger after the last sample.
+fn run_lost(
+    s: &TriggerSettings,
+    values: &[f64],
+    lost: Option<usize>,
+) -> (Vec<usize>, Vec<usize>, Vec<usize>, Trigger<usize>) {
     let mut t = Trigger::new(s, 1000.0);
     let (mut captured, mut fates, mut fired) = (Vec::new(), Vec::new(), Vec::new());
     for (i, &v) in values.iter().enumerate() {
+        if lost == Some(i) {
+            t.interrupt(&mut |j, f| {
+                assert_eq!(f, Fate::NotCaptured);
+                fates.push(j);
+            });
+        }
         if t.feed(v, i, &mut |j, f| {
             fates.push(j);
             if f == Fate::Captured {
@@ -27,7 +43,7 @@ fn run(s: &TriggerSettings, values: &[f64]) -> (Vec<usize>, Vec<usize>, Vec<usiz
         }
     }
     t.finish(&mut |j, _| fates.push(j));
-    (captured, fired, fates)
+    (captured, fired, fates, t)
 }
 
 #[test]
@@ -110,27 +126,7 @@ fn a_lost_link_cuts_the_capture_lets_the_pretrigger_go_and_rearm_waits_for_whole
         .map(|i| if (i / 100) % 2 == 1 { 1.0 } else { 0.0 })
         .collect();
     let s = settings("x > 0.5", None, 20, 50, 3);
-    let mut t = Trigger::new(&s, 1000.0);
-    let (mut captured, mut fates, mut fired) = (Vec::new(), Vec::new(), Vec::new());
-    for (i, &x) in v.iter().enumerate() {
-        if i == 320 {
-            t.interrupt(&mut |j, f| {
-                assert_eq!(f, Fate::NotCaptured);
-                fates.push(j);
-            });
-        }
-        if t.feed(x, i, &mut |j, f| {
-            fates.push(j);
-            if f == Fate::Captured {
-                captured.push(j);
-            }
-        })
-        .is_some()
-        {
-            fired.push(i);
-        }
-    }
-    t.finish(&mut |j, _| fates.push(j));
+    let (captured, fired, fates, t) = run_lost(&s, &v, Some(320));
     // Capture 2 is cut at 320; three whole ones still come: 100, 500, 700.
     assert_eq!(fired, vec![100, 300, 500, 700]);
     assert_eq!((t.captures(), t.cut()), (4, 1));

@@ -38,9 +38,9 @@ fn run(path: &Path, n: u64, chunk: u64, last_log_early: bool) {
     write_run(path, &(100..100 + n).collect::<Vec<u64>>(), chunk, last_log_early);
 }
 
-/// [`run`] with the device counter values `seq` (the device time following them).
-fn write_run(path: &Path, seq: &[u64], chunk: u64, last_log_early: bool) {
-    let layout = ChannelLayout::new(
+/// The rig channel these records have: two angles and a rate.
+fn rig_layout() -> ChannelLayout {
+    ChannelLayout::new(
         vocab::topic::RIG_SAMPLES,
         vocab::topic::RIG_SAMPLES_SCHEMA,
         vec![
@@ -49,7 +49,12 @@ fn write_run(path: &Path, seq: &[u64], chunk: u64, last_log_early: bool) {
             Field::new("base_rate_rad_s", "rad/s", ""),
         ],
     )
-    .unwrap();
+    .unwrap()
+}
+
+/// [`run`] with the device counter values `seq` (the device time following them).
+fn write_run(path: &Path, seq: &[u64], chunk: u64, last_log_early: bool) {
+    let layout = rig_layout();
     let mut w = WriterOptions::new().chunk_size(chunk).create(path).unwrap();
     let ch = w.add_channel(&layout).unwrap();
     let mut prev = 0.0;
@@ -88,16 +93,7 @@ fn write_run_with_events(path: &Path, seq: &[u64], chunk: u64, links: &[f64], ov
         .read_columns(vocab::topic::RIG_SAMPLES, datasets::TimeRange::ALL)
         .unwrap();
     drop(rec);
-    let layout = ChannelLayout::new(
-        vocab::topic::RIG_SAMPLES,
-        vocab::topic::RIG_SAMPLES_SCHEMA,
-        vec![
-            Field::new("base_angle_rad", "rad", ""),
-            Field::new("frame_angle_rad", "rad", ""),
-            Field::new("base_rate_rad_s", "rad/s", ""),
-        ],
-    )
-    .unwrap();
+    let layout = rig_layout();
     let mut w = WriterOptions::new().chunk_size(chunk).create(path).unwrap();
     let ch = w.add_channel(&layout).unwrap();
     let event = |kind, level, t: f64, channel: Option<&str>| {
