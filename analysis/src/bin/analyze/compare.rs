@@ -56,7 +56,17 @@ pub fn run(a: CompareArgs) -> anyhow::Result<Done> {
         output: a.io.output,
     };
     let sp = &a.spectral;
-    let data = compare::gather(&job, &sp.options(), sp.resample, sp.mode()).map_err(super::hint)?;
+    let data = compare::gather(&job, &sp.options(), sp.resample, sp.mode()).map_err(|e| {
+        if e.is_non_uniform() {
+            // Not gated (its test is of one segmenting for every run): only resampling helps.
+            anyhow::anyhow!(
+                "{} (analyze compare averages every segment: pass --resample to resample onto a uniform grid)",
+                datasets::error_line(&e)
+            )
+        } else {
+            super::hint(e)
+        }
+    })?;
     let lost = super::warn(data.integrity());
     let out = compare::build(&data)?;
     let rendered = report::render(&out.input)?;

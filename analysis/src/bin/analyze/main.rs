@@ -240,6 +240,8 @@ enum Command {
     Tui(Box<tui::TuiArgs>),
     /// Runs side by side: |H1| with bands overlaid, the mean |H1| per band with its interval,
     /// and per band whether a run differs from the first beyond their combined uncertainty.
+    /// Not gated: its test needs every run on one segmenting, so a run with gaps is refused
+    /// unless --resample (--no-gate changes nothing here).
     Compare(Box<compare::CompareArgs>),
     /// Welch PSD of each field of a channel, with chi-square confidence bands.
     Spectra {
