@@ -650,6 +650,11 @@ impl Dashboard {
             w.restart();
             self.gate_restarts += 1;
         }
+        // The model's estimate beside it leaves the fault out too (its response to the
+        // measured excitation across a gap is no more trustworthy than the measurement).
+        if let Some(w) = self.welch_sim.as_mut() {
+            w.restart();
+        }
     }
 
     /// Segments kept, and the nominal ones on the span fed, once a fault has restarted the grid.

@@ -165,3 +165,48 @@ fn f_switches_the_frf_axis_between_the_excited_band_and_every_bin() {
         "every bin after f:\n{s}"
     );
 }
+
+/// A gap restarts the model's estimate with the measured one: both leave the fault out and
+/// average the same number of segments (3 + 5 of 2048 in 5000 and 6700 frames).
+#[test]
+fn a_gap_restarts_the_simulated_estimate_with_the_measured_one() {
+    let mut d = Dashboard::new(Settings {
+        title: "gap".into(),
+        ..Settings::default()
+    });
+    d.handle(Event::Channels {
+        source: Source::Measured,
+        channels: vec![
+            ChannelInfo::new("base_angle_rad", "rad"),
+            ChannelInfo::new("frame_angle_rad", "rad"),
+        ],
+        fs_hz: FS,
+    });
+    d.handle(Event::Channels {
+        source: Source::Simulated,
+        channels: vec![ChannelInfo::new("frame_angle_rad", "rad")],
+        fs_hz: FS,
+    });
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+    let keep: Vec<usize> = (0..12_000).filter(|i| !(5000..5300).contains(i)).collect();
+    let x: Vec<f64> = keep
+        .iter()
+        .map(|_| Distribution::<f64>::sample(&StandardNormal, &mut rng))
+        .collect();
+    for k in (0..keep.len()).step_by(100) {
+        let e = (k + 100).min(keep.len());
+        let t: Vec<f64> = keep[k..e].iter().map(|&i| i as f64 / FS).collect();
+        d.handle(Event::Samples {
+            source: Source::Measured,
+            t_s: t.clone(),
+            values: (k..e).flat_map(|i| [x[i], 0.5 * x[i]]).collect(),
+        });
+        d.handle(Event::Samples {
+            source: Source::Simulated,
+            t_s: t,
+            values: (k..e).map(|i| 0.4 * x[i]).collect(),
+        });
+    }
+    let (m, s) = (d.spectra.as_ref().unwrap(), d.sim_spectra.as_ref().unwrap());
+    assert_eq!((m.averages, s.averages), (8, 8));
+}
