@@ -378,30 +378,7 @@ fn compare_end_to_end_files_exit_codes_errors_and_browser() {
     // A run with a gap: compare is not gated (one segmenting for every run), so the one
     // line says what helps, --resample, not the gate's flag.
     let gapped = d.join("gapped.mcap");
-    {
-        let rec = datasets::Recording::open(&a).unwrap();
-        let cols = rec
-            .read_columns("/rig/samples", datasets::TimeRange::ALL)
-            .unwrap();
-        let layout = rec.channel("/rig/samples").unwrap().layout.clone();
-        let mut w = WriterOptions::new().create(&gapped).unwrap();
-        let ch = w.add_channel(&layout).unwrap();
-        for i in (0..cols.len()).filter(|i| !(20_000..20_100).contains(i)) {
-            let values: Vec<f64> = cols.fields.iter().map(|f| f.2[i]).collect();
-            w.write_frame(
-                ch,
-                &Frame {
-                    seq: cols.seq[i],
-                    device_time_s: cols.device_time_s[i],
-                    log_time_ns: cols.log_time_ns[i],
-                    publish_time_ns: cols.publish_time_ns[i],
-                    values: &values,
-                },
-            )
-            .unwrap();
-        }
-        w.finish().unwrap();
-    }
+    common::copy_frames(&a, &gapped, &[], |i| !(20_000..20_100).contains(&i));
     let o = analyze(&["compare", p(&a), p(&gapped), "--out", p(&bad)]);
     assert_fails(&o, "analyze compare averages every segment: pass --resample");
     assert!(!String::from_utf8_lossy(&o.stderr).contains("drop --no-gate"));

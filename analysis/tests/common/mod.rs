@@ -62,6 +62,11 @@ pub fn fake_sim(run: &Path, sim: &Path, gain: f64) {
 
 /// A copy of `run`'s frames with `events` on its `/events`.
 pub fn with_events(run: &Path, out: &Path, events: &[datasets::Event]) {
+    copy_frames(run, out, events, |_| true);
+}
+
+/// A copy of `run`'s frames whose index `keep` takes, with `events` on its `/events`.
+pub fn copy_frames(run: &Path, out: &Path, events: &[datasets::Event], keep: impl Fn(usize) -> bool) {
     let rec = Recording::open(run).unwrap();
     let cols = rec.read_columns("/rig/samples", TimeRange::ALL).unwrap();
     let fields: Vec<Field> = cols.fields.iter().map(|f| Field::new(&f.0, &f.1, "")).collect();
@@ -69,7 +74,7 @@ pub fn with_events(run: &Path, out: &Path, events: &[datasets::Event]) {
     let mut w = WriterOptions::new().create(out).unwrap();
     let ch = w.add_channel(&layout).unwrap();
     let mut row = vec![0.0; cols.fields.len()];
-    for i in 0..cols.len() {
+    for i in (0..cols.len()).filter(|&i| keep(i)) {
         for (v, f) in row.iter_mut().zip(&cols.fields) {
             *v = f.2[i];
         }
