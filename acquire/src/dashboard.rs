@@ -46,9 +46,10 @@ impl LiveDashboard {
             events: Some(events),
             ..Settings::default()
         };
-        if profile == Some(Profile::Force) {
-            settings.excitation = Profile::Force.excitation_field().into();
-            settings.response = Profile::Force.response_field().into();
+        // A force stabilizer's or a platform's own pair (the platform's pitch path).
+        if let Some(p) = profile {
+            settings.excitation = p.excitation_field().into();
+            settings.response = p.response_field().into();
         }
         let (tx, rx) = tui::channel(QUEUE_EVENTS);
         let input_tx = tx.clone();

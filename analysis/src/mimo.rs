@@ -38,6 +38,9 @@
 //!   estimate's equivalent averages ([`crate::frf::runs_dof`]); n_d > q is required.
 
 mod linalg;
+mod stream;
+
+pub use stream::MatrixStream;
 
 use statrs::distribution::{ContinuousCDF, FisherSnedecor};
 
@@ -79,7 +82,31 @@ impl SpectralMatrix {
 }
 
 /// Per-block sums: Sxx (upper triangle), Sxy, Syy, each bin-contiguous.
-type Sums = (Vec<Vec<C64>>, Vec<Vec<C64>>, Vec<Vec<f64>>);
+pub(crate) type Sums = (Vec<Vec<C64>>, Vec<Vec<C64>>, Vec<Vec<f64>>);
+
+/// Zero sums for `q` inputs, `p` outputs and `bins` bins.
+pub(crate) fn zero_sums(q: usize, p: usize, bins: usize) -> Sums {
+    (
+        vec![vec![C64::new(0.0, 0.0); bins]; q * q],
+        vec![vec![C64::new(0.0, 0.0); bins]; q * p],
+        vec![vec![0.0; bins]; p],
+    )
+}
+
+/// `total += part`, element by element.
+pub(crate) fn add_sums(total: &mut Sums, part: &Sums) {
+    for (t, v) in total
+        .0
+        .iter_mut()
+        .zip(&part.0)
+        .chain(total.1.iter_mut().zip(&part.1))
+    {
+        t.iter_mut().zip(v).for_each(|(t, v)| *t += v);
+    }
+    for (t, v) in total.2.iter_mut().zip(&part.2) {
+        t.iter_mut().zip(v).for_each(|(t, v)| *t += v);
+    }
+}
 
 impl Welch {
     /// [`SpectralMatrix`] of `inputs` and `outputs` (all of one length) on SciPy's grid.
@@ -127,13 +154,7 @@ impl Welch {
         }
         let (q, p, bins, k) = (inputs.len(), outputs.len(), self.bins(), starts.len());
         let nperseg = self.settings().nperseg;
-        let zero = || -> Sums {
-            (
-                vec![vec![C64::new(0.0, 0.0); bins]; q * q],
-                vec![vec![C64::new(0.0, 0.0); bins]; q * p],
-                vec![vec![0.0; bins]; p],
-            )
-        };
+        let zero = || zero_sums(q, p, bins);
         // Fixed blocks of segments, summed in order: the same result on any core count, and
         // the order Welch::cross sums in.
         let blocks: Vec<Sums> = (0..k.div_ceil(BLOCK))
@@ -156,13 +177,31 @@ impl Welch {
             .collect();
         let mut total = zero();
         for b in &blocks {
-            for (t, v) in total.0.iter_mut().zip(&b.0).chain(total.1.iter_mut().zip(&b.1)) {
-                t.iter_mut().zip(v).for_each(|(t, v)| *t += v);
-            }
-            for (t, v) in total.2.iter_mut().zip(&b.2) {
-                t.iter_mut().zip(v).for_each(|(t, v)| *t += v);
+            add_sums(&mut total, b);
+        }
+        match self.matrix_of_sums(total, q, p, k, runs) {
+            Some(m) => Ok(m),
+            None => {
+                first_non_finite(inputs, outputs, starts, nperseg)?;
+                Err(AnalysisError::BadSetting {
+                    name: "input",
+                    reason: "the spectra overflowed (values too large to square)".into(),
+                })
             }
         }
+    }
+
+    /// The spectral matrix of the sums `total` of `k` segments laid as `runs`: scaled, the
+    /// lower triangle of Sxx mirrored; `None` if a number is not finite.
+    pub(crate) fn matrix_of_sums(
+        &self,
+        total: Sums,
+        q: usize,
+        p: usize,
+        k: usize,
+        runs: &[usize],
+    ) -> Option<SpectralMatrix> {
+        let bins = self.bins();
         let kf = k as f64;
         let scale: Vec<f64> = (0..bins).map(|j| self.bin_scale(j)).collect();
         let (mut sxx, mut sxy, mut syy) = total;
@@ -189,14 +228,7 @@ impl Welch {
             .flatten()
             .all(|v| v.re.is_finite() && v.im.is_finite())
             && syy.iter().flatten().all(|v| v.is_finite());
-        if !finite {
-            first_non_finite(inputs, outputs, starts, nperseg)?;
-            return Err(AnalysisError::BadSetting {
-                name: "input",
-                reason: "the spectra overflowed (values too large to square)".into(),
-            });
-        }
-        Ok(SpectralMatrix {
+        finite.then(|| SpectralMatrix {
             f_hz: self.frequencies(),
             inputs: q,
             outputs: p,
@@ -211,7 +243,7 @@ impl Welch {
 }
 
 /// Adds one segment's products to the sums, with the arithmetic of `spectral::accumulate`.
-fn add_segment(acc: &mut Sums, spec: &[Vec<C64>], q: usize, p: usize) {
+pub(crate) fn add_segment(acc: &mut Sums, spec: &[Vec<C64>], q: usize, p: usize) {
     let cross = |sum: &mut [C64], x: &[C64], y: &[C64]| {
         let n = sum.len();
         let (x, y) = (&x[..n], &y[..n]);

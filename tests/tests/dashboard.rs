@@ -210,3 +210,69 @@ fn closing_the_terminal_ends_the_run_and_keeps_the_file() {
         .len();
     assert!(n > 1500, "{n} frames");
 }
+
+/// The band mean |H| of `output`'s row, column `col` (0 z, 1 pitch, 2 roll) of the matrix
+/// table on screen `s`.
+fn matrix_cell(s: &str, output: &str, col: usize) -> f64 {
+    let line = s
+        .lines()
+        .skip_while(|l| !l.contains("out\\in"))
+        .find(|l| l.contains(&format!("│{output} ")))
+        .unwrap_or_else(|| panic!("no {output} row:\n{s}"));
+    let cells: Vec<&str> = line.split('(').collect();
+    let value = cells[col].split_whitespace().last().unwrap();
+    value.parse().unwrap_or_else(|_| panic!("{value:?} in {line}"))
+}
+
+#[test]
+fn a_live_platform_run_shows_its_h1_matrix() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = dir.path().join("platform.mcap");
+    let code = dir.path().join("exit");
+    let cmd = format!(
+        "{} --emulate --profile platform --base-z-std 0.005 --base-std 0.01 --base-correlation 0.5 \
+         --duration 120s --out {}; echo $? > {}",
+        p(&bin("acquire")),
+        p(&run),
+        p(&code)
+    );
+    let t = Tmux::start("platform", 200, 60, &cmd);
+    t.wait_for(&["H1 matrix", "base_z_m [m]", "bed_pitch [deg]"], WAIT);
+    // With three correlated inputs the matrix needs more than three averages (a few seconds);
+    // the cross terms' random error falls as 1/√n_d: read it after 20 averages.
+    t.wait_for(&["γ²y:x", " averages ─", "direct paths bold"], WAIT);
+    let t0 = std::time::Instant::now();
+    let s = loop {
+        let s = t.screen();
+        let averages = s
+            .split(" averages ─")
+            .next()
+            .and_then(|a| a.split_whitespace().last())
+            .and_then(|n| n.parse::<f64>().ok());
+        if averages.is_some_and(|n| n >= 20.0) {
+            break s;
+        }
+        assert!(t0.elapsed() < 2 * WAIT, "no 20 averages:\n{s}");
+        std::thread::sleep(Duration::from_millis(250));
+    };
+    // The pitch path is MODEL.md 4.9's |T| of 0.0128 to 0.0165 over 5-9 Hz; its cross terms
+    // are two orders smaller (the model's 4.9 cross-transmissions are below 1e-3 there; the
+    // estimate's noise floor after 20 averages is about 3e-4, measured 2e-4 after 54).
+    let pitch = matrix_cell(&s, "pitch", 1);
+    assert!((0.010..0.020).contains(&pitch), "pitch←pitch {pitch}:\n{s}");
+    let roll = matrix_cell(&s, "roll", 2);
+    assert!((0.010..0.020).contains(&roll), "roll←roll {roll}:\n{s}");
+    for (row, col) in [("pitch", 2), ("roll", 1)] {
+        let cross = matrix_cell(&s, row, col);
+        assert!(cross < 1e-3, "{row} cross term {cross}:\n{s}");
+    }
+    // Tab reaches it; expanded, one chart per path.
+    t.keys(&["Tab", "Tab", "e"]);
+    t.wait_for(&["pitch←pitch", "z←roll", "m/rad"], WAIT);
+    t.keys(&["Escape", "Tab"]);
+    t.wait_for(&["|H1| base_pitch→bed_pitch"], WAIT);
+    t.keys(&["q"]);
+    assert_eq!(wait_exit(&code), 0);
+    let rec = Recording::open(&run).unwrap();
+    assert_eq!(*rec.completeness(), datasets::Completeness::Complete);
+}

@@ -40,3 +40,9 @@ pub const BETA_X_RAD: &str = "beta_x_rad";
 pub const BETA_Y_RAD: &str = "beta_y_rad";
 pub const OUTER_RAD: &str = "outer_rad";
 pub const INNER_RAD: &str = "inner_rad";
+/// The platform's transmission matrix: its inputs in the order of Model C's u = [z0, φ0, ψ0],
+/// its bed outputs in the order of Model C's outputs (θ_b, ϕ_b, z_b), and each output's
+/// direct input (its index in [`PLATFORM_INPUTS`]); the other paths are cross terms.
+pub const PLATFORM_INPUTS: [&str; 3] = [BASE_Z_M, BASE_PITCH_RAD, BASE_ROLL_RAD];
+pub const PLATFORM_OUTPUTS: [&str; 3] = [BED_PITCH_RAD, BED_ROLL_RAD, BED_Z_M];
+pub const PLATFORM_DIRECT_INPUT: [usize; 3] = [1, 2, 0];

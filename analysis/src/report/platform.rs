@@ -29,11 +29,11 @@ use crate::recording::Signals;
 use crate::spectral::{C64, Welch, WelchSettings};
 
 /// The inputs, in the order of Model C's u = [z0, φ0, ψ0].
-pub const INPUTS: [&str; 3] = [fld::BASE_Z_M, fld::BASE_PITCH_RAD, fld::BASE_ROLL_RAD];
+pub const INPUTS: [&str; 3] = fld::PLATFORM_INPUTS;
 /// The outputs, in the order of Model C's outputs (θ_b, ϕ_b, z_b).
-pub const OUTPUTS: [&str; 3] = [fld::BED_PITCH_RAD, fld::BED_ROLL_RAD, fld::BED_Z_M];
+pub const OUTPUTS: [&str; 3] = fld::PLATFORM_OUTPUTS;
 /// The direct path of each output: its input's index.
-const DIRECT_INPUT: [usize; 3] = [1, 2, 0];
+const DIRECT_INPUT: [usize; 3] = fld::PLATFORM_DIRECT_INPUT;
 /// The bands of MODEL.md 4.9's coupling numbers [Hz].
 pub const MODEL_BANDS: [(f64, f64); 2] = [(1.0, 15.0), (5.0, 9.0)];
 /// The plot's file stem.

@@ -137,16 +137,25 @@ pub enum Flow {
 pub enum Panel {
     Traces,
     Psd,
+    /// A platform run's H1 matrix (only then in the tab order).
+    Matrix,
     Frf,
     Health,
 }
 
 impl Panel {
-    pub const ALL: [Panel; 4] = [Panel::Traces, Panel::Psd, Panel::Frf, Panel::Health];
+    pub const ALL: [Panel; 5] = [
+        Panel::Traces,
+        Panel::Psd,
+        Panel::Matrix,
+        Panel::Frf,
+        Panel::Health,
+    ];
     pub fn title(self) -> &'static str {
         match self {
             Panel::Traces => "traces",
             Panel::Psd => "PSD",
+            Panel::Matrix => "H1 matrix",
             Panel::Frf => "transmission |H1|",
             Panel::Health => "acquisition health",
         }
@@ -372,6 +381,8 @@ pub struct Dashboard {
     pub(crate) bad_samples: u64,
     /// The live model overlay, if one was given ([`Dashboard::with_live_model`]).
     pub(crate) live: Option<super::live::Live>,
+    /// A platform run's H1 matrix ([`super::matrix`]).
+    pub(crate) matrix: Option<super::matrix::Matrix>,
     /// The confidence meter's latest status and its target (computed by the producer).
     pub(crate) confidence: Option<Box<(ConfidenceStatus, ConfidenceTarget)>>,
     /// The note being typed after `m` (Enter records it, Esc cancels).
@@ -418,6 +429,7 @@ impl Dashboard {
             display_drops: 0,
             bad_samples: 0,
             live: None,
+            matrix: None,
             confidence: None,
             note: None,
             warnings_on: Default::default(),
@@ -533,6 +545,7 @@ impl Dashboard {
                 self.welch = self.new_welch(fs_hz);
                 self.spectra = None;
                 self.pending_exc.clear();
+                self.start_matrix(fs_hz);
                 self.start_live(fs_hz);
             }
             Source::Simulated => {
@@ -570,6 +583,9 @@ impl Dashboard {
             return;
         }
         let values = &values[..rows * n_ch];
+        if source == Source::Measured {
+            self.feed_matrix(&t[..rows], values, n_ch);
+        }
         let column = |s: &Stream, name: &str| -> Option<Vec<f64>> {
             let i = s.index(name)?;
             Some(values.chunks_exact(n_ch).map(|r| r[i]).collect())
@@ -775,6 +791,9 @@ impl Dashboard {
         });
         if faulted {
             self.restart_gate();
+            if let Some(m) = self.matrix.as_mut() {
+                m.restart();
+            }
         }
         if let Some(old) = &self.health {
             if h.gaps > old.gaps || h.disconnects > old.disconnects {
@@ -864,8 +883,8 @@ impl Dashboard {
             KeyCode::Char(' ') | KeyCode::Char('p') => self.toggle_pause(),
             KeyCode::Char('+') | KeyCode::Char('=') => self.zoom(0.5),
             KeyCode::Char('-') | KeyCode::Char('_') => self.zoom(2.0),
-            KeyCode::Tab => self.focus = next_panel(self.focus, 1),
-            KeyCode::BackTab => self.focus = next_panel(self.focus, 3),
+            KeyCode::Tab => self.focus = self.next_panel(1),
+            KeyCode::BackTab => self.focus = self.next_panel(-1),
             KeyCode::Char('e') | KeyCode::Enter => self.expanded = !self.expanded,
             KeyCode::Char('f') => self.all_frequencies = !self.all_frequencies,
             KeyCode::Left | KeyCode::Char('h') => self.pan(-0.25),
@@ -959,9 +978,17 @@ pub(crate) fn band_view(all: (f64, f64), band_hz: (f64, f64)) -> (f64, f64) {
     if b > a { (a, b) } else { all }
 }
 
-fn next_panel(p: Panel, step: usize) -> Panel {
-    let i = Panel::ALL.iter().position(|&q| q == p).unwrap_or(0);
-    Panel::ALL[(i + step) % Panel::ALL.len()]
+impl Dashboard {
+    /// The panel `step` places on in the tab order (the matrix only on a platform run).
+    fn next_panel(&self, step: isize) -> Panel {
+        let order: Vec<Panel> = Panel::ALL
+            .into_iter()
+            .filter(|&p| p != Panel::Matrix || self.matrix.is_some())
+            .collect();
+        let n = order.len() as isize;
+        let i = order.iter().position(|&q| q == self.focus).unwrap_or(0) as isize;
+        order[(i + step).rem_euclid(n) as usize]
+    }
 }
 
 fn recent(at: Option<f64>, h: Option<&HealthView>) -> bool {

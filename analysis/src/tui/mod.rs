@@ -16,6 +16,10 @@ mod events;
 #[cfg(test)]
 mod frf_view_tests;
 mod live;
+mod matrix;
+#[cfg(test)]
+mod matrix_tests;
+mod matrix_view;
 mod term;
 mod view;
 

@@ -11,9 +11,9 @@ use ratatui::widgets::{Axis, Block, Borders, Chart, Clear, Dataset, GraphType, P
 
 use super::app::{Dashboard, Panel, Stream};
 
-const MEASURED: Color = Color::Cyan;
-const SIMULATED: Color = Color::Yellow;
-const RESPONSE: Color = Color::Magenta;
+pub(super) const MEASURED: Color = Color::Cyan;
+pub(super) const SIMULATED: Color = Color::Yellow;
+pub(super) const RESPONSE: Color = Color::Magenta;
 const WARN: Color = Color::Red;
 /// The second run of `analyze tui --compare`.
 const COMPARED: Color = Color::LightBlue;
@@ -42,7 +42,7 @@ fn short(name: &str) -> &str {
 }
 
 /// Three significant digits, compact.
-fn num(v: f64) -> String {
+pub(super) fn num(v: f64) -> String {
     if v == 0.0 || !v.is_finite() {
         return format!("{v}");
     }
@@ -65,7 +65,7 @@ fn pow10(e: f64) -> String {
     }
 }
 
-fn block<'a>(d: &Dashboard, panel: Panel, title: Line<'a>) -> Block<'a> {
+pub(super) fn block<'a>(d: &Dashboard, panel: Panel, title: Line<'a>) -> Block<'a> {
     let focused = d.focus == panel;
     let b = Block::default().borders(Borders::ALL).title(title);
     if focused {
@@ -111,7 +111,13 @@ impl Widget for &Dashboard {
             ])
             .areas(right);
             self.panel(Panel::Psd, psd, buf);
-            self.panel(Panel::Frf, frf, buf);
+            // A platform run: its H1 matrix, the one path in detail while that is focused.
+            let middle = if self.matrix.is_some() && self.focus != Panel::Frf {
+                Panel::Matrix
+            } else {
+                Panel::Frf
+            };
+            self.panel(middle, frf, buf);
             self.panel(Panel::Health, health, buf);
         }
         if let Some(cursor) = self.chooser {
@@ -128,6 +134,7 @@ impl Dashboard {
         match p {
             Panel::Traces => self.traces(area, buf),
             Panel::Psd => self.psd(area, buf),
+            Panel::Matrix => self.matrix_panel(area, buf),
             Panel::Frf => self.frf(area, buf),
             Panel::Health => self.health_panel(area, buf),
         }
@@ -789,7 +796,10 @@ fn help(area: Rect, buf: &mut Buffer) {
         ("+ / -", "zoom the time window in / out"),
         ("← / →", "pan a quarter window (paused); PgUp/PgDn a window"),
         ("Home / End", "start / end of the kept history (paused)"),
-        ("tab, shift-tab", "next / previous panel"),
+        (
+            "tab, shift-tab",
+            "next / previous panel (a platform run: its H1 matrix)",
+        ),
         ("e, enter", "expand the panel / back"),
         ("f", "FRF frequency axis: the excited band / every bin"),
         ("c", "choose the channels shown as traces"),
@@ -857,7 +867,7 @@ fn envelope(s: &Stream, ch: usize, t0: f64, t1: f64, cols: usize, scale: f64) ->
     out
 }
 
-fn y_range<'a>(pts: impl Iterator<Item = &'a (f64, f64)>) -> (f64, f64) {
+pub(super) fn y_range<'a>(pts: impl Iterator<Item = &'a (f64, f64)>) -> (f64, f64) {
     let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
     for &(_, v) in pts {
         if v.is_finite() {
@@ -872,13 +882,13 @@ fn y_range<'a>(pts: impl Iterator<Item = &'a (f64, f64)>) -> (f64, f64) {
 }
 
 /// The points of `pts` (sorted by x) with x inside `range`.
-fn within(pts: &[(f64, f64)], range: (f64, f64)) -> &[(f64, f64)] {
+pub(super) fn within(pts: &[(f64, f64)], range: (f64, f64)) -> &[(f64, f64)] {
     let a = pts.partition_point(|p| p.0 < range.0);
     let b = pts.partition_point(|p| p.0 <= range.1);
     &pts[a..b.max(a)]
 }
 
-fn log_axis(range: (f64, f64), unit: &str) -> Axis<'static> {
+pub(super) fn log_axis(range: (f64, f64), unit: &str) -> Axis<'static> {
     let (lo, hi) = range;
     let mid = (lo + hi) / 2.0;
     let last = if unit.is_empty() {
