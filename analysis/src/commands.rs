@@ -279,6 +279,51 @@ pub fn analytic_frf(p: &replay::params::TandemParams, f_hz: &[f64], source: &str
     }
 }
 
+/// Model C's (output row, input column) of `input -> output` when both are the platform's:
+/// one of its base inputs, one of its simulated outputs (MODEL.md 4.3).
+fn platform_path(input: &str, output: &str) -> Option<(usize, usize)> {
+    let i = vocab::field::PLATFORM_INPUTS.iter().position(|n| *n == input)?;
+    let o = vocab::layout::SIM_PLATFORM
+        .field_names()
+        .position(|n| n == output)?;
+    Some((o, i))
+}
+
+/// The linearized model of `input -> output` at `f_hz`: for a path of the platform's (one of
+/// its base inputs to one of its outputs) the full linear Model C with `platform`, else
+/// Model A's transmissibility with `tandem`.
+pub fn model_frf(
+    input: &str,
+    output: &str,
+    tandem: &replay::params::TandemParams,
+    platform: &replay::platform::PlatformParams,
+    f_hz: &[f64],
+    source: &str,
+) -> Result<Vec<C64>> {
+    use replay::platform::linear::{SecondOrder, Variant, s_of};
+    let Some((o, i)) = platform_path(input, output) else {
+        return analytic_frf(tandem, f_hz, source);
+    };
+    platform.validate()?;
+    let model = SecondOrder::new(platform, Variant::Full)?.first_order()?.proper();
+    f_hz.iter()
+        .map(|&f| {
+            let h = model.transfer(s_of(f))?[(o, i)];
+            let h = C64::new(h.re, h.im);
+            if finite(h) {
+                Ok(h)
+            } else {
+                Err(AnalysisError::ModelNotFinite {
+                    params: source.to_owned(),
+                    f_hz: f,
+                    value: h.norm(),
+                    culprits: Vec::new(),
+                })
+            }
+        })
+        .collect()
+}
+
 fn transmissibility(p: &replay::params::TandemParams, f_hz: f64) -> C64 {
     let t = replay::linear::tandem_transmissibility(p, f_hz);
     C64::new(t.re, t.im)
@@ -373,7 +418,8 @@ pub(crate) fn gated_cross(
 
 /// The transmission `input -> output` of one channel: H1, H2, coherence and their bands, the
 /// band summary, and the linearized model's FRF with the tandem parameters of the file
-/// `params` (MODEL.md's without one).
+/// `params` (MODEL.md's without one); for a path of the platform's (a base input to one of
+/// its outputs) Model C's with the file's `[platform]` table.
 pub fn frf(
     s: &Signals,
     input: &str,
@@ -388,7 +434,14 @@ pub fn frf(
     let frf = Frf::from_cross(&cross, welch.window());
     let (lo, hi, phase_hw) = frf_band(&frf.h1, &frf.coherence, frf.edof, opts.level)?;
     let source = params.map_or_else(|| "MODEL.md defaults".to_owned(), |p| p.display().to_string());
-    let analytic = analytic_frf(&crate::recording::tandem_params(params)?, &frf.f_hz, &source)?;
+    let (tandem, platform) = match params {
+        None => Default::default(),
+        Some(path) => {
+            let f = replay::params::ParamFile::load(path)?;
+            (f.tandem.unwrap_or_default(), f.platform.unwrap_or_default())
+        }
+    };
+    let analytic = model_frf(input, output, &tandem, &platform, &frf.f_hz, &source)?;
     let (mean, max, bins) = metrics::band_transmissibility(&frf.f_hz, &frf.h1, band)?;
     let (amean, amax, _) = metrics::band_transmissibility(&frf.f_hz, &analytic, band)?;
     let abs = |h: &[C64]| h.iter().map(|h| h.norm()).collect::<Vec<f64>>();

@@ -547,3 +547,59 @@ fn units_do_not_make_a_bin_ill_conditioned() {
         }
     }
 }
+
+#[test]
+fn a_platform_path_is_compared_with_the_linear_model_c_of_the_platform_table() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = dir.path().join("platform.mcap");
+    platform_recording(&run, 20_000, 0..0);
+    let model = |params: Option<&std::path::Path>| -> (Vec<f64>, Vec<f64>) {
+        let mut args = vec![
+            "frf",
+            p(&run),
+            "--input",
+            "base_pitch_rad",
+            "--output",
+            "bed_pitch_rad",
+            "--json",
+        ];
+        if let Some(f) = params {
+            args.extend(["--params", p(f)]);
+        }
+        let out = analyze(&args);
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        let v: Value = serde_json::from_slice(&out.stdout).unwrap();
+        (arr(&v["f_hz"]), arr(&v["analytic_abs"]))
+    };
+    // PROPOSED: the full Model C's pitch path, which MODEL.md 4.9 puts within 6.902e-4
+    // (relative) of the decomposed one, Model A's, over 5-9 Hz; but not equal to it.
+    let (f, t) = model(None);
+    let a = replay::params::TandemParams::default();
+    let (mut worst, mut any) = (0.0f64, 0.0f64);
+    for (f, t) in f.iter().zip(&t).filter(|(f, _)| (5.0..=9.0).contains(*f)) {
+        let ta = replay::linear::tandem_transmissibility(&a, *f).norm();
+        worst = worst.max((t - ta).abs() / ta);
+        any = any.max((t - ta).abs());
+    }
+    assert!(worst <= 6.91e-4, "full vs decomposed {worst:e}");
+    assert!(any > 1e-9, "Model A's numbers, not Model C's");
+    // The file's [platform] table is the model: a stiffer outer gimbal spring.
+    let params = dir.path().join("p.toml");
+    std::fs::write(&params, "[platform]\nk_o_n_m_per_rad = 2000.0\n").unwrap();
+    let (_, stiff) = model(Some(&params));
+    let band = |v: &[f64]| -> f64 {
+        let s: Vec<f64> = f
+            .iter()
+            .zip(v)
+            .filter(|(f, _)| (5.0..=9.0).contains(*f))
+            .map(|(_, v)| *v)
+            .collect();
+        s.iter().sum::<f64>() / s.len() as f64
+    };
+    assert!(
+        band(&stiff) > 2.0 * band(&t),
+        "{} against {}",
+        band(&stiff),
+        band(&t)
+    );
+}

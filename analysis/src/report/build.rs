@@ -8,7 +8,7 @@ use datasets::table::TableFormat;
 use datasets::{Provenance, Recording, RecordingInfo};
 
 use super::{Curve, Plot, Rendered, ReportInput, Section, Verdict};
-use crate::commands::{self, analytic_frf, compare_recordings};
+use crate::commands::{self, compare_recordings};
 use crate::error::{AnalysisError, Result};
 use crate::frf::{Frf, frf_band, psd_band};
 use crate::metrics::{self, Band};
@@ -300,6 +300,7 @@ pub fn gather_in(
     let mut sim = None;
     let mut params_source = "MODEL.md defaults".to_owned();
     let mut p = replay::params::TandemParams::default();
+    let mut pp = replay::platform::PlatformParams::default();
     if let (Some(path), Some(loaded)) = (&job.sim, sim_loaded) {
         let mut s = loaded?;
         let comparison = match pass.as_mut() {
@@ -319,12 +320,13 @@ pub fn gather_in(
             None => compare_recordings(&m, &s, &job.input, &job.output, &welch, &meas, &tol)?,
         };
         let provenance = Recording::open(open(path))?.metadata::<Provenance>()?;
-        if let Some(t) = provenance
+        if let Some(f) = provenance
             .as_ref()
             .and_then(|pr| replay::params::ParamFile::parse(&pr.parameters).ok())
-            .and_then(|f| f.tandem)
+            && (f.tandem.is_some() || f.platform.is_some())
         {
-            p = t;
+            p = f.tandem.unwrap_or(p);
+            pp = f.platform.unwrap_or(pp);
             params_source = format!("the simulation's ({})", path.display());
         }
         sim = Some(SimulationData {
@@ -335,10 +337,12 @@ pub fn gather_in(
         });
     }
     if let Some(path) = &job.params {
-        p = recording::tandem_params(Some(&open(path)))?;
+        let file = replay::params::ParamFile::load(&open(path))?;
+        p = file.tandem.unwrap_or_default();
+        pp = file.platform.unwrap_or_default();
         params_source = path.display().to_string();
     }
-    let analytic = analytic_frf(&p, &meas.f_hz, &params_source)?;
+    let analytic = commands::model_frf(&job.input, &job.output, &p, &pp, &meas.f_hz, &params_source)?;
     let platform = if super::platform::is_platform(&m) {
         let file = job.params.as_ref().map(|p| (open(p), p.clone()));
         Some(super::platform::gather(

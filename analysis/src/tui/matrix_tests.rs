@@ -1,7 +1,12 @@
 //! A platform run in the dashboard: its H1 matrix is the whole record's estimate (the same
 //! numbers as `Welch::spectral_matrix` and `Mimo::estimate` on it), recovers the paths it was
 //! made with, the direct large and the cross terms small, and is drawn and reachable by tab.
-#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, clippy::needless_range_loop)]
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    clippy::panic,
+    clippy::needless_range_loop
+)]
 
 use rand::SeedableRng;
 use rand_distr::{Distribution, StandardNormal};
