@@ -154,7 +154,7 @@ fn a_platform_recording_has_its_eight_channels_and_matches_the_truth_within_the_
 /// The emulator's truth is `replay --model platform`'s replay of the noiseless inputs: the
 /// replay library's whole-record simulation (`replay::sim::simulate`, the stream that the
 /// `replay` binary runs) gives the same outputs bit for bit, but for the last intervals, which
-/// the whole record's spline closes with its not-a-knot end.
+/// the whole record's spline closes with its clamped end.
 #[test]
 fn the_truth_is_the_replay_of_the_noiseless_inputs_bit_for_bit() {
     let n = 3000;

@@ -1,5 +1,5 @@
-//! The base's motion from its samples: a C² cubic spline with not-a-knot ends through the
-//! samples of the three base channels, computed as a stream ([`BaseSplineStream`]), so that
+//! The base's motion from its samples: a C² cubic spline through the samples of the three
+//! base channels, computed as a stream ([`BaseSplineStream`]), so that
 //! a record read in batches gets its [`BaseSegment`]s as it goes, and the whole-record
 //! function ([`base_spline`]) is the same stream run over all samples: bit for bit the same
 //! segments however the record is split.
@@ -11,10 +11,23 @@
 //! decays by about 2 − √3 ≈ 0.27 per knot, so 0.27⁶⁴ ≈ 1e-36 of the truncation reaches the
 //! block: the streamed spline is the global one to rounding. Blocks are aligned to sample
 //! indices, so the arithmetic does not depend on how the samples arrive. At the end
-//! ([`BaseSplineStream::finish`]) the true not-a-knot condition closes the system.
+//! ([`BaseSplineStream::finish`]) the true end condition closes the system.
+//!
+//! **Ends.** With five samples or more the spline is clamped: its slope at each end is the
+//! derivative there of the quartic through the five end samples (a one-sided difference of
+//! order h⁴, on the samples' own times). Not-a-knot ends (SciPy's default) leave the second
+//! derivative's error at the ends O(h²) with a constant eight times the interior's: 6e-3 of
+//! a 15 Hz sine's acceleration at 1 kHz against 7.4e-4 inside. With the quartic's slopes the
+//! ends are as accurate as the interior (8.3e-4 at worst over the sine's phases). The price
+//! is noise: the end slope weighs the five samples by up to 4/h, so a sensor's white noise
+//! reaches the first and last few accelerations a few times more than the interior's. Four
+//! samples are one cubic (not-a-knot), three a parabola, two a line.
 
 use crate::base_motion::BaseSegment;
 use crate::error::{ReplayError, Result};
+
+/// Samples of the quartic that gives a clamped end its slope.
+const END_POINTS: usize = 5;
 
 /// Knots beyond a block that its back substitution starts from.
 pub const LOOKAHEAD: usize = 64;
@@ -48,6 +61,8 @@ pub struct BaseSplineStream {
     /// Samples pushed so far.
     pushed: usize,
     finished: bool,
+    /// Rows eliminated so far (row j solves M_j); rows wait for [`END_POINTS`] samples.
+    rows: usize,
     /// Second derivatives of a block's back substitution (reused).
     m: Vec<[f64; 3]>,
 }
@@ -60,7 +75,7 @@ impl BaseSplineStream {
     /// The method, for a replay's provenance.
     pub fn describe() -> String {
         format!(
-            "base motion: C2 cubic spline through the samples, not-a-knot ends, streamed in blocks of {BLOCK} intervals with a lookahead of {LOOKAHEAD} samples"
+            "base motion: C2 cubic spline through the samples, clamped ends with the slopes of the quartic through the {END_POINTS} end samples, streamed in blocks of {BLOCK} intervals with a lookahead of {LOOKAHEAD} samples"
         )
     }
 
@@ -117,26 +132,77 @@ impl BaseSplineStream {
                 dp: [0.0; 3],
             });
             self.pushed += 1;
-            if index < 2 {
+            if self.pushed < END_POINTS {
                 continue;
             }
-            // Row r = index - 1 is known: a block [first, first + BLOCK) goes once r reaches
-            // its last knot plus the lookahead.
-            let row = index - 1;
-            self.eliminate_row(row);
-            if row >= self.first + BLOCK + LOOKAHEAD {
-                self.emit_block(row, None, out);
+            if self.rows == 0 {
+                // The clamped first row: 2 h0 M_0 + h0 M_1 = 6 [(y1 − y0)/h0 − y'_0].
+                let (k0, k1) = (*self.knot(0), *self.knot(1));
+                let h0 = k1.t - k0.t;
+                let slope = self.end_slope(0);
+                let r = std::array::from_fn(|ch| 6.0 * ((k1.y[ch] - k0.y[ch]) / h0 - slope[ch]));
+                self.set_row(0, 0.0, 2.0 * h0, h0, r);
+                self.rows = 1;
+            }
+            // Rows up to index − 1 are known: a block [first, first + BLOCK) goes once the
+            // last row reaches its last knot plus the lookahead.
+            while self.rows < index {
+                let row = self.rows;
+                self.eliminate_row(row);
+                self.rows += 1;
+                if row >= self.first + BLOCK + LOOKAHEAD {
+                    self.emit_block(row, None, out);
+                }
             }
         }
         Ok(())
     }
 
-    /// The interior (or, for j = 1, the not-a-knot first) row j into c'_j, d'_j.
+    /// The slope at knot `j` (the first or the last) of the quartic through the
+    /// [`END_POINTS`] samples at that end: Σ w_k y_k with w_k = L_k'(t_j) of the Lagrange basis.
+    fn end_slope(&self, j: usize) -> [f64; 3] {
+        let ks: Vec<usize> = if j == 0 {
+            (0..END_POINTS).collect()
+        } else {
+            (j + 1 - END_POINTS..=j).collect()
+        };
+        let tj = self.knot(j).t;
+        let mut slope = [0.0; 3];
+        for &k in &ks {
+            let tk = self.knot(k).t;
+            let w = if k == j {
+                ks.iter()
+                    .filter(|&&m| m != j)
+                    .map(|&m| 1.0 / (tj - self.knot(m).t))
+                    .sum()
+            } else {
+                let num: f64 = ks
+                    .iter()
+                    .filter(|&&m| m != k && m != j)
+                    .map(|&m| tj - self.knot(m).t)
+                    .product();
+                let den: f64 = ks
+                    .iter()
+                    .filter(|&&m| m != k)
+                    .map(|&m| tk - self.knot(m).t)
+                    .product();
+                num / den
+            };
+            let y = self.knot(k).y;
+            for ch in 0..3 {
+                slope[ch] += w * y[ch];
+            }
+        }
+        slope
+    }
+
+    /// The interior row j into c'_j, d'_j (for j = 1 without a clamped row 0, the not-a-knot
+    /// first row of a four-sample record).
     fn eliminate_row(&mut self, j: usize) {
         let (k0, k1, k2) = (*self.knot(j - 1), *self.knot(j), *self.knot(j + 1));
         let (h0, h1) = (k1.t - k0.t, k2.t - k1.t);
         let r = rhs(&k0, &k1, &k2);
-        let (a, b, c) = if j == 1 {
+        let (a, b, c) = if j == 1 && self.rows == 0 {
             // M_0 = (1 + h0/h1) M_1 − (h0/h1) M_2 substituted into row 1.
             (0.0, 3.0 * h0 + 2.0 * h1 + h0 * h0 / h1, h1 - h0 * h0 / h1)
         } else {
@@ -176,14 +242,20 @@ impl BaseSplineStream {
         m.clear();
         m.resize(n, [0.0; 3]);
         m[n - 1] = end.unwrap_or([0.0; 3]);
-        for j in (self.first.max(1)..=top).rev() {
+        // Without a clamped row 0 (a four-sample record), M_0 is not-a-knot's, below.
+        let lowest = if self.rows == 0 {
+            self.first.max(1)
+        } else {
+            self.first
+        };
+        for j in (lowest..=top).rev() {
             let k = self.knot(j);
             let next = m[j + 1 - self.first];
             for ch in 0..3 {
                 m[j - self.first][ch] = k.dp[ch] - k.cp * next[ch];
             }
         }
-        if self.first == 0 {
+        if self.first == 0 && self.rows == 0 {
             let (t0, t1, t2) = (self.knot(0).t, self.knot(1).t, self.knot(2).t);
             let (h0, h1) = (t1 - t0, t2 - t1);
             let (m1, m2) = (m[1], m[2]);
@@ -198,9 +270,9 @@ impl BaseSplineStream {
         self.m = m;
     }
 
-    /// Ends the record: the not-a-knot right end closes the system and `out` gets the
-    /// remaining segments. Fewer than two samples: [`ReplayError::TooFewSamples`]. Two
-    /// samples give a line, three a parabola (what not-a-knot leaves of a cubic).
+    /// Ends the record: the clamped right end closes the system and `out` gets the remaining
+    /// segments. Fewer than two samples: [`ReplayError::TooFewSamples`]. Two samples give a
+    /// line, three a parabola, four the cubic through them (not-a-knot at both ends).
     pub fn finish(&mut self, out: &mut impl FnMut(&BaseSegment)) -> Result<()> {
         if self.finished {
             return Ok(());
@@ -226,25 +298,38 @@ impl BaseSplineStream {
             self.first = n - 1;
             return Ok(());
         }
-        // The last row (n − 2) with M_{n−1} = (1 + h1/h0) M_{n−2} − (h1/h0) M_{n−3}.
-        let j = n - 2;
-        let (k0, k1, k2) = (*self.knot(j - 1), *self.knot(j), *self.knot(j + 1));
-        let (h0, h1) = (k1.t - k0.t, k2.t - k1.t);
-        let r = rhs(&k0, &k1, &k2);
-        let a = h0 - h1 * h1 / h0;
-        let b = 2.0 * h0 + 3.0 * h1 + h1 * h1 / h0;
-        self.set_row(j, a, b, 0.0, r);
-        let (mj, mprev) = {
-            let kj = self.knot(j);
-            let kp = self.knot(j - 1);
-            let mj = kj.dp;
-            let mprev: [f64; 3] = std::array::from_fn(|ch| kp.dp[ch] - kp.cp * mj[ch]);
-            (mj, mprev)
-        };
-        let end: [f64; 3] = std::array::from_fn(|ch| (1.0 + h1 / h0) * mj[ch] - h1 / h0 * mprev[ch]);
+        if n < END_POINTS {
+            // Four samples: the not-a-knot rows 1 and 2, then M_3 = (1 + h1/h0) M_2 − (h1/h0) M_1.
+            self.eliminate_row(1);
+            let j = n - 2;
+            let (k0, k1, k2) = (*self.knot(j - 1), *self.knot(j), *self.knot(j + 1));
+            let (h0, h1) = (k1.t - k0.t, k2.t - k1.t);
+            let r = rhs(&k0, &k1, &k2);
+            let a = h0 - h1 * h1 / h0;
+            let b = 2.0 * h0 + 3.0 * h1 + h1 * h1 / h0;
+            self.set_row(j, a, b, 0.0, r);
+            let (mj, mprev) = {
+                let kj = self.knot(j);
+                let kp = self.knot(j - 1);
+                let mj = kj.dp;
+                let mprev: [f64; 3] = std::array::from_fn(|ch| kp.dp[ch] - kp.cp * mj[ch]);
+                (mj, mprev)
+            };
+            let end: [f64; 3] = std::array::from_fn(|ch| (1.0 + h1 / h0) * mj[ch] - h1 / h0 * mprev[ch]);
+            self.emit_block(j, Some(end), out);
+            return Ok(());
+        }
+        // The clamped last row: h M_{n−2} + 2 h M_{n−1} = 6 [y'_{n−1} − (y_{n−1} − y_{n−2})/h].
+        let j = n - 1;
+        let (k0, k1) = (*self.knot(j - 1), *self.knot(j));
+        let h = k1.t - k0.t;
+        let slope = self.end_slope(j);
+        let r = std::array::from_fn(|ch| 6.0 * (slope[ch] - (k1.y[ch] - k0.y[ch]) / h));
+        self.set_row(j, h, 2.0 * h, 0.0, r);
+        let end = self.knot(j).dp;
         // A block goes as soon as its lookahead is known, so at most BLOCK + LOOKAHEAD
         // intervals are left: all of them from the true end.
-        self.emit_block(j, Some(end), out);
+        self.emit_block(j - 1, Some(end), out);
         Ok(())
     }
 }

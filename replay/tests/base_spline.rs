@@ -1,6 +1,6 @@
 //! The base-motion spline (replay::base_spline) against independent answers: a 15 Hz sine's
-//! derivatives, a cubic reproduced by not-a-knot, the global spline solved densely, streamed
-//! against whole bit for bit, and its errors.
+//! derivatives to its ends, a cubic reproduced, the global clamped spline solved densely,
+//! streamed against whole bit for bit, and its errors.
 
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)] // tests fail by panicking
 
@@ -53,10 +53,14 @@ fn a_15_hz_sine_at_1_khz() {
             }
         }
     }
-    // Relative to the amplitude of each (A w, A w^2): within 1e-3 away from the ends.
-    // Expected: acceleration (w h)^2/12 = 7.4e-4 at the knots, rate an order below.
+    // Relative to the amplitude of each (A w, A w^2): within 1e-3 everywhere, the ends too.
+    // Expected: acceleration (w h)^2/12 = 7.4e-4 at the knots, rate an order below; at the
+    // ends SciPy's clamped spline with the same slopes gives 8.3e-4 at worst over the phase
+    // (not-a-knot ends: 6.2e-3).
     assert!(worst_rate < 1e-3, "rate {worst_rate:e}");
     assert!(worst_acc < 1e-3, "acceleration {worst_acc:e}");
+    assert!(end_rate < 1e-3, "rate at the ends {end_rate:e}");
+    assert!(end_acc < 1e-3, "acceleration at the ends {end_acc:e}");
     println!(
         "interior: rate {worst_rate:e}, acceleration {worst_acc:e}; first/last 20 samples: rate {end_rate:e}, acceleration {end_acc:e}"
     );
@@ -97,19 +101,31 @@ fn a_cubic_is_reproduced_on_non_uniform_times() {
     );
 }
 
-/// The global not-a-knot spline's second derivatives, by a dense solve of the full system.
+/// The slope at `t[at]` of the quartic through the five samples `t[k..k + 5]`, by solving
+/// its Vandermonde system in τ = (t − t[at]) / s, s the span of the five (so that the entries
+/// are O(1) and the slope, the linear term over s, is not lost to the conditioning).
+fn quartic_slope(t: &[f64], y: &[f64], k: usize, at: usize) -> f64 {
+    let s = t[k + 4] - t[k];
+    let v = DMatrix::<f64>::from_fn(5, 5, |i, j| ((t[k + i] - t[at]) / s).powi(j as i32));
+    let c = v.lu().solve(&DVector::from_fn(5, |i, _| y[k + i])).unwrap();
+    c[1] / s
+}
+
+/// The global clamped spline's second derivatives (end slopes from the end quartics), by a
+/// dense solve of the full system.
 fn dense_second_derivatives(t: &[f64], y: &[f64]) -> Vec<f64> {
     let n = t.len();
     let h: Vec<f64> = t.windows(2).map(|w| w[1] - w[0]).collect();
     let mut a = DMatrix::<f64>::zeros(n, n);
     let mut r = DVector::<f64>::zeros(n);
-    // Not-a-knot: the third derivative continuous at knots 1 and n-2.
-    a[(0, 0)] = -1.0 / h[0];
-    a[(0, 1)] = 1.0 / h[0] + 1.0 / h[1];
-    a[(0, 2)] = -1.0 / h[1];
-    a[(n - 1, n - 3)] = -1.0 / h[n - 3];
-    a[(n - 1, n - 2)] = 1.0 / h[n - 3] + 1.0 / h[n - 2];
-    a[(n - 1, n - 1)] = -1.0 / h[n - 2];
+    // Clamped: s'(t_0) and s'(t_{n-1}) given.
+    let (d0, dn) = (quartic_slope(t, y, 0, 0), quartic_slope(t, y, n - 5, n - 1));
+    a[(0, 0)] = 2.0 * h[0];
+    a[(0, 1)] = h[0];
+    r[0] = 6.0 * ((y[1] - y[0]) / h[0] - d0);
+    a[(n - 1, n - 2)] = h[n - 2];
+    a[(n - 1, n - 1)] = 2.0 * h[n - 2];
+    r[n - 1] = 6.0 * (dn - (y[n - 1] - y[n - 2]) / h[n - 2]);
     for j in 1..n - 1 {
         a[(j, j - 1)] = h[j - 1];
         a[(j, j)] = 2.0 * (h[j - 1] + h[j]);
@@ -135,24 +151,33 @@ fn record(n: usize) -> (Vec<f64>, [Vec<f64>; 3]) {
 fn the_stream_is_the_global_spline() {
     let (t, y) = record(700);
     let segs = base_spline(&t, [&y[0], &y[1], &y[2]]).unwrap();
+    let h_min = t.windows(2).map(|w| w[1] - w[0]).fold(f64::INFINITY, f64::min);
     for (k, yk) in y.iter().enumerate() {
         let m = dense_second_derivatives(&t, yk);
         let scale = m.iter().fold(0.0f64, |a, v| a.max(v.abs()));
-        let worst = segs
-            .iter()
-            .enumerate()
-            .map(|(i, s)| {
-                (2.0 * s.c[k][2] - m[i])
-                    .abs()
-                    .max((s.at(s.t1_s).ddu[k] - m[i + 1]).abs())
-            })
-            .fold(0.0f64, f64::max);
-        // Rounding only (measured: 4e-16 of the largest M; the lookahead truncation is 1e-36).
+        let y_max = yk.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+        // M at knot i from the stream's two segments beside it.
+        let gap = |i: usize| -> f64 {
+            let left = (i > 0).then(|| (segs[i - 1].at(segs[i - 1].t1_s).ddu[k] - m[i]).abs());
+            let right = segs.get(i).map(|s| (2.0 * s.c[k][2] - m[i]).abs());
+            left.unwrap_or(0.0).max(right.unwrap_or(0.0))
+        };
+        let n = m.len();
+        let interior = (10..n - 10).map(gap).fold(0.0f64, f64::max);
+        let ends = (0..10).chain(n - 10..n).map(gap).fold(0.0f64, f64::max);
         println!(
-            "channel {k}: streamed vs dense global spline, M within {:.1e} of max |M|",
-            worst / scale
+            "channel {k}: streamed vs dense global spline, M within {:.1e} of max |M| inside, {:.1e} at the ends",
+            interior / scale,
+            ends / scale
         );
-        assert!(worst < 1e-14 * scale, "channel {k}: {worst:e} of {scale:e}");
+        // Inside, rounding only (measured 4e-16 of the largest M; the lookahead truncation is
+        // 1e-36). At the ends the clamped slopes are numerical derivatives: weights of at
+        // most Σ|w| = 128/(12 h) on samples up to max|y| cancel to the slope, so the two
+        // computations' slopes differ by rounding of up to about 4 ε · 128/(12 h) · max|y|,
+        // which reaches M_0 through 3/h: 128 ε max|y| / h² (measured: 50 times below it).
+        assert!(interior < 1e-14 * scale, "channel {k}: {interior:e} of {scale:e}");
+        let bound = 128.0 * f64::EPSILON * y_max / (h_min * h_min);
+        assert!(ends < bound, "channel {k}: {ends:e} at the ends, bound {bound:e}");
     }
 }
 
@@ -192,7 +217,7 @@ fn segments_come_with_a_bounded_lookahead() {
         held <= replay::base_spline::BLOCK + replay::base_spline::LOOKAHEAD + 1,
         "{held} held"
     );
-    assert!(BaseSplineStream::describe().contains("not-a-knot"));
+    assert!(BaseSplineStream::describe().contains("clamped ends"));
 }
 
 #[test]
@@ -209,6 +234,25 @@ fn short_records_line_and_parabola() {
     }
     let segs = base_spline(&t[..2], [&z[..2], &y[..2], &z[..2]]).unwrap();
     assert_eq!(segs[0].c[PHI0], [1.0, 2.0, 0.0, 0.0]);
+    // Four samples: the cubic through them (not-a-knot at both ends), and five the clamped
+    // spline, whose quartic slopes are exact for a cubic: the cubic again.
+    let cubic = |t: f64| 0.5 - t + 3.0 * t * t - 2.0 * t * t * t;
+    for n in [4, 5] {
+        let t: Vec<f64> = (0..n)
+            .map(|i| 0.3 * f64::from(i) + 0.05 * f64::from(i * i))
+            .collect();
+        let y: Vec<f64> = t.iter().map(|&t| cubic(t)).collect();
+        let z = vec![0.0; n as usize];
+        for s in base_spline(&t, [&z, &y, &z]).unwrap() {
+            let tt = 0.5 * (s.t0_s + s.t1_s);
+            let m = s.at(tt);
+            assert!((m.u[PHI0] - cubic(tt)).abs() < 1e-12, "{n} samples at {tt}");
+            assert!(
+                (m.ddu[PHI0] - (6.0 - 12.0 * tt)).abs() < 1e-9,
+                "{n} samples at {tt}"
+            );
+        }
+    }
 }
 
 #[test]
