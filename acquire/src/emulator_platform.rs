@@ -14,9 +14,8 @@
 use std::collections::VecDeque;
 
 use replay::engine::ReplaySettings;
-use replay::params::VerticalSensor;
 use replay::platform::PlatformParams;
-use replay::platform::model::{self, EPS_P, EPS_R, N, OUTPUTS, RATES};
+use replay::platform::model::{self, OUTPUTS};
 use replay::platform::stream::PlatformBatches;
 use vocab::{Profile, field};
 
@@ -79,16 +78,12 @@ pub fn validate(cfg: &EmulatorConfig) -> Result<()> {
 }
 
 /// Refuses truth parameters whose linearized Model C is unstable (the poles of the
-/// linearization of [`model::jacobian`], by `replay::linear::stability_margin`). With the
-/// ideal vertical the sensor states are held, so their rows are left out.
+/// linearization of [`model::jacobian`], by `replay::linear::stability_margin`), over the
+/// states the variant moves (the ideal vertical holds the sensor states; a linear gimbal
+/// spring leaves its air slots unused).
 pub fn check_stable(cfg: &EmulatorConfig) -> Result<()> {
     let (a, ..) = model::jacobian(&cfg.platform.params)?;
-    let keep: Vec<usize> = match cfg.platform.params.sensor {
-        VerticalSensor::Pendulum => (0..N).collect(),
-        VerticalSensor::Ideal => (0..N)
-            .filter(|j| ![EPS_P, EPS_R, RATES + EPS_P, RATES + EPS_R].contains(j))
-            .collect(),
-    };
+    let keep = model::Platform::new(&cfg.platform.params)?.moving_states();
     let m = nalgebra::DMatrix::from_fn(keep.len(), keep.len(), |i, j| a[keep[i]][keep[j]]);
     let (max_re, stable) = replay::linear::stability_margin(&replay::linear::eigenvalues(&m));
     if stable {

@@ -44,6 +44,7 @@ pub mod integrate;
 pub mod linear;
 pub mod params;
 pub mod platform;
+pub mod pneumatic;
 #[cfg(feature = "cli")]
 pub mod report;
 pub mod scenario;

@@ -5,6 +5,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::error::{ReplayError, Result};
+use crate::pneumatic::AirSprings;
 
 /// Specific gas constant of air [J/(kg K)].
 pub const R_AIR: f64 = 287.05;
@@ -224,10 +225,28 @@ impl TandemParams {
     }
     /// Closed-valve isothermal torsional stiffness of the air springs, k_theta.
     pub fn k_theta(&self) -> f64 {
-        2.0 * self.r_m
-            * self.r_m
-            * (self.p0_pa * self.s0_m2 * self.s0_m2 / self.v0_m3
-                - (self.p0_pa - self.p_a_pa) * self.s_prime_m)
+        self.air_springs().k_theta()
+    }
+    /// The air springs' constants (MODEL.md 2.6).
+    pub fn air_springs(&self) -> AirSprings {
+        AirSprings {
+            r_m: self.r_m,
+            s0_m2: self.s0_m2,
+            s_prime_m: self.s_prime_m,
+            v0_m3: self.v0_m3,
+            l0_m: self.l0_m,
+            p0_pa: self.p0_pa,
+            p_a_pa: self.p_a_pa,
+            t_gas_k: self.t_gas_k,
+            p_s_pa: self.p_s_pa,
+            b_crit: self.b_crit,
+            c_max_m3_per_s_pa: self.c_max_m3_per_s_pa,
+            k_u: self.k_u,
+            rho0_kg_per_m3: self.rho0_kg_per_m3,
+            t0_k: self.t0_k,
+            beta_lam: self.beta_lam,
+            tau_v_s: self.tau_v_s,
+        }
     }
 
     /// Checks that every value is physical; the error names the key.
@@ -241,17 +260,6 @@ impl TandemParams {
             ("m_p_kg", self.m_p_kg),
             ("l_p_m", self.l_p_m),
             ("j_pp_kg_m2", self.j_pp_kg_m2),
-            ("r_m", self.r_m),
-            ("s0_m2", self.s0_m2),
-            ("v0_m3", self.v0_m3),
-            ("l0_m", self.l0_m),
-            ("p0_pa", self.p0_pa),
-            ("p_a_pa", self.p_a_pa),
-            ("t_gas_k", self.t_gas_k),
-            ("p_s_pa", self.p_s_pa),
-            ("rho0_kg_per_m3", self.rho0_kg_per_m3),
-            ("t0_k", self.t0_k),
-            ("tau_v_s", self.tau_v_s),
             ("g_m_per_s2", self.g_m_per_s2),
             ("v_eps_rad_per_s", self.v_eps_rad_per_s),
             ("v_s_rad_per_s", self.v_s_rad_per_s),
@@ -269,8 +277,6 @@ impl TandemParams {
             ("m_s_n_m", self.m_s_n_m),
             ("b_delta_prime_n_m_s_per_rad", self.b_delta_prime_n_m_s_per_rad),
             ("b_p_n_m_s_per_rad", self.b_p_n_m_s_per_rad),
-            ("c_max_m3_per_s_pa", self.c_max_m3_per_s_pa),
-            ("k_u", self.k_u),
         ];
         for (key, v) in non_negative {
             check(key, v, v >= 0.0, "must be >= 0")?;
@@ -282,51 +288,22 @@ impl TandemParams {
             ("k_k_n_m_per_rad", self.k_k_n_m_per_rad),
             ("k_kd_n_m_s_per_rad", self.k_kd_n_m_s_per_rad),
             ("h_p_m", self.h_p_m),
-            ("s_prime_m", self.s_prime_m),
         ] {
             check(key, v, true, "")?;
         }
-        check(
-            "b_crit",
-            self.b_crit,
-            (0.0..1.0).contains(&self.b_crit),
-            "must lie in [0, 1)",
-        )?;
-        check(
-            "beta_lam",
-            self.beta_lam,
-            self.beta_lam > self.b_crit && self.beta_lam < 1.0,
-            "must lie in (b_crit, 1)",
-        )?;
-        check(
-            "p_s_pa",
-            self.p_s_pa,
-            self.p_s_pa > self.p0_pa,
-            "supply must exceed p0_pa",
-        )?;
-        check(
-            "p0_pa",
-            self.p0_pa,
-            self.p0_pa > self.p_a_pa,
-            "must exceed p_a_pa",
-        )?;
         if self.j_pp_kg_m2 < self.mu() && self.sensor == VerticalSensor::Pendulum {
             return Err(ReplayError::Param {
                 key: "h_p_m".into(),
                 reason: "J_pp - m_p l_p h_p must stay > 0".into(),
             });
         }
+        self.air_springs()
+            .validate(self.spring == SpringModel::Pneumatic)?;
         self.validate_frame()?;
         if self.friction == FrictionModel::Karnopp && self.m_s_n_m < self.m_c_n_m {
             return Err(ReplayError::Param {
                 key: "m_s_n_m".into(),
                 reason: "stiction must be >= Coulomb m_c_n_m".into(),
-            });
-        }
-        if self.spring == SpringModel::Pneumatic && self.r_m >= self.l0_m * 10.0 {
-            return Err(ReplayError::Param {
-                key: "r_m".into(),
-                reason: "lever arm implausibly long".into(),
             });
         }
         if self.k_prime() <= 0.0 && self.spring == SpringModel::Linear {

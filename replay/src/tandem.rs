@@ -8,7 +8,8 @@
 //! the same expression for expression as without them.
 
 use crate::integrate::Rhs;
-use crate::params::{FrictionModel, R_AIR, SpringModel, TandemParams, VerticalSensor};
+use crate::params::{FrictionModel, SpringModel, TandemParams, VerticalSensor};
+use crate::pneumatic::AirSprings;
 
 pub const N: usize = 10;
 
@@ -51,7 +52,7 @@ pub struct Tandem {
     mu: f64,
     mpl: f64,
     k_theta: f64,
-    sqrt_t: f64,
+    air: AirSprings,
 }
 
 impl Tandem {
@@ -69,7 +70,7 @@ impl Tandem {
             mu: p.mu(),
             mpl: p.m_p_kg * p.l_p_m,
             k_theta: p.k_theta(),
-            sqrt_t: (p.t0_k / p.t_gas_k).sqrt(),
+            air: p.air_springs(),
             p,
         }
     }
@@ -105,88 +106,20 @@ impl Tandem {
 
     /// Pneumatic pressures p_j(0) = p0 V0 / V(l_j(0)) for a frame at q1 over a base at phi0.
     pub fn filled_pressures(&self, q1: f64, phi0: f64) -> (f64, f64) {
-        let qr = q1 - phi0;
-        let p = &self.p;
-        let (l1, l2) = (p.l0_m + p.r_m * qr.sin(), p.l0_m - p.r_m * qr.sin());
-        (
-            p.p0_pa * p.v0_m3 / self.volume(l1),
-            p.p0_pa * p.v0_m3 / self.volume(l2),
-        )
-    }
-
-    fn area(&self, l: f64) -> f64 {
-        self.p.s0_m2 + self.p.s_prime_m * (l - self.p.l0_m)
-    }
-
-    fn volume(&self, l: f64) -> f64 {
-        let d = l - self.p.l0_m;
-        self.p.v0_m3 + self.p.s0_m2 * d + 0.5 * self.p.s_prime_m * d * d
+        self.air.filled_pressures(q1 - phi0)
     }
 
     /// ISO 6358 mass flow through a valve of sonic conductance `c`, from p_up to p_dn (one-way),
     /// with the laminar branch above beta_lam.
     pub fn valve_flow(&self, p_up: f64, p_dn: f64, c: f64) -> f64 {
-        if p_up <= p_dn || c <= 0.0 {
-            return 0.0;
-        }
-        let p = &self.p;
-        let ratio = p_dn / p_up;
-        let base = c * p.rho0_kg_per_m3 * self.sqrt_t;
-        let psi = |r: f64| {
-            (1.0 - ((r - p.b_crit) / (1.0 - p.b_crit)).powi(2))
-                .max(0.0)
-                .sqrt()
-        };
-        if ratio > p.beta_lam {
-            let k_lam = base * psi(p.beta_lam) / (1.0 - p.beta_lam);
-            k_lam * p_up * (1.0 - ratio)
-        } else if ratio > p.b_crit {
-            p_up * base * psi(ratio)
-        } else {
-            p_up * base
-        }
+        self.air.valve_flow(p_up, p_dn, c)
     }
 
     /// Air torque and the pressure derivatives (p1', p2') of the pneumatic variant at precession
     /// angle q2, spring deflection q_r and its rate, and pressures p1, p2.
     pub fn pressure_rates(&self, q2: f64, qr: f64, qr_dot: f64, p1: f64, p2: f64) -> (f64, f64, f64) {
-        let (m_air, dp1, dp2, _) = self.pressure_rates_and_gains(q2, qr, qr_dot, p1, p2);
-        (m_air, dp1, dp2)
-    }
-
-    /// [`Tandem::pressure_rates`] and the derivatives of (p1', p2') with respect to q_r' (the
-    /// pressure rates are affine in it).
-    #[inline]
-    fn pressure_rates_and_gains(
-        &self,
-        q2: f64,
-        qr: f64,
-        qr_dot: f64,
-        p1: f64,
-        p2: f64,
-    ) -> (f64, f64, f64, (f64, f64)) {
-        let p = &self.p;
-        let (sq, cq) = qr.sin_cos();
-        let (l1, l2) = (p.l0_m + p.r_m * sq, p.l0_m - p.r_m * sq);
-        let l1_dot = p.r_m * cq * qr_dot;
-        let (a1, a2) = (self.area(l1), self.area(l2));
-        let m_air = p.r_m * cq * ((p1 - p.p_a_pa) * a1 - (p2 - p.p_a_pa) * a2);
-        // Pressure servo: set points from the compensation law, valves from the errors.
-        let dp_des = -p.k_c_n_m_per_rad * q2 / (p.r_m * p.s0_m2);
-        let flows = |pj: f64, pdes: f64| {
-            let u = p.k_u * (pdes - pj) / p.p0_pa;
-            let c_in = p.c_max_m3_per_s_pa * u.clamp(0.0, 1.0);
-            let c_out = p.c_max_m3_per_s_pa * (-u).clamp(0.0, 1.0);
-            self.valve_flow(p.p_s_pa, pj, c_in) - self.valve_flow(pj, p.p_a_pa, c_out)
-        };
-        let g1 = flows(p1, p.p0_pa + 0.5 * dp_des);
-        let g2 = flows(p2, p.p0_pa - 0.5 * dp_des);
-        let rt = R_AIR * p.t_gas_k;
-        let (v1, v2) = (self.volume(l1), self.volume(l2));
-        let dp1 = (rt * g1 - p1 * a1 * l1_dot) / v1;
-        let dp2 = (rt * g2 + p2 * a2 * l1_dot) / v2;
-        let dl_dqr = p.r_m * cq;
-        (m_air, dp1, dp2, (-p1 * a1 * dl_dqr / v1, p2 * a2 * dl_dqr / v2))
+        let r = self.air.rates(-self.p.k_c_n_m_per_rad * q2, qr, qr_dot, p1, p2);
+        (r.m_air_n_m, r.dp1, r.dp2)
     }
 
     /// dx/dt for the state `x` under input `u`.
@@ -227,11 +160,11 @@ impl Tandem {
                 -p.k_c_n_m_per_rad * q2 - p.k_cd_n_m_s_per_rad * q2d,
             ),
             SpringModel::Pneumatic => {
-                let (m_air, dp1, dp2, (d1, d2)) = self.pressure_rates_and_gains(q2, qr, qr_dot, s6, s7);
-                dx[6] = dp1;
-                dx[7] = dp2;
-                (g6, g7) = (-d1, -d2);
-                (m_air, -p.k_cd_n_m_s_per_rad * q2d)
+                let r = self.air.rates(-p.k_c_n_m_per_rad * q2, qr, qr_dot, s6, s7);
+                dx[6] = r.dp1;
+                dx[7] = r.dp2;
+                (g6, g7) = (-r.dp1_dqr_dot, -r.dp2_dqr_dot);
+                (r.m_air_n_m, -p.k_cd_n_m_s_per_rad * q2d)
             }
             SpringModel::Servo => {
                 dx[6] = (-p.k_c_n_m_per_rad * q2 - s6) / p.tau_v_s - self.k_theta * qr_dot;

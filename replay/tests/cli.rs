@@ -771,3 +771,118 @@ fn a_platform_recording_replays_through_model_c() {
     assert!(method.contains("spline"), "{method}");
     assert!(!prov.settings.contains_key("interpolation"));
 }
+
+#[test]
+fn a_platform_recording_replays_with_pneumatic_gimbal_springs() {
+    // The same recording as above through `--params` with spring_outer = "pneumatic": the
+    // bed's pitch at 5 Hz over [12, 16) s equals the library's run of the same parameters
+    // under the exact input (1e-3 relative, the spline's allowance above), and is not the
+    // linear spring's 0.0128315 deg (the air springs are not the linear k_O).
+    use replay::base_motion::BaseMotion;
+    use replay::platform::model::{self, Platform};
+    let dir = tempfile::tempdir().unwrap();
+    let run = dir.path().join("platform.mcap");
+    let (deg, w) = (std::f64::consts::PI / 180.0, 2.0 * std::f64::consts::PI * 5.0);
+    write_rig(
+        &run,
+        vec![
+            Field::new("base_z_m", "m", "vertical"),
+            Field::new("base_pitch_rad", "rad", "pitch"),
+            Field::new("base_roll_rad", "rad", "roll"),
+        ],
+        0..16_000,
+        |t| vec![0.0, deg * (w * t).sin(), 0.0],
+    );
+    let params = dir.path().join("P.toml");
+    std::fs::write(&params, "[platform]\nspring_outer = \"pneumatic\"\n").unwrap();
+    let out = dir.path().join("platform.sim.mcap");
+    let o = replay(&[
+        p(&run),
+        "--model",
+        "platform",
+        "--params",
+        p(&params),
+        "--out",
+        p(&out),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let rec = Recording::open(&out).unwrap();
+    let sim = rec.read_columns("/sim/platform", TimeRange::ALL).unwrap();
+    assert_eq!(sim.seq, (0..16_000).collect::<Vec<u64>>());
+    let (t, pitch): (Vec<f64>, Vec<f64>) = sim
+        .device_time_s
+        .iter()
+        .zip(sim.field("bed_pitch_rad").unwrap())
+        .filter(|(t, _)| (12.0..16.0 - 1e-9).contains(*t))
+        .map(|(t, y)| (*t, *y))
+        .unzip();
+    assert_eq!(t.len(), 4000);
+    let a = dft_amplitude(&t, &pitch, 5.0) / deg;
+    let file = replay::params::ParamFile::load_or_default(Some(&params)).unwrap();
+    let model = Platform::new(&file.platform.unwrap()).unwrap();
+    let base = |t: f64| {
+        let mut b = BaseMotion::default();
+        b.u[1] = deg * (w * t).sin();
+        b.du[1] = deg * w * (w * t).cos();
+        b.ddu[1] = -deg * w * w * (w * t).sin();
+        b
+    };
+    let times: Vec<f64> = (0..16_000).map(|i| i as f64 * 1e-3).collect();
+    let exact = replay::integrate::Integrator::Dopri5 {
+        rtol: 1e-10,
+        atol: 1e-12,
+    };
+    let lib = model::simulate_driven(
+        &model,
+        exact,
+        &times,
+        base,
+        model.with_air_filled([0.0; model::N]),
+    )
+    .unwrap();
+    let (tl, yl): (Vec<f64>, Vec<f64>) = lib
+        .t_s
+        .iter()
+        .zip(&lib.outputs)
+        .filter(|(t, _)| (12.0..16.0 - 1e-9).contains(*t))
+        .map(|(t, o)| (*t, o[0]))
+        .unzip();
+    let a_lib = dft_amplitude(&tl, &yl, 5.0) / deg;
+    assert!(
+        (a / a_lib - 1.0).abs() < 1e-3,
+        "bed pitch {a} deg, library {a_lib} deg"
+    );
+    // The linear spring's 0.0128315 deg lies 0.9 % away: well outside the 1e-3 allowance.
+    assert!((a / 0.012_831_5 - 1.0).abs() > 3e-3, "bed pitch {a} deg");
+    let prov: Provenance = rec.require_metadata().unwrap();
+    assert_eq!(prov.model, "platform");
+}
+
+#[test]
+fn a_platform_with_air_spring_gimbals_has_modes() {
+    // One (A4) torque state per gimbal with the servo or working pneumatic valves: 16 states.
+    let dir = tempfile::tempdir().unwrap();
+    let params = dir.path().join("P.toml");
+    std::fs::write(
+        &params,
+        "[platform]\nspring_outer = \"servo\"\nspring_inner = \"pneumatic\"\n",
+    )
+    .unwrap();
+    let o = replay(&["modes", "--model", "platform", "--params", p(&params)]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let text = String::from_utf8(o.stdout).unwrap();
+    assert!(
+        text.contains("16 states") && text.contains("gimbal springs outer servo inner pneumatic"),
+        "{text}"
+    );
+    assert!(text.contains("verdict: STABLE"), "{text}");
+    std::fs::write(
+        &params,
+        "[platform]\nspring_outer = \"pneumatic\"\ntau_v_s = -1\n",
+    )
+    .unwrap();
+    assert_fails(
+        &replay(&["modes", "--model", "platform", "--params", p(&params)]),
+        "platform.tau_v_s",
+    );
+}

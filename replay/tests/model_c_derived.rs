@@ -8,7 +8,7 @@
 
 use replay::platform::PlatformParams;
 use replay::platform::linear::{SecondOrder, Variant};
-use replay::platform::model::{N, jacobian};
+use replay::platform::model::{MECHANICAL, N, jacobian};
 
 /// The "general" set of 4.10 check 1 (every term of the table exercised).
 fn general() -> PlatformParams {
@@ -28,7 +28,7 @@ fn general() -> PlatformParams {
 fn worst(table: &nalgebra::DMatrix<f64>, derived: &[[f64; N]], cols: usize) -> (f64, usize, usize) {
     let mut worst = (0.0, 0, 0);
     let floor = 1e-9 * table.amax();
-    for i in 0..N {
+    for i in 0..table.nrows() {
         let scale = (0..cols).map(|j| table[(i, j)].abs()).fold(floor, f64::max);
         for j in 0..cols {
             let d = (table[(i, j)] - derived[i][j]).abs() / scale;
@@ -68,8 +68,20 @@ fn the_table_of_4_8_is_the_linearization_of_the_derived_equations() {
             .first_order()
             .unwrap();
         let (a, b0, b1, b2) = jacobian(&p).unwrap();
-        assert_eq!((table.a.nrows(), table.a.ncols()), (N, N), "{name}");
-        let (d, i, j) = worst(&table.a, &a, N);
+        assert_eq!(
+            (table.a.nrows(), table.a.ncols()),
+            (MECHANICAL, MECHANICAL),
+            "{name}"
+        );
+        // Linear gimbal springs: the air slots after the mechanical state stay unused.
+        assert!(
+            a.iter().enumerate().all(|(i, r)| r
+                .iter()
+                .enumerate()
+                .all(|(j, v)| *v == 0.0 || (i < MECHANICAL && j < MECHANICAL))),
+            "{name}"
+        );
+        let (d, i, j) = worst(&table.a, &a, MECHANICAL);
         assert!(
             d < 1e-6,
             "{name}: A[{i}][{j}] table {} derived {} ({d:e})",

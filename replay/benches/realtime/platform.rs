@@ -11,7 +11,7 @@ use replay::base_motion::BaseMotion;
 use replay::engine::ReplaySettings;
 use replay::integrate::{Integrator, Stats};
 use replay::platform::PlatformParams;
-use replay::platform::model::{N, OUTPUTS, Platform};
+use replay::platform::model::{MECHANICAL, N, OUTPUTS, Platform};
 use replay::platform::stream::PlatformBatches;
 
 /// The replay of the whole record (pushed in batches of 10 s, as a file's read is), its frames
@@ -98,7 +98,7 @@ pub fn run(seconds: f64, reps: usize, python: bool, excitation: impl Fn(usize, f
         for i in 0..calls {
             let (x, b) = &states[i % states.len()];
             model.rhs(0.0, black_box(x), black_box(b), &mut dx);
-            acc += dx[N - 1];
+            acc += dx[MECHANICAL - 1];
         }
         black_box(acc);
         best = best.min(start.elapsed().as_secs_f64() / calls as f64);

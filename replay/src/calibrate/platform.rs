@@ -217,6 +217,19 @@ pub fn calibrate_platform(
     full_check: bool,
 ) -> Result<PlatformCalibration> {
     start.validate()?;
+    // The fit is Model A's on the linear gimbal springs k_O, k_I (as Model A's calibration).
+    for (name, spring) in [
+        ("spring_outer", start.spring_outer),
+        ("spring_inner", start.spring_inner),
+    ] {
+        if spring != crate::params::SpringModel::Linear {
+            return Err(ReplayError::Setting {
+                name,
+                reason: "calibration fits the linear gimbal springs: use \"linear\" (k_o, k_i are their stiffness)"
+                    .into(),
+            });
+        }
+    }
     if free.is_empty() {
         return Err(ReplayError::Setting {
             name: "free",

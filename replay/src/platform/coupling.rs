@@ -9,8 +9,9 @@ use super::linear::{
 };
 use super::params::PlatformParams;
 use crate::error::{ReplayError, Result};
-use crate::linear::{C64, StateSpace, ss_transmissibility, tandem_state_space};
+use crate::linear::{C64, StateSpace, ss_transmissibility, tandem_servo_state_space, tandem_state_space};
 use crate::params::{SpringModel, TandemParams};
+use crate::pneumatic::LinearAir;
 
 /// A gimbal axis.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
@@ -23,25 +24,55 @@ pub enum Axis {
 
 /// One gimbal axis as Model A (4.10 check 2): J_f = J_p − J_i (J_r − J_i), per-gyro
 /// J_i/2, J_s/2 and H/2 (Model A's h is per rotor), 2 j_o + j_gear = J_o (j_o = J_o/2,
-/// j_gear = 0), k and b of the gimbal, m_f e = m_I e + m_O e_O (m_I e), h_p = z_s.
+/// j_gear = 0), k and b of the gimbal, m_f e = m_I e + m_O e_O (m_I e), h_p = z_s. The
+/// gimbal's spring option enters as its linear equivalent (`AirSprings::linear`): a linear
+/// spring (k_θ with no compensation for closed valves), or Model A's servo (A4) with τ_v.
 pub fn axis_tandem(p: &PlatformParams, axis: Axis) -> TandemParams {
-    let (j, k, b, mfe) = match axis {
+    let (j, k, b, mfe, spring) = match axis {
         Axis::Pitch => (
             p.j_p(),
             p.k_o_n_m_per_rad,
             p.b_o_n_m_s_per_rad,
             p.m_i_kg * p.e_m + p.m_o_kg * p.e_o_m,
+            p.spring_outer,
         ),
-        Axis::Roll => (p.j_r(), p.k_i_n_m_per_rad, p.b_i_n_m_s_per_rad, p.m_i_kg * p.e_m),
+        Axis::Roll => (
+            p.j_r(),
+            p.k_i_n_m_per_rad,
+            p.b_i_n_m_s_per_rad,
+            p.m_i_kg * p.e_m,
+            p.spring_inner,
+        ),
+    };
+    let air = p.air_springs();
+    let (spring, k, k_c, tau_v_s) = match air.linear(spring, k, p.k_c_n_m_per_rad) {
+        LinearAir::Spring { k, k_c } => (SpringModel::Linear, k, k_c, p.tau_v_s),
+        LinearAir::Servo { tau_v_s, .. } => (SpringModel::Servo, k, p.k_c_n_m_per_rad, tau_v_s),
     };
     TandemParams {
+        r_m: air.r_m,
+        s0_m2: air.s0_m2,
+        s_prime_m: air.s_prime_m,
+        v0_m3: air.v0_m3,
+        l0_m: air.l0_m,
+        p0_pa: air.p0_pa,
+        p_a_pa: air.p_a_pa,
+        t_gas_k: air.t_gas_k,
+        p_s_pa: air.p_s_pa,
+        b_crit: air.b_crit,
+        c_max_m3_per_s_pa: air.c_max_m3_per_s_pa,
+        k_u: air.k_u,
+        rho0_kg_per_m3: air.rho0_kg_per_m3,
+        t0_k: air.t0_k,
+        beta_lam: air.beta_lam,
+        tau_v_s,
         j_f_kg_m2: j - p.j_i_kg_m2,
         h_n_m_s: p.h_n_m_s / 2.0,
         j_i_kg_m2: p.j_i_kg_m2 / 2.0,
         j_o_kg_m2: p.j_o_kg_m2 / 2.0,
         j_s_kg_m2: p.j_s_kg_m2 / 2.0,
         j_gear_kg_m2: 0.0,
-        spring: SpringModel::Linear,
+        spring,
         k_n_m_per_rad: k,
         b_n_m_s_per_rad: b,
         m_f_e_kg_m: mfe,
@@ -54,7 +85,7 @@ pub fn axis_tandem(p: &PlatformParams, axis: Axis) -> TandemParams {
         v_eps_rad_per_s: p.v_eps_rad_per_s,
         v_s_rad_per_s: p.v_s_rad_per_s,
         b_delta_prime_n_m_s_per_rad: p.b_delta_prime_n_m_s_per_rad,
-        k_c_n_m_per_rad: p.k_c_n_m_per_rad,
+        k_c_n_m_per_rad: k_c,
         k_cd_n_m_s_per_rad: p.k_cd_n_m_s_per_rad,
         k_k_n_m_per_rad: p.k_k_n_m_per_rad,
         k_kd_n_m_s_per_rad: p.k_kd_n_m_s_per_rad,
@@ -65,6 +96,15 @@ pub fn axis_tandem(p: &PlatformParams, axis: Axis) -> TandemParams {
         h_p_m: p.z_s_m,
         b_p_n_m_s_per_rad: p.b_p_n_m_s_per_rad,
         ..TandemParams::default()
+    }
+}
+
+/// Model A's linear state space of one axis: with the servo state (A4) where it has one.
+fn axis_state_space(t: &TandemParams) -> StateSpace {
+    if t.spring == SpringModel::Servo {
+        tandem_servo_state_space(t)
+    } else {
+        tandem_state_space(t)
     }
 }
 
@@ -82,8 +122,8 @@ impl Decomposed {
     pub fn new(p: &PlatformParams) -> Self {
         let e2 = p.l_a_m * p.gamma0_rad.cos() * (p.m_s() + p.m_a_kg / 2.0);
         Decomposed {
-            pitch: tandem_state_space(&axis_tandem(p, Axis::Pitch)),
-            roll: tandem_state_space(&axis_tandem(p, Axis::Roll)),
+            pitch: axis_state_space(&axis_tandem(p, Axis::Pitch)),
+            roll: axis_state_space(&axis_tandem(p, Axis::Roll)),
             vertical: [p.m_aa(), p.g_aa(), p.k_aa(), p.l_a_m * p.gamma0_rad.cos() * e2],
         }
     }

@@ -7,6 +7,14 @@
 //! nothing) and the tandem limit of 4.10 check 3 (the six single-gyro J_o entries zeroed).
 //! With `sensor = "ideal"` the pendulum coordinates are replaced by ε_p = −θ_b, ε_r = −ϕ_b,
 //! as Model A does it (its rows dropped, its columns substituted).
+//!
+//! Air-spring gimbals (`spring_outer`, `spring_inner`) enter as MODEL.md 2.6 linearizes them
+//! ([`crate::pneumatic::AirSprings::linear`]): pneumatic springs with closed valves as the
+//! stiffness k_θ in place of k_O (k_I) and no compensation; the servo, and pneumatic springs
+//! with working valves (τ_v = (τ_in + τ_out)/2), as one (A4) torque state per gimbal
+//! ([`ServoAxis`]), which replaces k_O (k_I) and the direct compensation k_c. The first-order
+//! form appends those states after [X; Ẋ]; T(s) in the derivative form carries them as the
+//! dynamic stiffness [k_c β + k_θ τ_v s q]/(τ_v s + 1).
 
 use nalgebra::{DMatrix, DVector};
 
@@ -14,6 +22,7 @@ use super::params::PlatformParams;
 use crate::error::{ReplayError, Result};
 use crate::linear::{C64, Poly, try_eigenvalues};
 use crate::params::VerticalSensor;
+use crate::pneumatic::LinearAir;
 
 /// Coordinate indices of the full 7-coordinate X.
 pub const QA: usize = 0;
@@ -54,7 +63,21 @@ pub enum Variant {
     TandemLimit,
 }
 
-/// M Ẍ + G Ẋ + K X + E0 u + E1 u̇ + E2 ü = 0, y = Cy X + Dy u.
+/// A gimbal whose air torque M_a is a state (A4): M_a' = (−k_c β − M_a)/τ_v − k_θ q', and
+/// M_a acts on q. Indices are positions in [`SecondOrder::coordinates`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ServoAxis {
+    /// The gimbal's coordinate (q_o or q_i).
+    pub q: usize,
+    /// The precession angle its compensation reads (β_x or β_y); none when caged.
+    pub beta: Option<usize>,
+    pub k_c: f64,
+    pub k_theta: f64,
+    pub tau_v_s: f64,
+}
+
+/// M Ẍ + G Ẋ + K X + E0 u + E1 u̇ + E2 ü = 0, y = Cy X + Dy u, with the servo gimbals' torques
+/// [`ServoAxis`] acting on their coordinates.
 #[derive(Debug, Clone, PartialEq)]
 pub struct SecondOrder {
     /// Which of the 7 coordinates X holds, in order (fewer when caged or ideal).
@@ -69,6 +92,8 @@ pub struct SecondOrder {
     pub cy: DMatrix<f64>,
     /// N_OUT × 3.
     pub dy: DMatrix<f64>,
+    /// The gimbals whose air torque is a state (outer first).
+    pub servos: Vec<ServoAxis>,
 }
 
 /// The 7-coordinate matrices of the table of 4.8, pendulum sensors, every gyro entry.
@@ -167,6 +192,7 @@ fn table(p: &PlatformParams) -> SecondOrder {
         e2,
         cy,
         dy,
+        servos: Vec::new(),
     }
 }
 
@@ -175,6 +201,25 @@ impl SecondOrder {
     pub fn new(p: &PlatformParams, variant: Variant) -> Result<Self> {
         p.validate()?;
         let mut s = table(p);
+        // Air-spring gimbals (MODEL.md 2.6's linearizations), on the 7 coordinates.
+        let air = p.air_springs();
+        let mut servos = Vec::new();
+        for (q, beta, k, spring) in [
+            (QO, BX, p.k_o_n_m_per_rad, p.spring_outer),
+            (QI, BY, p.k_i_n_m_per_rad, p.spring_inner),
+        ] {
+            match air.linear(spring, k, p.k_c_n_m_per_rad) {
+                LinearAir::Spring { k: k_air, k_c } => {
+                    s.k[(q, q)] += k_air - k;
+                    s.k[(q, beta)] = k_c;
+                }
+                LinearAir::Servo { k_theta, tau_v_s } => {
+                    s.k[(q, q)] -= k;
+                    s.k[(q, beta)] = 0.0;
+                    servos.push((q, beta, k_theta, tau_v_s));
+                }
+            }
+        }
         if variant == Variant::TandemLimit {
             for (r, c) in [(QO, BY), (BY, QO), (QI, BX), (BX, QI)] {
                 s.m[(r, c)] = 0.0;
@@ -214,8 +259,36 @@ impl SecondOrder {
             e2: rows(&s.e2),
             cy: DMatrix::from_fn(N_OUT, keep.len(), |i, j| s.cy[(i, keep[j])]),
             dy: s.dy,
+            servos: servos
+                .iter()
+                .filter_map(|&(q, beta, k_theta, tau_v_s)| {
+                    Some(ServoAxis {
+                        q: keep.iter().position(|&c| c == q)?,
+                        beta: keep.iter().position(|&c| c == beta),
+                        k_c: p.k_c_n_m_per_rad,
+                        k_theta,
+                        tau_v_s,
+                    })
+                })
+                .collect(),
             coordinates: keep,
         })
+    }
+
+    /// The first-order form's state count: [X; Ẋ] and one torque per servo gimbal.
+    pub fn states(&self) -> usize {
+        2 * self.m.nrows() + self.servos.len()
+    }
+
+    /// K with the servos' static stiffness (M_a = −k_c β at rest): the statics K X = −E0 u.
+    pub fn static_stiffness(&self) -> DMatrix<f64> {
+        let mut k = self.k.clone();
+        for s in &self.servos {
+            if let Some(b) = s.beta {
+                k[(s.q, b)] += s.k_c;
+            }
+        }
+        k
     }
 
     /// Where coordinate `c` (e.g. [`QO`]) sits in X, if it is kept.
@@ -231,16 +304,27 @@ impl SecondOrder {
         let minv = inv.ok_or(ReplayError::SingularMatrix {
             what: "Model C's mass matrix M",
         })?;
-        let mut a = DMatrix::<f64>::zeros(2 * n, 2 * n);
+        let ns = self.states();
+        let mut a = DMatrix::<f64>::zeros(ns, ns);
         a.view_mut((0, n), (n, n)).copy_from(&DMatrix::identity(n, n));
         a.view_mut((n, 0), (n, n)).copy_from(&(-&minv * &self.k));
         a.view_mut((n, n), (n, n)).copy_from(&(-&minv * &self.g));
+        for (j, s) in self.servos.iter().enumerate() {
+            let m_a = 2 * n + j;
+            // M_a acts on q: Ẍ gains M⁻¹ e_q M_a.
+            a.view_mut((n, m_a), (n, 1)).copy_from(&minv.column(s.q));
+            if let Some(b) = s.beta {
+                a[(m_a, b)] = -s.k_c / s.tau_v_s;
+            }
+            a[(m_a, n + s.q)] = -s.k_theta;
+            a[(m_a, m_a)] = -1.0 / s.tau_v_s;
+        }
         let bk = |e: &DMatrix<f64>| {
-            let mut b = DMatrix::<f64>::zeros(2 * n, 3);
+            let mut b = DMatrix::<f64>::zeros(ns, 3);
             b.view_mut((n, 0), (n, 3)).copy_from(&(-&minv * e));
             b
         };
-        let mut c = DMatrix::<f64>::zeros(N_OUT, 2 * n);
+        let mut c = DMatrix::<f64>::zeros(N_OUT, ns);
         c.view_mut((0, 0), (N_OUT, n)).copy_from(&self.cy);
         Ok(FirstOrder {
             b0: bk(&self.e0),
@@ -253,10 +337,18 @@ impl SecondOrder {
     }
 
     /// T(s) directly from the second-order form: Cy X + Dy with
-    /// (M s² + G s + K) X = −(E0 + s E1 + s² E2).
+    /// (M s² + G s + K + the servos' dynamic stiffness) X = −(E0 + s E1 + s² E2).
     pub fn transfer(&self, s: C64) -> Result<DMatrix<C64>> {
         let cx = |a: &DMatrix<f64>| a.map(|v| C64::new(v, 0.0));
-        let z = cx(&self.m) * (s * s) + cx(&self.g) * s + cx(&self.k);
+        let mut z = cx(&self.m) * (s * s) + cx(&self.g) * s + cx(&self.k);
+        let one = C64::new(1.0, 0.0);
+        for a in &self.servos {
+            let lag = one / (s * a.tau_v_s + one);
+            if let Some(b) = a.beta {
+                z[(a.q, b)] += lag * a.k_c;
+            }
+            z[(a.q, a.q)] += lag * s * (a.k_theta * a.tau_v_s);
+        }
         let rhs = -(cx(&self.e0) + cx(&self.e1) * s + cx(&self.e2) * (s * s));
         let x = z.lu().solve(&rhs).ok_or(ReplayError::SingularMatrix {
             what: "Model C's dynamic stiffness M s² + G s + K",
@@ -412,6 +504,6 @@ pub fn direct_transmissibility(p: &PlatformParams, f_hz: f64) -> Result<C64> {
 pub fn static_precession(p: &PlatformParams, tilt_rad: f64) -> Option<f64> {
     let so = SecondOrder::new(p, Variant::Full).ok()?;
     let rhs = -(so.e0.column(PHI0) * tilt_rad);
-    let x = so.k.clone().lu().solve(&rhs)?;
+    let x = so.static_stiffness().lu().solve(&rhs)?;
     so.index(BX).map(|i| x[i])
 }

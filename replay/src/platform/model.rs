@@ -1,22 +1,34 @@
 //! Model C's nonlinear model (MODEL.md 4): the 5×5 mass-matrix solve of the generated
 //! Lagrange equations ([`super::generated`]), the generalized forces of 4.5 with Model A's
-//! per-axis options (derivative gains, precession friction, ideal vertical), then the two
-//! apparent-vertical sensors (4.6), which need q''.
+//! per-axis options (derivative gains, precession friction, ideal vertical, and per gimbal
+//! the pneumatic springs of 2.6 or the pressure servo (A4)), then the two apparent-vertical
+//! sensors (4.6), which need q''.
 //!
-//! State (14): `[q_a, q_o, q_i, β_x, β_y, ε_p, ε_r]` and their rates. With the ideal vertical
-//! the sensor states are held at 0 and ε_p = −θ_b, ε_r = −ϕ_b. Pneumatic gimbal springs (2.6)
-//! and the pressure servo are not part of this model yet.
+//! State (18 slots, fixed so one integrator serves every variant): `[q_a, q_o, q_i, β_x, β_y,
+//! ε_p, ε_r]`, their rates, then two slots per gimbal (outer at [`AIR_OUTER`], inner at
+//! [`AIR_INNER`]): the pressures p1, p2 [Pa] of pneumatic springs, the air torque M_a [N m] of
+//! the servo in the first, unused (and constant) with a linear spring. With the ideal
+//! vertical the sensor states are held at 0 and ε_p = −θ_b, ε_r = −ϕ_b. An air-spring gimbal
+//! is evaluated with k_O (k_I) = 0 in the generated terms (the ½ k q² of the potential) and
+//! the air torque added to its generalized force, which then carries no direct −k_c β.
 
 use crate::base_motion::{BaseMotion, BaseSegment};
 use crate::engine::{self, within_bounds};
 use crate::error::Result;
 use crate::integrate::{Integrator, Rhs, Stepper};
-use crate::params::{FrictionModel, VerticalSensor};
+use crate::params::{FrictionModel, SpringModel, VerticalSensor};
 use crate::platform::generated::{self, Dynamics};
 use crate::platform::params::PlatformParams;
+use crate::pneumatic::AirSprings;
 
 /// State size.
-pub const N: usize = 14;
+pub const N: usize = 18;
+/// The mechanical part of the state (coordinates, sensors and their rates) comes first.
+pub const MECHANICAL: usize = 14;
+/// The outer gimbal's air-spring slots (p1, p2, or M_a and an unused one).
+pub const AIR_OUTER: usize = 14;
+/// The inner gimbal's air-spring slots.
+pub const AIR_INNER: usize = 16;
 /// Generalized coordinates (q_a, q_o, q_i, β_x, β_y).
 pub const NQ: usize = 5;
 /// Offset of the rates in the state.
@@ -33,10 +45,18 @@ pub const EPS_R: usize = 6;
 /// [θ_b, ϕ_b, z_b, β_x, β_y, q_o, q_i].
 pub const OUTPUTS: usize = 7;
 
+/// One gimbal axis's coordinate, the precession angle its compensation reads and its air
+/// slots: outer (q_o, β_x), inner (q_i, β_y).
+const AXES: [(usize, usize, usize); 2] = [(Q_O, BETA_X, AIR_OUTER), (Q_I, BETA_Y, AIR_INNER)];
+
 /// Model C with its parameters and a mask of locked coordinates.
 #[derive(Debug, Clone)]
 pub struct Platform {
     p: PlatformParams,
+    /// `p` with k_O, k_I = 0 on the air-spring gimbals: what the generated terms see.
+    terms: PlatformParams,
+    air: AirSprings,
+    k_theta: f64,
     locked: [bool; NQ],
 }
 
@@ -44,10 +64,59 @@ impl Platform {
     /// The model of a validated parameter set, no coordinate locked.
     pub fn new(p: &PlatformParams) -> Result<Self> {
         p.validate()?;
+        let mut terms = p.clone();
+        if p.spring_outer != SpringModel::Linear {
+            terms.k_o_n_m_per_rad = 0.0;
+        }
+        if p.spring_inner != SpringModel::Linear {
+            terms.k_i_n_m_per_rad = 0.0;
+        }
+        let air = p.air_springs();
         Ok(Self {
             p: p.clone(),
+            terms,
+            k_theta: air.k_theta(),
+            air,
             locked: [false; NQ],
         })
+    }
+
+    /// `x` with the air-spring slots at their values for its coordinates: pressures
+    /// p0 V0 / V(l_j) of springs filled at p0 with the gimbal at 0 (MODEL.md 2.6), the servo's
+    /// torque at its static value −k_c β; zero with a linear spring.
+    pub fn with_air_filled(&self, mut x: [f64; N]) -> [f64; N] {
+        for (axis, &(q, beta, slot)) in AXES.iter().enumerate() {
+            let (qv, bv) = (self.coordinate(&x, q), self.coordinate(&x, beta));
+            let (a, b) = match self.p.springs()[axis] {
+                SpringModel::Linear => (0.0, 0.0),
+                SpringModel::Pneumatic => self.air.filled_pressures(qv),
+                SpringModel::Servo => (-self.p.k_c_n_m_per_rad * bv, 0.0),
+            };
+            x[slot] = a;
+            x[slot + 1] = b;
+        }
+        x
+    }
+
+    /// The state slots this variant moves (the mechanical ones less the ideal vertical's
+    /// held sensors, then the air-spring slots in use), in order.
+    pub fn moving_states(&self) -> Vec<usize> {
+        let ideal = self.p.sensor == VerticalSensor::Ideal;
+        let mut keep: Vec<usize> = (0..MECHANICAL)
+            .filter(|j| !(ideal && [EPS_P, EPS_R, RATES + EPS_P, RATES + EPS_R].contains(j)))
+            .collect();
+        for (axis, &(_, _, slot)) in AXES.iter().enumerate() {
+            match self.p.springs()[axis] {
+                SpringModel::Linear => {}
+                SpringModel::Pneumatic => keep.extend([slot, slot + 1]),
+                SpringModel::Servo => keep.push(slot),
+            }
+        }
+        keep
+    }
+
+    fn coordinate(&self, x: &[f64; N], j: usize) -> f64 {
+        if self.locked[j] { 0.0 } else { x[j] }
     }
 
     /// The same model with the coordinates where `locked` is true held at 0 with zero rate
@@ -104,17 +173,39 @@ impl Platform {
         let p = &self.p;
         let (s, v) = self.split(x, b);
         let mut d = Dynamics::default();
-        generated::dynamics(p, &s, &v, &b.ddu, &mut d);
+        generated::dynamics(&self.terms, &s, &v, &b.ddu, &mut d);
         let (eps, eps_dot) = self.sensor_errors(x, &s, &v);
         // Generalized forces of 4.5 (without dry friction).
         let qd = &v[..NQ];
         let la_c = p.l_a_m * (p.gamma0_rad + s[Q_A]).cos();
         let mut rhs = d.f;
         rhs[Q_A] -= p.b_z_n_s_per_m * la_c * la_c * qd[Q_A];
-        rhs[Q_O] -=
-            p.b_o_n_m_s_per_rad * qd[Q_O] + p.k_c_n_m_per_rad * s[BETA_X] + p.k_cd_n_m_s_per_rad * qd[BETA_X];
-        rhs[Q_I] -=
-            p.b_i_n_m_s_per_rad * qd[Q_I] + p.k_c_n_m_per_rad * s[BETA_Y] + p.k_cd_n_m_s_per_rad * qd[BETA_Y];
+        for ((&(q, beta, slot), b_gimbal), spring) in AXES
+            .iter()
+            .zip([p.b_o_n_m_s_per_rad, p.b_i_n_m_s_per_rad])
+            .zip(p.springs())
+        {
+            if spring == SpringModel::Linear {
+                rhs[q] -= b_gimbal * qd[q] + p.k_c_n_m_per_rad * s[beta] + p.k_cd_n_m_s_per_rad * qd[beta];
+                dx[slot] = 0.0;
+                dx[slot + 1] = 0.0;
+                continue;
+            }
+            // The air springs across the axle (q_r = the gimbal angle, relative to its carrier)
+            // carry the compensation: the pressures' set points, or the servo's target.
+            let m_des = -p.k_c_n_m_per_rad * s[beta];
+            let m_air = if spring == SpringModel::Pneumatic {
+                let r = self.air.rates(m_des, s[q], qd[q], x[slot], x[slot + 1]);
+                dx[slot] = r.dp1;
+                dx[slot + 1] = r.dp2;
+                r.m_air_n_m
+            } else {
+                dx[slot] = (m_des - x[slot]) / p.tau_v_s - self.k_theta * qd[q];
+                dx[slot + 1] = 0.0;
+                x[slot]
+            };
+            rhs[q] += m_air - b_gimbal * qd[q] - p.k_cd_n_m_s_per_rad * qd[beta];
+        }
         for (j, e) in [(BETA_X, 0), (BETA_Y, 1)] {
             rhs[j] -= p.b_delta_n_m_s_per_rad * qd[j]
                 + p.k_k_n_m_per_rad * eps[e]
@@ -208,10 +299,18 @@ impl Platform {
     }
 
     /// E = T₂ + V (MODEL.md 4.10 check 1; conserved with dissipation, feedback and base
-    /// motion off).
+    /// motion off), with a pneumatic gimbal's isothermal gas energy in place of ½ k q²
+    /// ([`AirSprings::gas_energy`]; conserved with its valves closed). A servo gimbal's
+    /// torque state has no energy: E leaves it out.
     pub fn energy(&self, x: &[f64; N], b: &BaseMotion) -> f64 {
         let (s, v) = self.split(x, b);
-        generated::energy(&self.p, &s, &v)
+        let mut e = generated::energy(&self.terms, &s, &v);
+        for (axis, &(q, _, slot)) in AXES.iter().enumerate() {
+            if self.p.springs()[axis] == SpringModel::Pneumatic {
+                e += self.air.gas_energy(s[q], x[slot], x[slot + 1]);
+            }
+        }
+        e
     }
 }
 
@@ -379,9 +478,11 @@ pub fn simulate_driven<F: Fn(f64) -> BaseMotion>(
     Ok(run)
 }
 
-/// The linearization about x = 0, u = u' = u'' = 0 by central differences of [`Platform::rhs`]
+/// The linearization about the rest state (x = 0 with the air springs filled,
+/// [`Platform::with_air_filled`]), u = u' = u'' = 0 by central differences of [`Platform::rhs`]
 /// (4.8's first-order form x' = A x + B0 u + B1 u' + B2 u''; the columns of the inputs in the
-/// order [z0, φ0, ψ0]).
+/// order [z0, φ0, ψ0]). Slots a variant does not move ([`Platform::moving_states`]) have zero
+/// rows and columns.
 #[allow(clippy::type_complexity)]
 pub fn jacobian(
     params: &PlatformParams,
@@ -397,14 +498,17 @@ pub fn jacobian(
         dx
     };
     let rest = BaseMotion::default();
+    let x_rest = model.with_air_filled([0.0; N]);
     let mut a = [[0.0; N]; N];
     for j in 0..N {
-        let (mut xp, mut xm) = ([0.0; N], [0.0; N]);
-        xp[j] = h;
-        xm[j] = -h;
+        // A pressure's step is relative to its value.
+        let hj = h * x_rest[j].abs().max(1.0);
+        let (mut xp, mut xm) = (x_rest, x_rest);
+        xp[j] += hj;
+        xm[j] -= hj;
         let (fp, fm) = (f(&xp, &rest), f(&xm, &rest));
         for i in 0..N {
-            a[i][j] = (fp[i] - fm[i]) / (2.0 * h);
+            a[i][j] = (fp[i] - fm[i]) / (2.0 * hj);
         }
     }
     let mut bs = [[[0.0; 3]; N]; 3];
@@ -419,7 +523,7 @@ pub fn jacobian(
             let hk = if order == 2 { 1.0 } else { h };
             slot_p[k] = hk;
             slot_m[k] = -hk;
-            let (fp, fm) = (f(&[0.0; N], &bp), f(&[0.0; N], &bm));
+            let (fp, fm) = (f(&x_rest, &bp), f(&x_rest, &bm));
             for i in 0..N {
                 bk[i][k] = (fp[i] - fm[i]) / (2.0 * hk);
             }

@@ -5,9 +5,11 @@
 use serde::{Deserialize, Serialize};
 
 use crate::error::{ReplayError, Result};
-use crate::params::{FrictionModel, VerticalSensor, check};
+use crate::params::{FrictionModel, SpringModel, VerticalSensor, check};
+use crate::pneumatic::AirSprings;
 
-/// Model C: the two-axis platform with vertical suspension (5 DOF, 14 states).
+/// Model C: the two-axis platform with vertical suspension (5 DOF, 14 mechanical states and
+/// the gimbals' air-spring states).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct PlatformParams {
@@ -38,7 +40,7 @@ pub struct PlatformParams {
     pub j_ox_kg_m2: f64,
     pub j_oy_kg_m2: f64,
     pub j_oz_kg_m2: f64,
-    /// Gimbal spring k_O and damper b_O.
+    /// Gimbal spring k_O (used with `spring_outer = "linear"` only) and damper b_O.
     pub k_o_n_m_per_rad: f64,
     pub b_o_n_m_s_per_rad: f64,
     // Inner gimbal: bed, patient and gyro housings (about the longitudinal axle x_O).
@@ -48,8 +50,17 @@ pub struct PlatformParams {
     pub j_ix_kg_m2: f64,
     pub j_iy_kg_m2: f64,
     pub j_iz_kg_m2: f64,
+    /// Gimbal spring k_I (used with `spring_inner = "linear"` only) and damper b_I.
     pub k_i_n_m_per_rad: f64,
     pub b_i_n_m_s_per_rad: f64,
+    /// Each gimbal's spring, chosen per axis as Model A's `spring` (MODEL.md 4.5 with 2.6):
+    /// "linear" (k_O or k_I, and the direct compensation −k_c β); "pneumatic" (two air springs
+    /// across the axle with q_r = q_o or q_i, and the compensation −k_c β_x or −k_c β_y
+    /// carried by the pressures: k_O or k_I and the direct compensation are then not used);
+    /// "servo" (the linearized pressure servo (A4), one air-torque state replacing the same
+    /// two). The derivative gain k_cd stays direct, as in Model A.
+    pub spring_outer: SpringModel,
+    pub spring_inner: SpringModel,
     // Per gyro (X and Y alike; the rotors spin in opposite senses, 4.2).
     /// Rotor angular momentum H = C Ω of one gyro.
     pub h_n_m_s: f64,
@@ -84,6 +95,26 @@ pub struct PlatformParams {
     pub y_s_m: f64,
     pub z_s_m: f64,
     pub g_m_per_s2: f64,
+    // Air springs, valves and pressure servo (MODEL.md 2.6, keys as in `[tandem]`): one set,
+    // used by each gimbal whose spring is "pneumatic" or "servo" (the defaults are Model A's
+    // 2.8 set, with k_θ = 432 N m/rad = the PROPOSED k_O and k_I).
+    pub r_m: f64,
+    pub s0_m2: f64,
+    pub s_prime_m: f64,
+    pub v0_m3: f64,
+    pub l0_m: f64,
+    pub p0_pa: f64,
+    pub p_a_pa: f64,
+    pub t_gas_k: f64,
+    pub p_s_pa: f64,
+    pub b_crit: f64,
+    pub c_max_m3_per_s_pa: f64,
+    pub k_u: f64,
+    pub rho0_kg_per_m3: f64,
+    pub t0_k: f64,
+    pub beta_lam: f64,
+    /// Time constant of the linearized servo (a gimbal with spring = "servo").
+    pub tau_v_s: f64,
 }
 
 impl Default for PlatformParams {
@@ -141,6 +172,24 @@ impl Default for PlatformParams {
             y_s_m: 0.0,
             z_s_m: 0.0,
             g_m_per_s2: 9.81,
+            spring_outer: SpringModel::Linear,
+            spring_inner: SpringModel::Linear,
+            r_m: 0.20,
+            s0_m2: 3.0e-3,
+            s_prime_m: 0.0,
+            v0_m3: 0.5e-3,
+            l0_m: 0.10,
+            p0_pa: 3.0e5,
+            p_a_pa: 1.0e5,
+            t_gas_k: 293.15,
+            p_s_pa: 6.0e5,
+            b_crit: 0.3,
+            c_max_m3_per_s_pa: 1.0e-8,
+            k_u: 10.0,
+            rho0_kg_per_m3: 1.185,
+            t0_k: 293.15,
+            beta_lam: 0.999,
+            tau_v_s: 0.026,
         }
     }
 }
@@ -181,6 +230,33 @@ impl PlatformParams {
     pub fn g_aa(&self) -> f64 {
         let c = self.l_a_m * self.gamma0_rad.cos();
         self.b_z_n_s_per_m * c * c
+    }
+
+    /// The air springs' constants (MODEL.md 2.6).
+    pub fn air_springs(&self) -> AirSprings {
+        AirSprings {
+            r_m: self.r_m,
+            s0_m2: self.s0_m2,
+            s_prime_m: self.s_prime_m,
+            v0_m3: self.v0_m3,
+            l0_m: self.l0_m,
+            p0_pa: self.p0_pa,
+            p_a_pa: self.p_a_pa,
+            t_gas_k: self.t_gas_k,
+            p_s_pa: self.p_s_pa,
+            b_crit: self.b_crit,
+            c_max_m3_per_s_pa: self.c_max_m3_per_s_pa,
+            k_u: self.k_u,
+            rho0_kg_per_m3: self.rho0_kg_per_m3,
+            t0_k: self.t0_k,
+            beta_lam: self.beta_lam,
+            tau_v_s: self.tau_v_s,
+        }
+    }
+
+    /// The gimbals' springs, [outer, inner].
+    pub fn springs(&self) -> [SpringModel; 2] {
+        [self.spring_outer, self.spring_inner]
     }
 
     /// Checks that every value is physical; the error names the key.
@@ -260,14 +336,22 @@ impl PlatformParams {
                 reason: "stiction must be >= Coulomb m_c_n_m".into(),
             });
         }
+        self.air_springs()
+            .validate(self.springs().contains(&SpringModel::Pneumatic))?;
         let g = self.g_m_per_s2;
-        if self.k_o_n_m_per_rad + g * (self.m_i_kg * self.e_m + self.m_o_kg * self.e_o_m) <= 0.0 {
+        // The gimbal springs' stiffness is checked where it is used (Model A's rule: the air
+        // springs' restoring torque depends on the pressures).
+        if self.spring_outer == SpringModel::Linear
+            && self.k_o_n_m_per_rad + g * (self.m_i_kg * self.e_m + self.m_o_kg * self.e_o_m) <= 0.0
+        {
             return Err(ReplayError::Param {
                 key: "k_o_n_m_per_rad".into(),
                 reason: "k_O + g (m_I e + m_O e_O) must be > 0 (no restoring stiffness in pitch)".into(),
             });
         }
-        if self.k_i_n_m_per_rad + g * self.m_i_kg * self.e_m <= 0.0 {
+        if self.spring_inner == SpringModel::Linear
+            && self.k_i_n_m_per_rad + g * self.m_i_kg * self.e_m <= 0.0
+        {
             return Err(ReplayError::Param {
                 key: "k_i_n_m_per_rad".into(),
                 reason: "k_I + g m_I e must be > 0 (no restoring stiffness in roll)".into(),

@@ -13,6 +13,7 @@ use super::linear::{BX, EP, FirstOrder, QA, QI, QO, SecondOrder, Variant};
 use super::params::PlatformParams;
 use crate::error::Result;
 use crate::linear::{self, C64};
+use crate::params::SpringModel;
 use crate::report::Report;
 
 /// Which part of the platform a mode moves: the kinetic-energy-like shares |x_j|² M_jj of the
@@ -110,6 +111,15 @@ fn coupling_text(t: &mut String, b: &BandCoupling) {
     }
 }
 
+/// A spring option as the parameter file spells it.
+fn spring_name(s: SpringModel) -> &'static str {
+    match s {
+        SpringModel::Linear => "linear",
+        SpringModel::Pneumatic => "pneumatic",
+        SpringModel::Servo => "servo",
+    }
+}
+
 /// The report of `p` (from `source`), with the coupling numbers over `bands` (none: without).
 pub fn modes(p: &PlatformParams, source: &str, bands: &[Band]) -> Result<Report> {
     let so = SecondOrder::new(p, Variant::Full)?;
@@ -142,7 +152,8 @@ pub fn modes(p: &PlatformParams, source: &str, bands: &[Band]) -> Result<Report>
     let rule_json = |(lhs, rhs): (f64, f64)| json!({"feedback_rate_per_s": lhs, "damping_rate_per_s": rhs, "holds": lhs < rhs});
     let mut json = json!({
         "model": "platform", "parameters": source,
-        "states": 2 * so.coordinates.len(),
+        "states": so.states(),
+        "springs": {"outer": spring_name(p.spring_outer), "inner": spring_name(p.spring_inner)},
         "modes": modes_json,
         "max_real_part_per_s": max_re,
         "stability_rule": {"pitch": rule_json(rules[0]), "roll": rule_json(rules[1])},
@@ -157,9 +168,18 @@ pub fn modes(p: &PlatformParams, source: &str, bands: &[Band]) -> Result<Report>
             Value::Array(coupling.iter().map(coupling_json).collect()),
         );
     }
+    let springs = if p.springs() == [SpringModel::Linear; 2] {
+        String::new()
+    } else {
+        format!(
+            ", gimbal springs outer {} inner {}",
+            spring_name(p.spring_outer),
+            spring_name(p.spring_inner)
+        )
+    };
     let mut t = format!(
-        "model platform ({source}), {} states, sensor {}\n",
-        2 * so.coordinates.len(),
+        "model platform ({source}), {} states, sensor {}{springs}\n",
+        so.states(),
         format!("{:?}", p.sensor).to_lowercase()
     );
     t += "modes (one line per real pole or complex pair):\n      Re [1/s]     Im [1/s]    f_n [Hz]   f_d [Hz]    zeta  axis\n";

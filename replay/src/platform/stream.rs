@@ -39,7 +39,9 @@ pub struct PlatformBatches {
 impl PlatformBatches {
     /// Model C with `params` (checked before any sample). It starts at rest: every
     /// coordinate and rate zero, the sensors settled at the first base tilt (ε = −tilt, the
-    /// statics of MODEL.md 4.6). `initial = static` is Model A's only and refused.
+    /// statics of MODEL.md 4.6), pneumatic gimbal springs at p0 (filled at q = 0, MODEL.md
+    /// 2.6) and a servo's torque at its static value 0. `initial = static` is Model A's only and
+    /// refused.
     pub fn new(params: &PlatformParams, settings: &ReplaySettings) -> Result<Self> {
         if settings.initial == InitialCondition::Static {
             return Err(ReplayError::Setting {
@@ -114,6 +116,7 @@ impl PlatformBatches {
                     self.x[EPS_P] = -b.u[PHI0];
                     self.x[EPS_R] = -b.u[PSI0];
                 }
+                self.x = self.model.with_air_filled(self.x);
                 self.t_first = Some(seg.t0_s);
                 self.emit(seg, seg.t0_s, out);
                 seg.t0_s

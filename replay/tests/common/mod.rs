@@ -1,6 +1,8 @@
 //! Helpers for the reference-number tests: tolerances from the printed digits, sine fits.
 #![allow(dead_code, clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
+pub mod platform;
+
 /// Half a unit in the last digit of a printed reference number ("0.01283" -> 5e-6).
 pub fn half_ulp_of(text: &str) -> f64 {
     let (mantissa, exp) = match text.split_once(['e', 'E']) {
