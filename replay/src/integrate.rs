@@ -36,6 +36,8 @@ pub trait Rhs<const N: usize> {
     /// and the input's value is continuous where two intervals meet. Then the integrator
     /// carries the last stage of one interval into the next as f + G (r_new - r_old) instead
     /// of evaluating it afresh at the kink, and [`Rhs::rhs_and_slope_gain`] must give G.
+    /// A system whose f is continuous where intervals meet (Model C on a C² spline) is the
+    /// case G = 0: `Some(0.0)`, and the last stage is carried as it is.
     /// `None` (the default): no such structure, every interval starts with an evaluation.
     fn input_slope(&self) -> Option<f64> {
         None
@@ -311,7 +313,7 @@ impl<const N: usize> Stepper<N> {
             return Ok(());
         }
         match self.method {
-            Integrator::Rk4 { dt_s } => self.rk4(sys, t0, t1, dt_s, x, observe),
+            Integrator::Rk4 { dt_s } => self.rk4(sys, t0, t1, dt_s, true, x, observe),
             Integrator::Dopri5 { rtol, atol } => {
                 self.embedded::<true, false, S>(sys, t0, t1, rtol, atol, x, observe)
             }
@@ -328,7 +330,7 @@ impl<const N: usize> Stepper<N> {
             return Ok(());
         }
         match self.method {
-            Integrator::Rk4 { dt_s } => self.rk4(sys, t0, t1, dt_s, x, &mut |_| {}),
+            Integrator::Rk4 { dt_s } => self.rk4(sys, t0, t1, dt_s, false, x, &mut |_| {}),
             Integrator::Dopri5 { rtol, atol } => {
                 self.embedded::<false, false, S>(sys, t0, t1, rtol, atol, x, &mut |_| {})
             }
@@ -338,16 +340,24 @@ impl<const N: usize> Stepper<N> {
         }
     }
 
+    /// Equal RK4 steps no longer than `dt` over [t0, t1]. Each step's end slope is the next
+    /// step's first stage; the last one is evaluated only for the dense output (`dense`).
+    #[allow(clippy::too_many_arguments)]
     fn rk4<S: Rhs<N>>(
         &mut self,
         sys: &S,
         t0: f64,
         t1: f64,
         dt: f64,
+        dense: bool,
         x: &mut [f64; N],
         observe: &mut impl FnMut(&DenseStep<N>),
     ) -> Result<()> {
-        let n = ((t1 - t0) / dt * (1.0 - 1e-12)).ceil().max(1.0) as u64;
+        // The step count of an interval that is a whole number of dt up to the rounding of
+        // its end times (sample times i / fs hours into a record: a few ulp of t, not of the
+        // interval), so that 1 ms samples at dt = 1e-3 are one step each, not two.
+        let slack = 1e-12 + 8.0 * f64::EPSILON * t0.abs().max(t1.abs()) / dt;
+        let n = ((t1 - t0) / dt - slack).ceil().max(1.0) as u64;
         if self.stats.steps.saturating_add(n) > self.max_steps {
             return Err(ReplayError::StepBudget {
                 t_s: t0,
@@ -382,11 +392,15 @@ impl<const N: usize> Stepper<N> {
             }
             let t_next = if i + 1 == n { t1 } else { t + h };
             check_finite(t_next, x)?;
+            self.stats.rhs_evals += 3;
+            self.stats.steps += 1;
+            if i + 1 == n && !dense {
+                break;
+            }
             // Next step's first stage doubles as this step's end slope (cubic Hermite output).
             let f0 = k1;
             sys.rhs(t_next, x, &mut k1);
-            self.stats.rhs_evals += 4;
-            self.stats.steps += 1;
+            self.stats.rhs_evals += 1;
             observe(&hermite(t, h, &x0, x, &f0, &k1));
         }
         Ok(())
@@ -896,6 +910,27 @@ mod tests {
         let e2 = (run(Integrator::Rk4 { dt_s: 5e-4 }, 1.0, 10).0[1] - exact).abs();
         let order = (e1 / e2).log2();
         assert!((3.8..4.2).contains(&order), "order {order}");
+    }
+
+    #[test]
+    fn rk4_takes_one_step_per_sample_at_dt_equal_to_the_sample_interval_an_hour_in() {
+        // Sample times i / fs an hour into a record: t1 - t0 is 1e-3 only to an ulp of t
+        // (4.5e-13 at 3600 s), far more than 1e-12 of the interval.
+        let mut s = Stepper::new(Integrator::Rk4 { dt_s: 1e-3 }).unwrap();
+        let mut x = [1.0];
+        let first = 3_600_000u64;
+        for i in first..first + 1000 {
+            let (t0, t1) = (i as f64 / 1000.0, (i + 1) as f64 / 1000.0);
+            s.advance_to(&Decay, t0, t1, &mut x).unwrap();
+        }
+        assert_eq!(s.stats.steps, 1000, "{:?}", s.stats);
+        // Four evaluations a step: no end slope without dense output.
+        assert_eq!(s.stats.rhs_evals, 4000, "{:?}", s.stats);
+        assert!(
+            (x[0] - (-1.0f64).exp()).abs() < 1e-12 * (-1.0f64).exp(),
+            "{}",
+            x[0]
+        );
     }
 
     #[test]

@@ -50,6 +50,7 @@ pub mod scenario;
 pub mod sim;
 pub mod stream;
 pub mod tandem;
+pub mod trig;
 pub mod tune;
 
 pub use error::{ReplayError, Result};

@@ -161,6 +161,11 @@ pub fn run(seconds: f64, reps: usize, python: bool, excitation: impl Fn(usize, f
             Integrator::Rk4 { dt_s: 1e-3 },
             false,
         ),
+        (
+            "rk4 dt 5e-4 (two steps a sample)",
+            Integrator::Rk4 { dt_s: 5e-4 },
+            false,
+        ),
     ] {
         // The default over the whole record, the others over the first minute.
         let m = if full { n } else { slice };

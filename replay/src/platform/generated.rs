@@ -6,6 +6,7 @@
 //! generator checks both forms agree) and printed with common-subexpression elimination.
 
 use crate::platform::params::PlatformParams;
+use crate::trig::sin_cos;
 
 /// What [`dynamics`] evaluates at one (q, q', u, u', u'').
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
@@ -73,14 +74,14 @@ pub fn dynamics(p: &PlatformParams, s: &[f64; 8], v: &[f64; 8], udd: &[f64; 3], 
     let z0_dd = udd[0];
     let phi0_dd = udd[1];
     let psi0_dd = udd[2];
-    let (sin_gam, cos_gam) = (gamma0_rad + q_a).sin_cos();
-    let (sin_gamma0, cos_gamma0) = gamma0_rad.sin_cos();
-    let (sin_q_o, cos_q_o) = q_o.sin_cos();
-    let (sin_q_i, cos_q_i) = q_i.sin_cos();
-    let (sin_beta_x, cos_beta_x) = beta_x.sin_cos();
-    let (sin_beta_y, cos_beta_y) = beta_y.sin_cos();
-    let (sin_phi0, cos_phi0) = phi0.sin_cos();
-    let (sin_psi0, cos_psi0) = psi0.sin_cos();
+    let (sin_gam, cos_gam) = sin_cos(gamma0_rad + q_a);
+    let (sin_gamma0, cos_gamma0) = sin_cos(gamma0_rad);
+    let (sin_q_o, cos_q_o) = sin_cos(q_o);
+    let (sin_q_i, cos_q_i) = sin_cos(q_i);
+    let (sin_beta_x, cos_beta_x) = sin_cos(beta_x);
+    let (sin_beta_y, cos_beta_y) = sin_cos(beta_y);
+    let (sin_phi0, cos_phi0) = sin_cos(phi0);
+    let (sin_psi0, cos_psi0) = sin_cos(psi0);
     let t0 = l_a_m * l_a_m;
     let t1 = t0 * (cos_gam * cos_gam + sin_gam * sin_gam);
     let t2 = 0.25 * m_a_kg;
@@ -438,14 +439,14 @@ pub fn energy(p: &PlatformParams, s: &[f64; 8], v: &[f64; 8]) -> f64 {
     let z0_d = v[5];
     let phi0_d = v[6];
     let psi0_d = v[7];
-    let (sin_gam, cos_gam) = (gamma0_rad + q_a).sin_cos();
-    let (sin_gamma0, cos_gamma0) = gamma0_rad.sin_cos();
-    let (sin_q_o, cos_q_o) = q_o.sin_cos();
-    let (sin_q_i, cos_q_i) = q_i.sin_cos();
-    let (sin_beta_x, cos_beta_x) = beta_x.sin_cos();
-    let (sin_beta_y, cos_beta_y) = beta_y.sin_cos();
-    let (sin_phi0, cos_phi0) = phi0.sin_cos();
-    let (sin_psi0, cos_psi0) = psi0.sin_cos();
+    let (sin_gam, cos_gam) = sin_cos(gamma0_rad + q_a);
+    let (sin_gamma0, cos_gamma0) = sin_cos(gamma0_rad);
+    let (sin_q_o, cos_q_o) = sin_cos(q_o);
+    let (sin_q_i, cos_q_i) = sin_cos(q_i);
+    let (sin_beta_x, cos_beta_x) = sin_cos(beta_x);
+    let (sin_beta_y, cos_beta_y) = sin_cos(beta_y);
+    let (sin_phi0, cos_phi0) = sin_cos(phi0);
+    let (sin_psi0, cos_psi0) = sin_cos(psi0);
     let t0 = cos_psi0 * phi0_d;
     let t1 = q_o_d + t0;
     let t2 = phi0_d * sin_psi0;
@@ -578,12 +579,12 @@ pub fn outputs(p: &PlatformParams, s: &[f64; 8]) -> [f64; 3] {
     let z0 = s[5];
     let phi0 = s[6];
     let psi0 = s[7];
-    let (sin_gam, cos_gam) = (gamma0_rad + q_a).sin_cos();
-    let (sin_gamma0, cos_gamma0) = gamma0_rad.sin_cos();
-    let (sin_q_o, cos_q_o) = q_o.sin_cos();
-    let (sin_q_i, cos_q_i) = q_i.sin_cos();
-    let (sin_phi0, cos_phi0) = phi0.sin_cos();
-    let (sin_psi0, cos_psi0) = psi0.sin_cos();
+    let (sin_gam, cos_gam) = sin_cos(gamma0_rad + q_a);
+    let (sin_gamma0, cos_gamma0) = sin_cos(gamma0_rad);
+    let (sin_q_o, cos_q_o) = sin_cos(q_o);
+    let (sin_q_i, cos_q_i) = sin_cos(q_i);
+    let (sin_phi0, cos_phi0) = sin_cos(phi0);
+    let (sin_psi0, cos_psi0) = sin_cos(psi0);
     let t0 = cos_phi0 * cos_psi0;
     let t1 = cos_phi0 * sin_psi0;
     let t2 = sin_phi0 * sin_q_o;
@@ -604,9 +605,9 @@ pub fn omega_i(s: &[f64; 8], v: &[f64; 8]) -> [f64; 3] {
     let q_i_d = v[2];
     let phi0_d = v[6];
     let psi0_d = v[7];
-    let (sin_q_o, cos_q_o) = q_o.sin_cos();
-    let (sin_q_i, cos_q_i) = q_i.sin_cos();
-    let (sin_psi0, cos_psi0) = psi0.sin_cos();
+    let (sin_q_o, cos_q_o) = sin_cos(q_o);
+    let (sin_q_i, cos_q_i) = sin_cos(q_i);
+    let (sin_psi0, cos_psi0) = sin_cos(psi0);
     let t0 = phi0_d * sin_psi0;
     let t1 = q_o_d + cos_psi0 * phi0_d;
     let t2 = cos_q_o * t0 - psi0_d * sin_q_o;

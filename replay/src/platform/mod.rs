@@ -8,8 +8,9 @@
 //! variants) and [`coupling`] the decomposed model and the coupling numbers of 4.9;
 //! `report` (feature `cli`) words what `replay modes --model platform` prints.
 //! [`model`] is the nonlinear model on the equations [`generated`] from
-//! `tools/modelc/derive.py` (never edited by hand). [`stream`] replays the three recorded base
-//! channels through it, a batch at a time, on the spline of [`crate::base_spline`].
+//! `tools/modelc/derive.py` (never edited by hand), integrated in the variables of
+//! [`shift`]. [`stream`] replays the three recorded base channels through it, a batch at a
+//! time, on the spline of [`crate::base_spline`].
 
 #[cfg(feature = "cli")]
 pub mod calib_report;
@@ -20,6 +21,7 @@ pub mod model;
 pub mod params;
 #[cfg(feature = "cli")]
 pub mod report;
+pub mod shift;
 pub mod stream;
 
 pub use params::PlatformParams;

@@ -10,10 +10,13 @@
 use crate::base_motion::{BaseMotion, BaseSegment};
 use crate::engine::{self, within_bounds};
 use crate::error::Result;
-use crate::integrate::{Integrator, Rhs, Stepper};
+use crate::integrate::{Integrator, Stepper};
 use crate::params::{FrictionModel, VerticalSensor};
 use crate::platform::generated::{self, Dynamics};
 use crate::platform::params::PlatformParams;
+use crate::trig::sin_cos;
+
+pub use crate::platform::shift::{DrivenPlatform, SampledPlatform, Shift};
 
 /// State size.
 pub const N: usize = 14;
@@ -62,6 +65,22 @@ impl Platform {
         &self.p
     }
 
+    /// The same model with another precession friction (the parameters were validated).
+    pub(crate) fn with_friction(&self, friction: FrictionModel) -> Self {
+        Self {
+            p: PlatformParams {
+                friction,
+                ..self.p.clone()
+            },
+            locked: self.locked,
+        }
+    }
+
+    /// The integration variables the replays step in ([`Shift`]).
+    pub fn shift(&self) -> Shift {
+        Shift::new(self)
+    }
+
     /// s = [q, u] and v = [q', u'], with the locked coordinates at 0 whatever the state says.
     fn split(&self, x: &[f64; N], b: &BaseMotion) -> ([f64; 8], [f64; 8]) {
         let mut s = [0.0; 8];
@@ -86,8 +105,8 @@ impl Platform {
                 let [theta, phi, _] = generated::outputs(&self.p, s);
                 let [wx, wy, wz] = generated::omega_i(s, v);
                 // Z in I axes, (a, b, c) = (−sin θ, cos θ sin ϕ, cos θ cos ϕ); d/dt = −ω × Z.
-                let (st, ct) = theta.sin_cos();
-                let (sf, cf) = phi.sin_cos();
+                let (st, ct) = sin_cos(theta);
+                let (sf, cf) = sin_cos(phi);
                 let (a, b, c) = (-st, ct * sf, ct * cf);
                 let a_dot = wz * b - wy * c;
                 let b_dot = wx * c - wz * a;
@@ -108,7 +127,7 @@ impl Platform {
         let (eps, eps_dot) = self.sensor_errors(x, &s, &v);
         // Generalized forces of 4.5 (without dry friction).
         let qd = &v[..NQ];
-        let la_c = p.l_a_m * (p.gamma0_rad + s[Q_A]).cos();
+        let la_c = p.l_a_m * sin_cos(p.gamma0_rad + s[Q_A]).1;
         let mut rhs = d.f;
         rhs[Q_A] -= p.b_z_n_s_per_m * la_c * la_c * qd[Q_A];
         rhs[Q_O] -=
@@ -130,15 +149,11 @@ impl Platform {
         let (e_dd_p, e_dd_r) = match p.sensor {
             VerticalSensor::Pendulum => {
                 let mpl = p.m_p_kg * p.l_p_m;
-                let (ep, er) = (x[EPS_P], x[EPS_R]);
+                let ((sin_p, cos_p), (sin_r, cos_r)) = (sin_cos(x[EPS_P]), sin_cos(x[EPS_R]));
                 let (epd, erd) = (x[RATES + EPS_P], x[RATES + EPS_R]);
                 (
-                    -wd_y
-                        - (p.b_p_n_m_s_per_rad * epd + mpl * (f_z * ep.sin() - f_x * ep.cos()))
-                            / p.j_pp_kg_m2,
-                    -wd_x
-                        - (p.b_p_n_m_s_per_rad * erd + mpl * (f_z * er.sin() + f_y * er.cos()))
-                            / p.j_pp_kg_m2,
+                    -wd_y - (p.b_p_n_m_s_per_rad * epd + mpl * (f_z * sin_p - f_x * cos_p)) / p.j_pp_kg_m2,
+                    -wd_x - (p.b_p_n_m_s_per_rad * erd + mpl * (f_z * sin_r + f_y * cos_r)) / p.j_pp_kg_m2,
                 )
             }
             VerticalSensor::Ideal => (0.0, 0.0),
@@ -219,6 +234,9 @@ impl Platform {
 /// the stack. M is symmetric positive definite (a kinetic energy's Hessian).
 #[allow(clippy::needless_range_loop)] // the triangular loops read clearer indexed
 fn solve_masked(m: &[[f64; NQ]; NQ], r: &[f64; NQ], held: &[bool; NQ]) -> [f64; NQ] {
+    if !held.iter().any(|&h| h) {
+        return solve_all(m, r);
+    }
     let mut idx = [0usize; NQ];
     let mut n = 0;
     for j in 0..NQ {
@@ -256,31 +274,48 @@ fn solve_masked(m: &[[f64; NQ]; NQ], r: &[f64; NQ], held: &[bool; NQ]) -> [f64; 
     out
 }
 
-/// Model C over one sample interval: the base's motion is the segment's cubic.
-#[derive(Debug, Clone, Copy)]
-pub struct SampledPlatform<'a> {
-    pub model: &'a Platform,
-    pub segment: BaseSegment,
-}
-
-impl Rhs<N> for SampledPlatform<'_> {
-    #[inline(always)]
-    fn rhs(&self, t: f64, x: &[f64; N], dx: &mut [f64; N]) {
-        self.model.rhs(t, x, &self.segment.at(t), dx);
+/// Solves M a = r over all five coordinates: [`solve_masked`] with none held, by LDLᵀ (no
+/// square roots, one division per pivot) in loops of a fixed size, which the compiler unrolls
+/// (the masked form's index list kept them rolled: a quarter of a replay's time, measured).
+#[allow(clippy::needless_range_loop)] // the triangular loops read clearer indexed
+#[inline(always)]
+fn solve_all(m: &[[f64; NQ]; NQ], r: &[f64; NQ]) -> [f64; NQ] {
+    // L unit lower triangular (l[a][b], b < a), D = diag(d), w[a][b] = l[a][b] d[b].
+    let mut l = [[0.0; NQ]; NQ];
+    let mut w = [[0.0; NQ]; NQ];
+    let mut d_inv = [0.0; NQ];
+    for a in 0..NQ {
+        for b in 0..a {
+            let mut sum = m[a][b];
+            for k in 0..b {
+                sum -= w[a][k] * l[b][k];
+            }
+            w[a][b] = sum;
+            l[a][b] = sum * d_inv[b];
+        }
+        let mut d = m[a][a];
+        for k in 0..a {
+            d -= w[a][k] * l[a][k];
+        }
+        d_inv[a] = 1.0 / d;
     }
-}
-
-/// Model C driven by a base motion given as a function of time (exact inputs in tests).
-pub struct DrivenPlatform<'a, F: Fn(f64) -> BaseMotion> {
-    pub model: &'a Platform,
-    pub base: F,
-}
-
-impl<F: Fn(f64) -> BaseMotion> Rhs<N> for DrivenPlatform<'_, F> {
-    #[inline(always)]
-    fn rhs(&self, t: f64, x: &[f64; N], dx: &mut [f64; N]) {
-        self.model.rhs(t, x, &(self.base)(t), dx);
+    let mut z = [0.0; NQ];
+    for a in 0..NQ {
+        let mut sum = r[a];
+        for k in 0..a {
+            sum -= l[a][k] * z[k];
+        }
+        z[a] = sum;
     }
+    let mut out = [0.0; NQ];
+    for a in (0..NQ).rev() {
+        let mut sum = z[a] * d_inv[a];
+        for k in a + 1..NQ {
+            sum -= l[k][a] * out[k];
+        }
+        out[a] = sum;
+    }
+    out
 }
 
 /// A simulation's states and outputs at the sample times.
@@ -341,14 +376,22 @@ pub fn simulate_model(
     let Some(first) = segments.first() else {
         return Ok(run);
     };
-    let mut x = x0;
-    run.push(model, first.t0_s, &x, &first.at(first.t0_s));
+    let shift = model.shift();
+    let b0 = first.at(first.t0_s);
+    run.push(model, first.t0_s, &x0, &b0);
+    let mut y = shift.to_integration(&x0, &b0);
     for (i, seg) in segments.iter().enumerate() {
         stepper.set_step_budget(engine::step_budget(i as u64 + 1, seg.t1_s - first.t0_s));
-        let sys = SampledPlatform { model, segment: *seg };
-        stepper.advance_to(&sys, seg.t0_s, seg.t1_s, &mut x)?;
+        let sys = SampledPlatform {
+            model,
+            shift,
+            segment: *seg,
+        };
+        stepper.advance_to(&sys, seg.t0_s, seg.t1_s, &mut y)?;
+        let b = seg.at(seg.t1_s);
+        let x = shift.from_integration(&y, &b);
         check_state(seg.t1_s, &x)?;
-        run.push(model, seg.t1_s, &x, &seg.at(seg.t1_s));
+        run.push(model, seg.t1_s, &x, &b);
     }
     Ok(run)
 }
@@ -367,14 +410,18 @@ pub fn simulate_driven<F: Fn(f64) -> BaseMotion>(
     let Some(&t_first) = t_s.first() else {
         return Ok(run);
     };
-    let mut x = x0;
-    run.push(model, t_first, &x, &base(t_first));
-    let sys = DrivenPlatform { model, base };
+    let shift = model.shift();
+    let b0 = base(t_first);
+    run.push(model, t_first, &x0, &b0);
+    let mut y = shift.to_integration(&x0, &b0);
+    let sys = DrivenPlatform { model, shift, base };
     for (i, w) in t_s.windows(2).enumerate() {
         stepper.set_step_budget(engine::step_budget(i as u64 + 1, w[1] - t_first));
-        stepper.advance_to(&sys, w[0], w[1], &mut x)?;
+        stepper.advance_to(&sys, w[0], w[1], &mut y)?;
+        let b = (sys.base)(w[1]);
+        let x = shift.from_integration(&y, &b);
         check_state(w[1], &x)?;
-        run.push(model, w[1], &x, &(sys.base)(w[1]));
+        run.push(model, w[1], &x, &b);
     }
     Ok(run)
 }

@@ -8,7 +8,7 @@
 //! ([`crate::sim::simulate`]) is this stream fed one batch: the same segments and the same
 //! steps, so streamed and whole outputs are equal bit for bit however the record is split.
 
-use crate::base_motion::{BaseSegment, PHI0, PSI0};
+use crate::base_motion::{BaseMotion, BaseSegment, PHI0, PSI0};
 use crate::base_spline::BaseSplineStream;
 use crate::engine::{self, InitialCondition, ReplaySettings};
 use crate::error::{ReplayError, Result};
@@ -17,7 +17,7 @@ use crate::integrate::{Stats, Stepper};
 use crate::params::VerticalSensor;
 use crate::platform::PlatformParams;
 use crate::platform::model::{
-    self, BETA_X, BETA_Y, EPS_P, EPS_R, N, OUTPUTS, Platform, Q_A, SampledPlatform,
+    self, BETA_X, BETA_Y, EPS_P, EPS_R, N, OUTPUTS, Platform, Q_A, SampledPlatform, Shift,
 };
 
 /// Model C's replay a batch at a time; see the module's text.
@@ -26,7 +26,9 @@ pub struct PlatformBatches {
     model: Platform,
     spline: BaseSplineStream,
     stepper: Stepper<N>,
-    x: [f64; N],
+    shift: Shift,
+    /// The state in the integration variables ([`Shift`]).
+    y: [f64; N],
     /// The first sample's time, once its frame is out.
     t_first: Option<f64>,
     /// Intervals integrated so far.
@@ -47,11 +49,13 @@ impl PlatformBatches {
                 reason: "static is Model A's linear equilibrium; the platform model starts at rest".into(),
             });
         }
+        let model = Platform::new(params)?;
         Ok(Self {
-            model: Platform::new(params)?,
+            shift: model.shift(),
+            model,
             spline: BaseSplineStream::new(),
             stepper: Stepper::new(settings.integrator)?,
-            x: [0.0; N],
+            y: [0.0; N],
             t_first: None,
             intervals: 0,
             lock_flag_samples: 0,
@@ -97,11 +101,12 @@ impl PlatformBatches {
         self.stepper.stats
     }
 
-    fn emit(&mut self, seg: &BaseSegment, t: f64, out: &mut impl FnMut(&[f64; OUTPUTS])) {
-        if self.x[BETA_X].abs() > LOCK_FLAG_RAD || self.x[BETA_Y].abs() > LOCK_FLAG_RAD {
+    /// The frame of the model's state `x` under the base motion `b`.
+    fn emit(&mut self, x: &[f64; N], b: &BaseMotion, out: &mut impl FnMut(&[f64; OUTPUTS])) {
+        if x[BETA_X].abs() > LOCK_FLAG_RAD || x[BETA_Y].abs() > LOCK_FLAG_RAD {
             self.lock_flag_samples += 1;
         }
-        out(&self.model.outputs(&self.x, &seg.at(t)));
+        out(&self.model.outputs(x, b));
     }
 
     fn step(&mut self, seg: &BaseSegment, out: &mut impl FnMut(&[f64; OUTPUTS])) -> Result<()> {
@@ -109,13 +114,14 @@ impl PlatformBatches {
             Some(t) => t,
             None => {
                 let b = seg.at(seg.t0_s);
-                self.x = [0.0; N];
+                let mut x = [0.0; N];
                 if self.model.params().sensor == VerticalSensor::Pendulum {
-                    self.x[EPS_P] = -b.u[PHI0];
-                    self.x[EPS_R] = -b.u[PSI0];
+                    x[EPS_P] = -b.u[PHI0];
+                    x[EPS_R] = -b.u[PSI0];
                 }
+                self.y = self.shift.to_integration(&x, &b);
                 self.t_first = Some(seg.t0_s);
-                self.emit(seg, seg.t0_s, out);
+                self.emit(&x, &b, out);
                 seg.t0_s
             }
         };
@@ -124,12 +130,15 @@ impl PlatformBatches {
             .set_step_budget(engine::step_budget(self.intervals, seg.t1_s - t_first));
         let sys = SampledPlatform {
             model: &self.model,
+            shift: self.shift,
             segment: *seg,
         };
-        self.stepper.advance_to(&sys, seg.t0_s, seg.t1_s, &mut self.x)?;
-        model::check_state(seg.t1_s, &self.x)?;
+        self.stepper.advance_to(&sys, seg.t0_s, seg.t1_s, &mut self.y)?;
+        let b = seg.at(seg.t1_s);
+        let x = self.shift.from_integration(&self.y, &b);
+        model::check_state(seg.t1_s, &x)?;
         // The parallelogram folds where the arms stand vertical: no model beyond.
-        let arm = self.model.params().gamma0_rad + self.x[Q_A];
+        let arm = self.model.params().gamma0_rad + x[Q_A];
         if arm.abs() >= std::f64::consts::FRAC_PI_2 {
             return Err(ReplayError::OutOfBounds {
                 t_s: seg.t1_s,
@@ -138,7 +147,7 @@ impl PlatformBatches {
                 limit: std::f64::consts::FRAC_PI_2,
             });
         }
-        self.emit(seg, seg.t1_s, out);
+        self.emit(&x, &b, out);
         Ok(())
     }
 }
