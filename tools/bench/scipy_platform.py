@@ -3,7 +3,7 @@
 SAME equations as replay/src/platform (tools/modelc/derive.py's M, F and sensor terms in
 the form generated.rs evaluates, with the parameters substituted (which drops their zero
 terms: if anything, in SciPy's favour), lambdified with CSE into plain-float math; 4.5's generalized forces and the pendulum sensors
-as in model.rs), driven by the same C2 not-a-knot cubic spline through the three base channels
+as in model.rs), driven by the same C2 cubic spline (clamped ends) through the three base channels
 (scipy.interpolate.CubicSpline; the Rust stream is the global spline to rounding), integrated
 with solve_ivp RK45 and DOP853 at rtol 1e-8, atol 1e-10 from rest with the sensors settled.
 
@@ -42,10 +42,16 @@ def main(path, fs):
         p = json.load(fh)
     if p["friction"] != "none" or p["sensor"] != "pendulum":
         sys.exit("scipy_platform.py: only friction = none with the pendulum sensors is implemented")
+    if p.get("spring_outer", "linear") != "linear" or p.get("spring_inner", "linear") != "linear":
+        sys.exit("scipy_platform.py: only linear gimbal springs are implemented")
     u = np.stack([np.fromfile(os.path.join(path, f"{c}.f64"), dtype="<f8") for c in ("z0", "phi0", "psi0")], axis=1)
     n = len(u)
     t = np.arange(n) / fs
-    spline = CubicSpline(t, u, bc_type="not-a-knot")
+    # The Rust spline's ends (base_spline.rs): clamped, each slope that of the quartic through
+    # the five end samples (on these uniform times the one-sided difference below).
+    w = np.array([-25.0, 48.0, -36.0, 16.0, -3.0]) * fs / 12.0
+    d0, dn = w @ u[:5], -(w @ u[::-1][:5])
+    spline = CubicSpline(t, u, bc_type=((1, d0), (1, dn)))
     coef = spline.c  # (4, n - 1, 3), highest power first
 
     # The generated equations with the parameters substituted, one function of (s, v, u'').

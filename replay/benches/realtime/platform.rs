@@ -184,7 +184,7 @@ pub fn run(seconds: f64, reps: usize, python: bool, excitation: impl Fn(usize, f
         cpus.sort_by(f64::total_cmp);
         let span = (m - 1) as f64 / fs;
         // Up to a second before the slice's end: there the whole record's spline and the
-        // slice's (its not-a-knot end) differ.
+        // slice's (its clamped end) differ.
         let cmp = slice.saturating_sub(1000).max(1);
         let errs: Vec<String> = ["theta_b", "phi_b", "z_b", "beta_x"]
             .iter()
