@@ -267,3 +267,167 @@ fn a_model_that_cannot_follow_says_so_and_the_dashboard_goes_on() {
     let why = d.live_stopped().expect("the diverging model stops");
     assert!(why.starts_with("live model stopped:"), "{why}");
 }
+
+/// Three base inputs: sums of sines over 1-15 Hz with seeded phases (z0 in m, φ0, ψ0 in rad).
+fn platform_base(n: usize) -> (Vec<f64>, [Vec<f64>; 3]) {
+    use rand::{Rng, SeedableRng};
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+    let t: Vec<f64> = (0..n).map(|i| i as f64 / 1000.0).collect();
+    let mut channel = |amp: f64| -> Vec<f64> {
+        let phases: Vec<(f64, f64)> = (1..=15)
+            .map(|f| (f as f64, rng.random::<f64>() * std::f64::consts::TAU))
+            .collect();
+        t.iter()
+            .map(|&t| {
+                amp * phases
+                    .iter()
+                    .map(|(f, ph)| (std::f64::consts::TAU * f * t + ph).sin())
+                    .sum::<f64>()
+                    / 15.0
+            })
+            .collect()
+    };
+    let base = [channel(1e-3), channel(0.01), channel(0.01)];
+    (t, base)
+}
+
+#[test]
+fn the_platform_live_model_is_model_cs_replay_over_the_same_samples() {
+    use replay::platform::stream::PlatformBatches;
+    let n = 20_000;
+    let (t, base) = platform_base(n);
+    // The replay's Model C over the whole record: bed pitch is output 0 of SIM_PLATFORM.
+    let mut whole = PlatformBatches::new(&Default::default(), &ReplaySettings::default()).unwrap();
+    let mut reference = Vec::new();
+    whole
+        .push(&t, [&base[0], &base[1], &base[2]], &mut |f| reference.push(f[0]))
+        .unwrap();
+    whole.finish(&mut |f| reference.push(f[0])).unwrap();
+    assert_eq!(reference.len(), n);
+    // Measured: that response plus a little seeded sensor noise.
+    let measured: Vec<f64> = reference
+        .iter()
+        .enumerate()
+        .map(|(i, r)| r + 2e-6 * ((i as f64 * 0.7).sin() + (i as f64 * 1.3).cos()))
+        .collect();
+    let params = || LiveParams::Platform {
+        params: Box::default(),
+        output: 0,
+    };
+    let band = Band {
+        lo_hz: 5.0,
+        hi_hz: 9.0,
+    };
+    let welch = WelchSettings::new(1000.0, NPERSEG);
+    let mut live = LiveModel::new(params(), ReplaySettings::default(), welch, band, 0.5).unwrap();
+    assert!(
+        live.push(&t[..10], &base[1][..10], &measured[..10]).is_err(),
+        "push needs three inputs"
+    );
+    let (mut times, mut sims) = (Vec::new(), Vec::new());
+    let mut k = 0;
+    while k < n {
+        let e = (k + 37).min(n);
+        let (ts, s) = live
+            .push_platform(
+                &t[k..e],
+                [&base[0][k..e], &base[1][k..e], &base[2][k..e]],
+                &base[1][k..e],
+                &measured[k..e],
+            )
+            .unwrap();
+        times.extend_from_slice(ts);
+        sims.extend_from_slice(s);
+        k = e;
+    }
+    // The frames lag by the spline's lookahead; those that came are the replay's, bit for bit,
+    // at their own samples' times.
+    let m = sims.len();
+    let held = replay::base_spline::BLOCK + replay::base_spline::LOOKAHEAD + 1;
+    assert!(m + held >= n && m < n, "{m} of {n}");
+    assert_eq!(times, t[..m]);
+    assert_eq!(sims, reference[..m]);
+    // The fit over those samples, computed here: 100 (1 - |y - sim| / |y - mean y|).
+    let mean = measured[..m].iter().sum::<f64>() / m as f64;
+    let num: f64 = measured[..m]
+        .iter()
+        .zip(&sims)
+        .map(|(y, s)| (y - s) * (y - s))
+        .sum();
+    let den: f64 = measured[..m].iter().map(|y| (y - mean) * (y - mean)).sum();
+    let fit = 100.0 * (1.0 - (num / den).sqrt());
+    let got = live.fit_now().unwrap();
+    assert!(
+        close(got.fit_percent, fit, 1e-9),
+        "{} against {fit}",
+        got.fit_percent
+    );
+    assert!(fit > 90.0 && fit < 100.0, "{fit}");
+    assert_eq!(got.samples as usize, m);
+
+    // The dashboard steps the same model from the platform's channels; its title's numbers
+    // are the model's at the last average.
+    let mut d = Dashboard::new(Settings {
+        excitation: "base_pitch_rad".into(),
+        response: "bed_pitch_rad".into(),
+        ..Settings::default()
+    })
+    .with_live_model(LiveSpec {
+        params: params(),
+        replay: ReplaySettings::default(),
+    });
+    d.handle(Event::Channels {
+        source: Source::Measured,
+        channels: ["base_z_m", "base_pitch_rad", "base_roll_rad", "bed_pitch_rad"]
+            .iter()
+            .map(|n| ChannelInfo::new(*n, "rad"))
+            .collect(),
+        fs_hz: 1000.0,
+    });
+    let mut k = 0;
+    while k < n {
+        let e = (k + 250).min(n);
+        d.handle(Event::Samples {
+            source: Source::Measured,
+            t_s: t[k..e].to_vec(),
+            values: (k..e)
+                .flat_map(|i| [base[0][i], base[1][i], base[2][i], measured[i]])
+                .collect(),
+        });
+        k = e;
+    }
+    assert!(d.live_stopped().is_none(), "{:?}", d.live_stopped());
+    let shown = d.live_numbers().expect("numbers after the first average");
+    let f = live.fit().unwrap();
+    assert_eq!(shown.averages, f.averages);
+    assert!(
+        close(shown.frf_error, f.frf_error, 1e-9),
+        "{} against {}",
+        shown.frf_error,
+        f.frf_error
+    );
+
+    // Without the base channels the dashboard's model stops with a reason, the view goes on.
+    let mut d = Dashboard::new(Settings::default()).with_live_model(LiveSpec {
+        params: params(),
+        replay: ReplaySettings::default(),
+    });
+    d.handle(Event::Channels {
+        source: Source::Measured,
+        channels: vec![
+            ChannelInfo::new("base_angle_rad", "rad"),
+            ChannelInfo::new("frame_angle_rad", "rad"),
+        ],
+        fs_hz: 1000.0,
+    });
+    d.handle(Event::Samples {
+        source: Source::Measured,
+        t_s: vec![0.0, 0.001],
+        values: vec![0.0; 4],
+    });
+    assert!(
+        d.live_stopped().is_some_and(|s| s.contains("base_z_m")),
+        "{:?}",
+        d.live_stopped()
+    );
+}

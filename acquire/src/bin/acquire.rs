@@ -414,7 +414,14 @@ fn live_spec(path: &Path, profile: Profile) -> Result<analysis::tui::LiveSpec> {
             analysis::live_model::LiveParams::Tandem(Box::new(file.tandem.with_context(missing)?))
         }
         Profile::Force => analysis::live_model::LiveParams::Force(file.force.with_context(missing)?),
-        Profile::Platform => return Err(anyhow!("--params: the live platform model is not available yet")),
+        Profile::Platform => analysis::live_model::LiveParams::Platform {
+            params: Box::new(file.platform.with_context(missing)?),
+            // The dashboard compares the platform's own response (bed pitch).
+            output: vocab::layout::SIM_PLATFORM
+                .field_names()
+                .position(|n| n == Profile::Platform.response_field())
+                .unwrap_or(0),
+        },
     };
     Ok(analysis::tui::LiveSpec {
         params,

@@ -144,13 +144,8 @@ pub enum Panel {
 }
 
 impl Panel {
-    pub const ALL: [Panel; 5] = [
-        Panel::Traces,
-        Panel::Psd,
-        Panel::Matrix,
-        Panel::Frf,
-        Panel::Health,
-    ];
+    /// The tab order of every run; a platform run's [`Panel::Matrix`] comes after the PSD.
+    pub const ALL: [Panel; 4] = [Panel::Traces, Panel::Psd, Panel::Frf, Panel::Health];
     pub fn title(self) -> &'static str {
         match self {
             Panel::Traces => "traces",
@@ -628,7 +623,7 @@ impl Dashboard {
                         self.spectra = self.view_of(false);
                     }
                 }
-                self.step_live(&t[..rows], &x, &y);
+                self.step_live(&t[..rows], &x, &y, values, n_ch);
             }
             Source::Simulated => {
                 let Some(y) = column(&self.simulated, &self.settings.response) else {
@@ -981,10 +976,13 @@ pub(crate) fn band_view(all: (f64, f64), band_hz: (f64, f64)) -> (f64, f64) {
 impl Dashboard {
     /// The panel `step` places on in the tab order (the matrix only on a platform run).
     fn next_panel(&self, step: isize) -> Panel {
-        let order: Vec<Panel> = Panel::ALL
-            .into_iter()
-            .filter(|&p| p != Panel::Matrix || self.matrix.is_some())
-            .collect();
+        let mut order = Vec::with_capacity(Panel::ALL.len() + 1);
+        for p in Panel::ALL {
+            order.push(p);
+            if p == Panel::Psd && self.matrix.is_some() {
+                order.push(Panel::Matrix);
+            }
+        }
         let n = order.len() as isize;
         let i = order.iter().position(|&q| q == self.focus).unwrap_or(0) as isize;
         order[(i + step).rem_euclid(n) as usize]

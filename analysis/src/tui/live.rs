@@ -102,15 +102,52 @@ impl Dashboard {
         let _ = fs_hz;
     }
 
-    /// One measured batch through the model (its excitation `x`, response `y`); the simulated
-    /// response is fed in as the simulated source.
-    pub(crate) fn step_live(&mut self, t: &[f64], x: &[f64], y: &[f64]) {
+    /// One measured batch through the model (its excitation `x`, response `y`; the platform's
+    /// three base inputs from the rows `values` of `width` channels); the simulated response
+    /// is fed in as the simulated source (the platform's lags the batch by its spline's
+    /// lookahead: the frames that came, at their samples' times).
+    pub(crate) fn step_live(&mut self, t: &[f64], x: &[f64], y: &[f64], values: &[f64], width: usize) {
         #[cfg(feature = "live-model")]
         {
+            let base: Option<Vec<Vec<f64>>> = if self
+                .live
+                .as_ref()
+                .and_then(|l| l.model.as_ref())
+                .is_some_and(|m| m.is_platform())
+            {
+                let index = |n: &str| self.measured.channels.iter().position(|c| c.name == n);
+                let columns: Option<Vec<usize>> =
+                    vocab::field::PLATFORM_INPUTS.iter().map(|n| index(n)).collect();
+                match columns {
+                    Some(cs) => Some(
+                        cs.iter()
+                            .map(|&c| values.chunks_exact(width).map(|r| r[c]).collect())
+                            .collect(),
+                    ),
+                    None => {
+                        if let Some(live) = self.live.as_mut() {
+                            live.stopped = Some(format!(
+                                "live model stopped: the platform model needs {}",
+                                vocab::field::PLATFORM_INPUTS.join(", ")
+                            ));
+                            live.model = None;
+                        }
+                        return;
+                    }
+                }
+            } else {
+                None
+            };
             let Some(live) = self.live.as_mut() else { return };
             let Some(model) = live.model.as_mut() else { return };
-            let sims = match model.push(t, x, y) {
-                Ok(s) => s.to_vec(),
+            let pushed = match &base {
+                Some(b) => model
+                    .push_platform(t, [&b[0], &b[1], &b[2]], x, y)
+                    .map(|(ts, s)| (ts.to_vec(), s.to_vec())),
+                None => model.push(t, x, y).map(|s| (t.to_vec(), s.to_vec())),
+            };
+            let (t_sim, sims) = match pushed {
+                Ok(v) => v,
                 Err(e) => {
                     live.stopped = Some(format!("live model stopped: {e}"));
                     live.model = None;
@@ -122,13 +159,15 @@ impl Dashboard {
                 frf_error: f.frf_error,
                 averages: f.averages,
             });
-            self.handle(super::Event::Samples {
-                source: super::Source::Simulated,
-                t_s: t.to_vec(),
-                values: sims,
-            });
+            if !t_sim.is_empty() {
+                self.handle(super::Event::Samples {
+                    source: super::Source::Simulated,
+                    t_s: t_sim,
+                    values: sims,
+                });
+            }
         }
         #[cfg(not(feature = "live-model"))]
-        let _ = (t, x, y);
+        let _ = (t, x, y, values, width);
     }
 }

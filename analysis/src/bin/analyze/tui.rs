@@ -192,7 +192,22 @@ pub fn run(a: TuiArgs) -> anyhow::Result<bool> {
                     analysis::live_model::LiveParams::Tandem(Box::new(file.tandem.with_context(missing)?))
                 }
                 Profile::Force => analysis::live_model::LiveParams::Force(file.force.with_context(missing)?),
-                Profile::Platform => bail!("--params: the live platform model is not available yet"),
+                Profile::Platform => analysis::live_model::LiveParams::Platform {
+                    params: Box::new(file.platform.with_context(missing)?),
+                    output: vocab::layout::SIM_PLATFORM
+                        .field_names()
+                        .position(|n| n == a.io.output)
+                        .with_context(|| {
+                            format!(
+                                "--params: the platform model has no output {} (it has {})",
+                                a.io.output,
+                                vocab::layout::SIM_PLATFORM
+                                    .field_names()
+                                    .collect::<Vec<_>>()
+                                    .join(", ")
+                            )
+                        })?,
+                },
             };
             Some(analysis::tui::LiveSpec {
                 params,
