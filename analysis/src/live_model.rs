@@ -227,6 +227,13 @@ impl LiveModel {
                 reason: "the platform model gave more frames than samples".into(),
             });
         }
+        self.fold()?;
+        Ok((&self.times, &self.sims))
+    }
+
+    /// The batch's pairs (`xs`, `ys`, `sims`) into the fit's sums and the spectra; the fit is
+    /// made again when a new average completes.
+    fn fold(&mut self) -> Result<()> {
         for (&y, &sim) in self.ys.iter().zip(&self.sims) {
             self.n += 1;
             let d = y - self.mean;
@@ -240,7 +247,7 @@ impl LiveModel {
         if self.measured.segments() != before {
             self.fit = Some(self.compare()?);
         }
-        Ok((&self.times, &self.sims))
+        Ok(())
     }
 
     /// Steps the model through one batch of samples (times [s], the base excitation and the
@@ -259,18 +266,8 @@ impl LiveModel {
             self.sims.push(sim);
             self.xs.push(x);
             self.ys.push(y);
-            self.n += 1;
-            let d = y - self.mean;
-            self.mean += d / self.n as f64;
-            self.m2 += d * (y - self.mean);
-            self.residual_sq += (y - sim) * (y - sim);
         }
-        let before = self.measured.segments();
-        self.measured.push(&self.xs, &self.ys)?;
-        self.simulated.push(&self.xs, &self.sims)?;
-        if self.measured.segments() != before {
-            self.fit = Some(self.compare()?);
-        }
+        self.fold()?;
         Ok(&self.sims)
     }
 
